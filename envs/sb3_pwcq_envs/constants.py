@@ -1,0 +1,133 @@
+"""Every physical and task constant of the simulated RoboCup robot, in one place.
+
+Each constant states its unit and why it has this value. SI units (m, s, kg, rad) are used
+inside the simulation; the observation and the task speak centimetres and degrees, as the paper
+does, and the names say so (``*_CM``, ``*_DEG``).
+"""
+
+from __future__ import annotations
+
+import math
+
+# --------------------------------------------------------------------------- timing
+CONTROL_DT = 0.04
+"""s. One control step. The paper's OCR "each step lasts g0" read as 40 ms: the only reading
+consistent with its step counts (see /work/shared/paper-notes.md)."""
+
+PHYSICS_HZ = 250
+"""Hz. Fixed physics rate: 4 ms substeps, 10 per control step. Fast enough for a 1.8 m/s robot
+to hit an 11 cm ball without tunnelling (7 mm per substep) and an integer divisor of 40 ms
+(240 Hz would give 9.6 substeps)."""
+
+# --------------------------------------------------------------------------- field
+FIELD_LENGTH = 18.0
+"""m. RoboCup Middle Size League field length (rules 2015 onward: 18 m x 12 m)."""
+FIELD_WIDTH = 12.0
+"""m. MSL field width."""
+FIELD_MARGIN = 1.0
+"""m. Floor beyond the lines before the walls, as the MSL run-off area; keeps the ball in play."""
+WALL_HEIGHT = 0.5
+"""m. High enough that a rolling ball (radius 0.11 m) cannot jump it."""
+WALL_THICKNESS = 0.2
+"""m. Thick enough that no body tunnels through it at 4 ms substeps."""
+WALL_RESTITUTION = 0.5
+"""1. Walls give the ball back a fraction of its speed, like the boards around a real field."""
+
+# --------------------------------------------------------------------------- robot body
+ROBOT_RADIUS = 0.25
+"""m. A ~0.5 m-wide MSL robot (the MSL limit is 0.52 m x 0.52 m footprint)."""
+ROBOT_HEIGHT = 0.4
+"""m. Only matters for contact with the ball (which it must always cover) and for rendering."""
+ROBOT_MASS = 30.0
+"""kg. Typical MSL robot; 70x the ball, so a bump sends the ball off at about the robot's speed."""
+ROBOT_RESTITUTION = 0.8
+"""1. Bumper bounciness. Bullet multiplies the two bodies' values: robot x ball = 0.56, so a
+ball hit at speed v leaves at ~1.56 v and gets away from a robot that keeps driving at v. This
+is what makes the paper's high-speed failure happen."""
+WHEEL_DISTANCE = 0.2
+"""m. Distance from the robot centre to each omniwheel's contact point."""
+WHEEL_ANGLES_DEG = (90.0, 210.0, 330.0)
+"""deg. Positions of the three omniwheels around the body, 120 deg apart; each rolls
+tangentially (perpendicular to its radius)."""
+
+MAX_SPEED = 1.8
+"""m/s. Top translation speed (100 % speed action). The OCR's "8my/s" read as 1.8 m/s: 20 % of
+it (0.36 m/s) needs ~150 steps for the 2 m to the ball, as the paper's sub-optimal controller."""
+MAX_ROTATION_SPEED = 2.0 * math.pi
+"""rad/s. Rotation speed at 100 %. The actions only reach +-20 %, i.e. +-1.26 rad/s
+(72 deg/s, 2.9 deg per step): a half turn takes ~2.5 s, longer than the ~1.5 s full-speed run to
+a ball 2.5 m away, so a robot rushing at the ball while turning to face it sometimes arrives
+sideways and knocks it away, the paper's failure."""
+MAX_LINEAR_ACCELERATION = 3.0
+"""m/s^2. Traction-limited acceleration of an MSL robot: 0.6 s from standstill to 1.8 m/s."""
+MAX_ANGULAR_ACCELERATION = 12.0
+"""rad/s^2. Reaches the +-20 % rotation speed in ~0.1 s."""
+
+# --------------------------------------------------------------------------- ball
+BALL_RADIUS = 0.11
+"""m. FIFA size-5 football (circumference 68-70 cm)."""
+BALL_MASS = 0.43
+"""kg. FIFA size-5 football."""
+BALL_RESTITUTION = 0.7
+"""1. A pumped football; times the robot's 0.8 gives the bump restitution (floor has 0, so the
+ball does not hop)."""
+BALL_LATERAL_FRICTION = 0.6
+"""1. Ball on carpet: enough grip that it rolls rather than slides."""
+BALL_ROLLING_FRICTION = 0.002
+"""m (Bullet's rolling-friction torque per unit normal force). Decelerates a rolling ball by about
+0.1 m/s^2 (measured), as on MSL carpet, where a bumped ball rolls metres."""
+BALL_SPINNING_FRICTION = 0.001
+"""m. Damps spin about the vertical axis."""
+FLOOR_LATERAL_FRICTION = 1.0
+"""1. Floor friction; Bullet multiplies it by the body's own (0 for the robot, 0.6 for the ball)."""
+
+# --------------------------------------------------------------------------- sensor
+CAMERA_RANGE_CM = 600.0
+"""cm. The omnidirectional camera sees the ball up to ~6 m; beyond, the distance reads 600."""
+DISTANCE_NOISE_FRACTION = 0.02
+"""1. Std of the perceived distance, as a fraction of the distance: an omnidirectional mirror's
+resolution falls with distance, so the error grows with it (4 cm at 2 m, 1 cm at 50 cm)."""
+DISTANCE_NOISE_FLOOR_CM = 0.5
+"""cm. Std of the perceived distance at contact range (pixel quantisation)."""
+ANGLE_NOISE_DEG = 1.5
+"""deg. Std of the perceived angle (a few pixels on the mirror's circle)."""
+
+# --------------------------------------------------------------------------- actuators
+ACTUATOR_NOISE = 0.05
+"""1. Std of each wheel's relative speed error, drawn per control step: slip and motor control."""
+FAULT_GRIP = 0.6
+"""1. Grip of a faulty wheel (the paper's anecdote: a wheel losing grip makes the robot drift)."""
+
+# --------------------------------------------------------------------------- battery
+BATTERY_DRAIN_PER_METER = 2.0e-4
+"""1/m of summed wheel travel. With drain on, a 2.5 m episode drives the wheels ~7 m, so the
+battery (top speed) fades ~0.14 % per episode, to ~80 % after 150 episodes."""
+BATTERY_MIN = 0.5
+"""1. Floor of the battery factor: the controller's voltage cut-off keeps at least half speed."""
+
+# --------------------------------------------------------------------------- task
+START_BALL_DISTANCE_CM = 250.0
+"""cm. The paper's start: robot at the kick-off spot, ball at 250 cm."""
+DEMO_MIN_DISTANCE_CM = 60.0
+"""cm. Inner radius of the "ball anywhere within 400 cm" placement: outside the success radius."""
+SUCCESS_DISTANCE_CM = 50.0
+"""cm. Success when the perceived centre-to-centre distance is below this..."""
+SUCCESS_ANGLE_DEG = 15.0
+"""deg. ...and the perceived angle is in [-15, 15): the two angle cells either side of ahead."""
+STEP_REWARD = -1.0
+"""Reward of every step that is not a success."""
+SUCCESS_REWARD = 10.0
+"""Reward of the successful step (instead of -1)."""
+MAX_EPISODE_STEPS = 200
+"""Steps. A trial ends unsuccessfully after 200 steps (gymnasium TimeLimit)."""
+
+DISTANCE_BINS_CM = [0, 50, 100, 200, 350, 600]
+"""cm. The paper's 5 distance intervals."""
+ANGLE_BINS_DEG = list(range(-180, 181, 15))
+"""deg. The paper's 24 angle sectors of 15 deg."""
+
+# --------------------------------------------------------------------------- rendering
+RENDER_WIDTH = 320
+"""px. Default rgb_array width."""
+RENDER_HEIGHT = 240
+"""px. Default rgb_array height."""

@@ -1,0 +1,146 @@
+"""The omnidirectional robot's drive: three-omniwheel kinematics, wheel grip, battery, noise.
+
+Pure Python and numpy (no pybullet): it turns an action into the body twist the base actually
+moves with, and the physics layer applies that twist every substep.
+
+Conventions: the body frame has x ahead, y to the robot's left, z up; a twist is
+``(vx, vy, omega)`` in m/s and rad/s, counter-clockwise positive. Wheel ``i`` sits at angle
+``alpha_i`` around the centre, at distance ``L``, and rolls along ``(-sin alpha_i, cos alpha_i)``,
+so its rim speed is ``-sin(alpha_i) vx + cos(alpha_i) vy + L omega`` (inverse kinematics); the
+forward kinematics inverts that 3 x 3 matrix.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import constants as C
+from .actions import ACTION_NVEC, DIRECTION_VALUES, ROTATION_VALUES, SPEED_VALUES
+
+
+def kinematics_matrix(wheel_angles_deg: tuple[float, ...] = C.WHEEL_ANGLES_DEG,
+                      wheel_distance: float = C.WHEEL_DISTANCE) -> np.ndarray:
+    """The 3 x 3 inverse-kinematics matrix: wheel rim speeds = M @ (vx, vy, omega)."""
+    a = np.radians(np.asarray(wheel_angles_deg, dtype=np.float64))
+    return np.stack([-np.sin(a), np.cos(a), np.full_like(a, wheel_distance)], axis=1)
+
+
+IK_MATRIX = kinematics_matrix()
+"""Wheel speeds (m/s) from a body twist, for the default wheel layout."""
+FK_MATRIX = np.linalg.inv(IK_MATRIX)
+"""Body twist from wheel speeds (m/s), for the default wheel layout."""
+
+
+def inverse_kinematics(twist: np.ndarray) -> np.ndarray:
+    """Wheel rim speeds (m/s) that produce the body twist ``(vx, vy, omega)``."""
+    return IK_MATRIX @ np.asarray(twist, dtype=np.float64)
+
+
+def forward_kinematics(wheel_speeds: np.ndarray) -> np.ndarray:
+    """Body twist ``(vx, vy, omega)`` produced by the three wheel rim speeds (m/s)."""
+    return FK_MATRIX @ np.asarray(wheel_speeds, dtype=np.float64)
+
+
+def command_twist(speed_pct: float, direction_deg: float, rotation_pct: float,
+                  max_speed: float = C.MAX_SPEED,
+                  max_rotation_speed: float = C.MAX_ROTATION_SPEED) -> np.ndarray:
+    """Body twist of a continuous command ``(speed %, direction deg, rotation %)``."""
+    v = speed_pct / 100.0 * max_speed
+    d = math.radians(direction_deg)
+    return np.array([v * math.cos(d), v * math.sin(d), rotation_pct / 100.0 * max_rotation_speed])
+
+
+def wheel_command_table(max_speed: float, max_rotation_speed: float) -> np.ndarray:
+    """Commanded wheel speeds for every action, shape (6, 24, 9, 3): a lookup, not per-step trig."""
+    s = SPEED_VALUES[:, None, None] / 100.0 * max_speed
+    d = np.radians(DIRECTION_VALUES)[None, :, None]
+    w = np.broadcast_to(ROTATION_VALUES[None, None, :] / 100.0 * max_rotation_speed, ACTION_NVEC)
+    twist = np.stack(np.broadcast_arrays(s * np.cos(d), s * np.sin(d), w), axis=-1)
+    return twist @ IK_MATRIX.T
+
+
+class OmniRobot:
+    """Drive state of one robot: wheel grips, battery, actuator noise and the current twist.
+
+    :param max_speed: m/s at 100 % speed.
+    :param max_rotation_speed: rad/s at 100 % rotation.
+    :param actuator_noise: std of each wheel's relative speed error per control step.
+    :param battery_drain: battery fraction lost per metre of summed wheel travel (0 = off).
+    :param battery_min: floor of the battery factor.
+    """
+
+    def __init__(self, max_speed: float = C.MAX_SPEED, max_rotation_speed: float = C.MAX_ROTATION_SPEED,
+                 actuator_noise: float = C.ACTUATOR_NOISE, battery_drain: float = 0.0,
+                 battery_min: float = C.BATTERY_MIN,
+                 max_linear_acceleration: float = C.MAX_LINEAR_ACCELERATION,
+                 max_angular_acceleration: float = C.MAX_ANGULAR_ACCELERATION) -> None:
+        self.max_speed = max_speed
+        self.max_rotation_speed = max_rotation_speed
+        self.actuator_noise = actuator_noise
+        self.battery_drain = battery_drain
+        self.battery_min = battery_min
+        self.max_linear_acceleration = max_linear_acceleration
+        self.max_angular_acceleration = max_angular_acceleration
+        self._wheel_table = wheel_command_table(max_speed, max_rotation_speed)
+        self.grips = np.ones(3)
+        self.work = 0.0  # m of summed wheel travel since the last recharge
+        self.battery = 1.0
+        self.reset_motion()
+
+    # ------------------------------------------------------------------ state across episodes
+    def reset_motion(self) -> None:
+        """Standstill (start of an episode); grips and battery are kept."""
+        self.vx = self.vy = self.omega = 0.0
+        self.target = (0.0, 0.0, 0.0)
+
+    def recharge(self) -> None:
+        """Full battery again."""
+        self.work = 0.0
+        self.battery = 1.0
+
+    def set_grip(self, wheel: int, grip: float) -> None:
+        """Grip (fraction of the commanded rim speed delivered) of one wheel, 0..1."""
+        self.grips[wheel] = grip
+
+    # ------------------------------------------------------------------ per control step
+    def command(self, action: tuple[int, int, int], noise: np.ndarray) -> tuple[float, float, float]:
+        """Set the target twist of one control step from an action index.
+
+        Each wheel delivers ``grip_i * battery * (1 + noise_i)`` of its command; the forward
+        kinematics of the delivered speeds is the twist the base heads for.
+
+        :param noise: three standard-normal draws (scaled here by ``actuator_noise``).
+        """
+        wheels = self._wheel_table[action] * self.grips * (self.battery * (1.0 + self.actuator_noise * noise))
+        vx, vy, w = FK_MATRIX @ wheels
+        self.target = (float(vx), float(vy), float(w))
+        return self.target
+
+    def drain(self, dt: float) -> None:
+        """Spend battery on the work of one control step (wheel travel of the target twist)."""
+        if self.battery_drain <= 0.0:
+            return
+        vx, vy, w = self.target
+        travel = abs(IK_MATRIX[0, 0] * vx + IK_MATRIX[0, 1] * vy + IK_MATRIX[0, 2] * w)
+        travel += abs(IK_MATRIX[1, 0] * vx + IK_MATRIX[1, 1] * vy + IK_MATRIX[1, 2] * w)
+        travel += abs(IK_MATRIX[2, 0] * vx + IK_MATRIX[2, 1] * vy + IK_MATRIX[2, 2] * w)
+        self.work += travel * dt
+        self.battery = max(self.battery_min, 1.0 - self.battery_drain * self.work)
+
+    def accelerate(self, dt: float) -> tuple[float, float, float]:
+        """Move the current twist toward the target within the acceleration limits over ``dt``."""
+        tx, ty, tw = self.target
+        dx, dy, dw = tx - self.vx, ty - self.vy, tw - self.omega
+        dv_max = self.max_linear_acceleration * dt
+        dv2 = dx * dx + dy * dy
+        if dv2 > dv_max * dv_max:
+            k = dv_max / math.sqrt(dv2)
+            self.vx += dx * k
+            self.vy += dy * k
+        else:
+            self.vx, self.vy = tx, ty
+        dw_max = self.max_angular_acceleration * dt
+        self.omega = tw if abs(dw) <= dw_max else self.omega + math.copysign(dw_max, dw)
+        return self.vx, self.vy, self.omega

@@ -1,0 +1,80 @@
+"""ε-greedy action choice: ordinary (uniform over all actions) or local (a window around the greedy one).
+
+Local ε-greedy (the paper's second ingredient): one coin per action. With probability ``1 − ε`` the greedy
+action is taken; with probability ``ε`` the *whole* action is explorative, and each actuator's index is
+drawn uniformly from its window ``[a* − δ, a* + δ]``:
+
+- an ordinary actuator's window is truncated to the valid range (uniform over what remains, so there is
+  no bias toward the ends, as clipping would give);
+- a circular actuator (a heading) wraps around;
+- when ``2δ + 1 ≥ n`` the window spans the actuator and the draw is uniform over all its ``n`` values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def _per_actuator(value, n_actuators: int, name: str) -> list:
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        if len(value) != n_actuators:
+            raise ValueError(f"{name}={list(value)!r} needs one entry per actuator ({n_actuators}).")
+        return list(value)
+    return [value] * n_actuators
+
+
+class EpsilonGreedy:
+    """Chooses table action indices given greedy ones.
+
+    :param actuator_table: ``(n_actions, n_actuators)`` per-actuator index of each table action
+    :param nvec: number of values of each actuator
+    :param delta: ``None`` for ordinary ε-greedy, else the half-width of the local window (an int for
+        every actuator, or one int per actuator)
+    :param circular: which actuators wrap around (one bool per actuator, or one bool for all)
+    """
+
+    def __init__(
+        self,
+        actuator_table: np.ndarray,
+        nvec: np.ndarray,
+        delta: int | Sequence[int] | None,
+        circular: bool | Sequence[bool],
+    ) -> None:
+        self.nvec = [int(n) for n in nvec]
+        self.n_actions = int(np.prod(self.nvec))
+        self.actuator_table = actuator_table
+        self.circular = [bool(c) for c in _per_actuator(circular, len(self.nvec), "circular_actions")]
+        if delta is None:
+            self.delta = None
+            return
+        deltas = _per_actuator(delta, len(self.nvec), "exploration_delta")
+        for d in deltas:
+            if not isinstance(d, int | np.integer) or isinstance(d, bool) or d < 0:
+                raise ValueError(f"exploration_delta={delta!r}: each δ must be an int ≥ 0 (index units).")
+        self.delta = [int(d) for d in deltas]
+        self._strides = [int(s) for s in np.cumprod([1, *self.nvec[::-1]])[-2::-1]]
+
+    def explore(self, greedy: int, rng: np.random.Generator) -> int:
+        """An explorative table index around ``greedy`` (the coin has already been flipped)."""
+        if self.delta is None:
+            return int(rng.integers(self.n_actions))
+        index = 0
+        for actuator, center in enumerate(self.actuator_table[greedy].tolist()):
+            index += self._strides[actuator] * self._draw(actuator, center, rng)
+        return index
+
+    def _draw(self, actuator: int, center: int, rng: np.random.Generator) -> int:
+        n, delta = self.nvec[actuator], self.delta[actuator]
+        if 2 * delta + 1 >= n:
+            return int(rng.integers(n))
+        if self.circular[actuator]:
+            return (center + int(rng.integers(-delta, delta + 1))) % n
+        return int(rng.integers(max(0, center - delta), min(n - 1, center + delta) + 1))
+
+    def choose(self, greedy: int, epsilon: float, rng: np.random.Generator) -> int:
+        """The greedy index with probability ``1 − ε``, else an explorative one."""
+        if epsilon > 0.0 and rng.random() < epsilon:
+            return self.explore(greedy, rng)
+        return greedy

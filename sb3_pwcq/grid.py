@@ -1,0 +1,166 @@
+"""The two index maps a tabular learner needs: observation → state cell, and action index ↔ env action.
+
+State cells
+    ``Discrete(n)`` observations are their own cells. ``MultiDiscrete(nvec)`` observations are raveled
+    in C order over ``nvec``. ``Box`` observations go through a per-dimension discretizer: each entry of
+    ``bins`` is either an int ``k`` (``k`` equal cells between that dimension's finite bounds) or a
+    strictly increasing list of ``k + 1`` edges (``k`` cells, ``[e_0, e_1), [e_1, e_2), ... [e_{k-1}, e_k]``).
+    Values below the first edge fall in the first cell and values above the last edge in the last cell
+    (a sensor that reads past its range still lands in the outermost cell). The cell index of an
+    observation is the C-order ravel of its per-dimension cell indices (``np.ravel_multi_index``).
+    A NaN or infinite Box observation raises ``ValueError``: a sensor fault is never filed into a cell.
+
+Actions
+    ``Discrete(n)`` actions are their own index; ``MultiDiscrete(nvec)`` actions (one entry per actuator)
+    are raveled in C order over ``nvec``. ``ActionCodec`` converts table indices to the env's own format.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+BinsSpec = Sequence[int | Sequence[float]]
+
+
+def _unsupported(kind: str, space: spaces.Space, what_to_do: str) -> TypeError:
+    return TypeError(f"Unsupported {kind} space {space}: {what_to_do}")
+
+
+class StateGrid:
+    """Maps a batch of observations to integer state cells.
+
+    :param observation_space: the env's observation space (``Discrete``, ``MultiDiscrete`` or ``Box``)
+    :param bins: for a ``Box`` space, one entry per dimension: an int (uniform cells over the dimension's
+        finite bounds) or a strictly increasing list of edges. Must be ``None`` for discrete spaces.
+    """
+
+    def __init__(self, observation_space: spaces.Space, bins: BinsSpec | None = None) -> None:
+        self.observation_space = observation_space
+        self.edges: list[np.ndarray] = []
+        if isinstance(observation_space, spaces.Discrete):
+            self._reject_bins(bins, observation_space)
+            self.shape: tuple[int, ...] = (int(observation_space.n),)
+            self._offset = np.asarray(observation_space.start, dtype=np.int64)
+        elif isinstance(observation_space, spaces.MultiDiscrete):
+            self._reject_bins(bins, observation_space)
+            if observation_space.nvec.ndim != 1:
+                raise _unsupported("observation", observation_space, "only 1-D MultiDiscrete is supported.")
+            self.shape = tuple(int(n) for n in observation_space.nvec)
+            self._offset = np.asarray(observation_space.start, dtype=np.int64)
+        elif isinstance(observation_space, spaces.Box):
+            self.edges = _box_edges(observation_space, bins)
+            # Inner edges only: searchsorted on them gives the cell, clipped into the outer cells for free.
+            self._inner_edges = [e[1:-1] for e in self.edges]
+            self.shape = tuple(len(e) - 1 for e in self.edges)
+        else:
+            raise _unsupported(
+                "observation",
+                observation_space,
+                "use Discrete, MultiDiscrete or a Box with policy_kwargs=dict(bins=...); "
+                "flatten Dict/Tuple observations first (gymnasium.wrappers.FlattenObservation).",
+            )
+        self.n_states = int(np.prod(self.shape))
+
+    @staticmethod
+    def _reject_bins(bins: BinsSpec | None, space: spaces.Space) -> None:
+        if bins is not None:
+            raise ValueError(f"bins={bins!r} was given but the observation space {space} is already discrete.")
+
+    def cells(self, observations: np.ndarray) -> np.ndarray:
+        """Cell index (int64, shape ``(n,)``) of each observation of a batch."""
+        obs = np.asarray(observations)
+        if isinstance(self.observation_space, spaces.Discrete):
+            return obs.reshape(-1).astype(np.int64) - self._offset
+        if isinstance(self.observation_space, spaces.MultiDiscrete):
+            index = obs.reshape(-1, len(self.shape)).astype(np.int64) - self._offset
+            return np.ravel_multi_index(index.T, self.shape).astype(np.int64)
+        obs = obs.reshape(-1, len(self.shape))
+        if not np.isfinite(obs).all():
+            raise ValueError(
+                f"Observation {obs.tolist()} contains NaN or infinity; a sensor fault cannot be filed into "
+                "a state cell. Fix the sensor/env, or filter such observations in a wrapper."
+            )
+        if len(self.shape) == 1:
+            return np.searchsorted(self._inner_edges[0], obs[:, 0], side="right").astype(np.int64)
+        index = [np.searchsorted(e, obs[:, d], side="right") for d, e in enumerate(self._inner_edges)]
+        return np.ravel_multi_index(index, self.shape).astype(np.int64)
+
+    def cell(self, observation: np.ndarray | int) -> int:
+        """Cell index of a single observation."""
+        return int(self.cells(np.asarray(observation)[None])[0])
+
+
+def _box_edges(space: spaces.Box, bins: BinsSpec | None) -> list[np.ndarray]:
+    if len(space.shape) != 1:
+        raise _unsupported("observation", space, "only 1-D Box observations can be gridded; flatten it first.")
+    if bins is None:
+        raise ValueError(
+            f"The Box observation space {space} needs a grid: pass policy_kwargs=dict(bins=[...]) with one "
+            "entry per dimension (an int for uniform cells, or a list of increasing edges)."
+        )
+    if isinstance(bins, int | np.integer) or len(bins) != space.shape[0]:
+        raise ValueError(f"bins={bins!r} must have one entry per dimension of {space} ({space.shape[0]}).")
+    edges = []
+    for dim, spec in enumerate(bins):
+        if isinstance(spec, int | np.integer):
+            low, high = float(space.low[dim]), float(space.high[dim])
+            if spec < 1:
+                raise ValueError(f"bins[{dim}]={spec}: the number of cells must be at least 1.")
+            if not (np.isfinite(low) and np.isfinite(high)):
+                raise ValueError(
+                    f"bins[{dim}]={spec} asks for uniform cells, but dimension {dim} of {space} has infinite "
+                    f"bounds [{low}, {high}]; give explicit edges for it instead."
+                )
+            edges.append(np.linspace(low, high, int(spec) + 1))
+            continue
+        edge = np.asarray(spec, dtype=np.float64)
+        if edge.ndim != 1 or len(edge) < 2 or not np.isfinite(edge).all() or np.any(np.diff(edge) <= 0):
+            raise ValueError(
+                f"bins[{dim}]={list(spec)!r} must be a strictly increasing list of at least 2 finite edges."
+            )
+        edges.append(edge)
+    return edges
+
+
+class ActionCodec:
+    """Table action index ↔ the env's action (``Discrete`` or ``MultiDiscrete``).
+
+    :param action_space: the env's action space
+    """
+
+    def __init__(self, action_space: spaces.Space) -> None:
+        self.action_space = action_space
+        if isinstance(action_space, spaces.Discrete):
+            self.nvec = np.array([int(action_space.n)], dtype=np.int64)
+            self.start = np.array([int(action_space.start)], dtype=np.int64)
+            self.multi = False
+        elif isinstance(action_space, spaces.MultiDiscrete) and action_space.nvec.ndim == 1:
+            self.nvec = action_space.nvec.astype(np.int64)
+            self.start = np.asarray(action_space.start, dtype=np.int64)
+            self.multi = True
+        else:
+            raise _unsupported(
+                "action",
+                action_space,
+                "use Discrete or 1-D MultiDiscrete actions; for a Box action space wrap the env in "
+                "gymnasium.wrappers.DiscretizeAction first.",
+            )
+        self.n_actions = int(np.prod(self.nvec))
+        # One row per table index: the per-actuator indices (0-based), precomputed so decoding is a lookup.
+        self.actuator_table = np.stack(np.unravel_index(np.arange(self.n_actions), self.nvec), axis=1)
+        self._env_table = self.actuator_table + self.start
+
+    def to_env(self, indices: np.ndarray) -> np.ndarray:
+        """Env actions for a batch of table indices: shape ``(n,)`` for Discrete, ``(n, k)`` otherwise."""
+        rows = self._env_table[indices]
+        return rows if self.multi else rows[:, 0]
+
+    def to_index(self, env_actions: np.ndarray) -> np.ndarray:
+        """Table indices for a batch of env actions."""
+        actuators = np.asarray(env_actions, dtype=np.int64).reshape(-1, len(self.nvec)) - self.start
+        if np.any(actuators < 0) or np.any(actuators >= self.nvec):
+            raise ValueError(f"Actions {np.asarray(env_actions).tolist()} lie outside {self.action_space}.")
+        return np.ravel_multi_index(actuators.T, self.nvec).astype(np.int64)

@@ -1,0 +1,94 @@
+"""``TabularPolicy``: the Q-table as an SB3 policy.
+
+The table and the visit counts are torch buffers, so SB3's ``save``/``load``/``get_parameters`` carry them;
+the learner works on numpy views of the same memory (``q_values``, ``visits``), so the per-step path never
+touches torch and nothing is copied. ``load_state_dict`` copies in place, which keeps the views valid.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.utils import is_vectorized_observation
+
+from sb3_pwcq.grid import ActionCodec, BinsSpec, StateGrid
+
+
+class TabularPolicy(BasePolicy):
+    """A Q-table over the cells of a state grid and the (raveled) actions; acts greedily.
+
+    Ties between equal Q-values go to the lowest action index, as ``argmax`` does (SB3's DQN does the
+    same); it keeps the greedy choice deterministic and cheap.
+
+    :param observation_space: the env's observation space
+    :param action_space: the env's action space
+    :param bins: grid of a ``Box`` observation space, one entry per dimension: an int (uniform cells over
+        the finite bounds) or a strictly increasing list of edges; see :mod:`sb3_pwcq.grid`
+    """
+
+    q_table: th.Tensor
+    visit_counts: th.Tensor
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        bins: BinsSpec | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(observation_space, action_space, **kwargs)
+        self.bins = bins
+        self.grid = StateGrid(observation_space, bins)
+        self.codec = ActionCodec(action_space)
+        shape = (self.grid.n_states, self.codec.n_actions)
+        self.register_buffer("q_table", th.zeros(shape, dtype=th.float64))
+        self.register_buffer("visit_counts", th.zeros(shape, dtype=th.int64))
+        #: numpy views sharing memory with the buffers (the learner's hot path uses these)
+        self.q_values: np.ndarray = self.q_table.numpy()
+        self.visits: np.ndarray = self.visit_counts.numpy()
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(bins=self.bins)
+        return data
+
+    def to(self, *args: Any, **kwargs: Any) -> TabularPolicy:
+        # The table lives on the CPU whatever device is asked for: the numpy views must stay valid.
+        return self
+
+    def observation_cells(self, observation: np.ndarray | int) -> tuple[np.ndarray, bool]:
+        """Cells of a single or batched observation, and whether it was batched."""
+        obs = np.asarray(observation)
+        vectorized = is_vectorized_observation(obs, self.observation_space)
+        return self.grid.cells(obs if vectorized else obs[None]), vectorized
+
+    def greedy_indices(self, cells: np.ndarray) -> np.ndarray:
+        """Greedy table action index of each cell."""
+        return self.q_values[cells].argmax(axis=1)
+
+    def env_actions(self, indices: np.ndarray, vectorized: bool) -> np.ndarray:
+        """Table indices → the env's action format (batched if the observation was)."""
+        actions = self.codec.to_env(np.asarray(indices, dtype=np.int64))
+        return actions if vectorized else actions[0]
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy action(s) in the env's format. Exploration is the algorithm's (``model.predict``)."""
+        cells, vectorized = self.observation_cells(observation)
+        return self.env_actions(self.greedy_indices(cells), vectorized), state
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        cells = self.grid.cells(observation.cpu().numpy())
+        return th.as_tensor(self.codec.to_env(self.greedy_indices(cells)))
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)

@@ -1,0 +1,401 @@
+"""``TabularAlgorithm``: the shared SB3 ``BaseAlgorithm`` behind all five algorithms.
+
+An algorithm is an update rule (:mod:`sb3_pwcq.rules`) times a collector (:mod:`sb3_pwcq.collectors`);
+everything else — construction and validation, the learn loop, exploration, logging, saving — is here.
+
+Consistency guarantees
+    Within a step the table is updated first, then ``callback.on_step()`` runs, so a callback sees the
+    table including that step, and a callback returning False stops training with the table consistent.
+    An exception from the env (or a ``KeyboardInterrupt``) inside ``env.step`` leaves the table, visit
+    counts and the open segments as they were before that step: at most the interrupted transition is
+    lost, and the model can be saved and trained on. Loading a saved model resets the env, so a held
+    action that was in progress at save time is dropped.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule, safe_mean
+
+from sb3_pwcq.collectors import Collector
+from sb3_pwcq.exploration import EpsilonGreedy
+from sb3_pwcq.grid import ActionCodec, StateGrid
+from sb3_pwcq.policies import TabularPolicy
+from sb3_pwcq.rules import MinimaxRule, UpdateRule
+
+SelfTabularAlgorithm = TypeVar("SelfTabularAlgorithm", bound="TabularAlgorithm")
+
+#: the env hook: ``env.unwrapped.pwcq_defaults`` may hold any of these keys
+HOOK_KEYS = ("bins", "circular_actions", "max_reward")
+
+
+class TabularAlgorithm(BaseAlgorithm):
+    """Tabular Q-learning family on a state grid, as an SB3 algorithm.
+
+    :param env: the environment (a gymnasium env, a VecEnv, or a registered id). Its observation space
+        must be ``Discrete``, ``MultiDiscrete``, or a 1-D ``Box`` gridded by ``policy_kwargs=dict(bins=...)``
+        (or by the env's ``pwcq_defaults``); its action space ``Discrete`` or ``MultiDiscrete``.
+    :param policy: the policy, ``"TabularPolicy"`` (the only one) or its class
+    :param learning_rate: the step size α: a float for a constant α, or a schedule (a function of the
+        remaining progress, 1 → 0) as elsewhere in SB3. Ignored by ``QHat``.
+    :param gamma: the discount factor γ, in [0, 1)
+    :param visit_decay: exponent ω ≥ 0 of the per-pair decay: a pair already updated ``n`` times gets
+        ``α = learning_rate / (1 + n)^ω``. 0 turns the decay off. The default 0.8 lies in (1/2, 1], where
+        the step sizes satisfy Robbins–Monro (Σα = ∞, Σα² < ∞); below 1 it converges polynomially fast,
+        where ω = 1 is exponentially slow in 1/(1 − γ) (Even-Dar & Mansour, 2003). Ignored by ``QHat``.
+    :param q_init: the initial value of every table entry. ``None`` means 0, except for ``QHat``, whose
+        minimax rule can only lower values and so needs an optimistic start: ``max_reward / (1 − γ)``.
+    :param max_reward: the largest one-step reward, used for ``QHat``'s optimistic start when ``q_init``
+        is ``None`` (the env hook can provide it)
+    :param exploration_initial_eps: ε at the start of training, in [0, 1]
+    :param exploration_final_eps: ε at the end of the decay, in [0, 1]
+    :param exploration_fraction: fraction of the training over which ε decays linearly, in [0, 1]
+    :param exploration_delta: ``None`` for ordinary ε-greedy (an explorative action is uniform over all
+        actions); an int, or one int per actuator, for local ε-greedy: each actuator's explorative index is
+        drawn uniformly within ``±δ`` of the greedy one (see :mod:`sb3_pwcq.exploration`)
+    :param circular_actions: one bool per actuator: a circular actuator (a heading) wraps around in local
+        exploration; the others stay within their range. Default: the env hook's, else none circular.
+    :param stats_window_size: window size for the rollout logging (episodes)
+    :param tensorboard_log: folder for tensorboard logs (None: no logging)
+    :param policy_kwargs: keyword arguments of the policy, e.g. ``bins`` for a Box observation space
+    :param verbose: 0 silent, 1 training info, 2 debug
+    :param seed: seed of every random draw (exploration, env); same seed and env → identical table
+    :param device: accepted for SB3 compatibility; the table always lives on the CPU
+    :param _init_setup_model: whether to build the table on construction (SB3's ``load`` passes False)
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": TabularPolicy}
+    policy: TabularPolicy
+    #: the update rule and the collector: the two axes every concrete algorithm picks from
+    rule_class: ClassVar[type[UpdateRule]]
+    collector_class: ClassVar[type[Collector]]
+
+    def __init__(
+        self,
+        env: GymEnv | str | None,
+        policy: str | type[TabularPolicy] = "TabularPolicy",
+        learning_rate: float | Schedule = 0.5,
+        gamma: float = 0.99,
+        visit_decay: float = 0.8,
+        q_init: float | None = None,
+        max_reward: float | None = None,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        exploration_fraction: float = 0.1,
+        exploration_delta: int | list[int] | None = None,
+        circular_actions: bool | list[bool] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        env, policy = _accept_sb3_argument_order(env, policy, self.policy_aliases)
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=learning_rate,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device="cpu",
+            support_multi_env=True,
+            seed=seed,
+        )
+        self.gamma = gamma
+        self.visit_decay = visit_decay
+        self.q_init = q_init
+        self.max_reward = max_reward
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.exploration_fraction = exploration_fraction
+        self.exploration_delta = exploration_delta
+        self.circular_actions = circular_actions
+        self.exploration_rate = exploration_initial_eps
+        # A silent logger until learn() configures the real one, so `model.logger` never raises.
+        self._logger = Logger(folder=None, output_formats=[])
+        self._rng_state: dict[str, Any] | None = None
+        self._n_updates = 0
+        self._reset_log_accumulators()
+        if self.env is not None:
+            self._check_spaces()
+            self._apply_env_hook()
+        self._check_hyperparameters()
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ construction and validation
+    def _check_spaces(self) -> None:
+        """Raise early on spaces the table cannot hold (the policy would, but with less context)."""
+        if not isinstance(self.action_space, spaces.Discrete | spaces.MultiDiscrete):
+            raise TypeError(
+                f"{type(self).__name__} needs Discrete or MultiDiscrete actions, got {self.action_space}; "
+                "for a Box action space wrap the env in gymnasium.wrappers.DiscretizeAction."
+            )
+        if not isinstance(self.observation_space, spaces.Discrete | spaces.MultiDiscrete | spaces.Box):
+            raise TypeError(
+                f"{type(self).__name__} needs Discrete, MultiDiscrete or Box observations, got "
+                f"{self.observation_space}; flatten Dict/Tuple spaces (gymnasium.wrappers.FlattenObservation)."
+            )
+
+    def _apply_env_hook(self) -> None:
+        """Fill what the caller left unset from ``env.unwrapped.pwcq_defaults``; explicit arguments win."""
+        try:
+            hook = self.env.get_attr("pwcq_defaults", indices=[0])[0] or {}
+        except AttributeError:
+            hook = {}
+        unknown = set(hook) - set(HOOK_KEYS)
+        if unknown:
+            raise ValueError(f"pwcq_defaults has unknown keys {sorted(unknown)}; allowed: {HOOK_KEYS}.")
+        if "bins" in hook and "bins" not in self.policy_kwargs:
+            self.policy_kwargs = {**self.policy_kwargs, "bins": hook["bins"]}
+        if self.circular_actions is None:
+            self.circular_actions = hook.get("circular_actions")
+        if self.max_reward is None:
+            self.max_reward = hook.get("max_reward")
+
+    def _check_hyperparameters(self) -> None:
+        def require(ok: bool, message: str) -> None:
+            if not ok:
+                raise ValueError(f"{type(self).__name__}: {message}")
+
+        require(0.0 <= self.gamma < 1.0, f"gamma={self.gamma} must lie in [0, 1).")
+        require(self.visit_decay >= 0.0, f"visit_decay={self.visit_decay} must be ≥ 0 (0 turns it off).")
+        if not callable(self.learning_rate):
+            require(self.learning_rate >= 0.0, f"learning_rate={self.learning_rate} must be ≥ 0.")
+        for name in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction"):
+            value = getattr(self, name)
+            require(0.0 <= value <= 1.0, f"{name}={value} must lie in [0, 1].")
+        if self.q_init is not None:
+            require(bool(np.isfinite(self.q_init)), f"q_init={self.q_init} must be finite.")
+        if self.max_reward is not None:
+            require(bool(np.isfinite(self.max_reward)), f"max_reward={self.max_reward} must be finite.")
+        if self.env is not None:
+            self.initial_q_value()  # raises for QHat without a start value
+            StateGrid(self.observation_space, self.policy_kwargs.get("bins"))  # raises on a bad grid
+            self._make_explorer(ActionCodec(self.action_space))  # raises on a bad δ / circular flags
+
+    def initial_q_value(self) -> float:
+        """The value every table entry starts from."""
+        if self.q_init is not None:
+            return float(self.q_init)
+        if self.rule_class is not MinimaxRule:
+            return 0.0
+        if self.max_reward is None:
+            raise ValueError(
+                f"{type(self).__name__} (Heger's minimax rule) can only lower values, so it needs an "
+                "optimistic start: pass q_init=..., or max_reward=... (start = max_reward / (1 − gamma)), "
+                "or give the env a pwcq_defaults hook with 'max_reward'."
+            )
+        return float(self.max_reward) / (1.0 - self.gamma)
+
+    def _make_explorer(self, codec: ActionCodec) -> EpsilonGreedy:
+        circular = False if self.circular_actions is None else self.circular_actions
+        return EpsilonGreedy(codec.actuator_table, codec.nvec, self.exploration_delta, circular)
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+        self.policy = self.policy_class(self.observation_space, self.action_space, **self.policy_kwargs)
+        self.policy.q_values.fill(self.initial_q_value())
+        self.explorer = self._make_explorer(self.policy.codec)
+        self.rule = self.rule_class()
+        self.collector = self.collector_class(self.n_envs, self.gamma)
+        self._rng = np.random.default_rng(self.seed)
+        if self._rng_state is not None:
+            self._rng.bit_generator.state = self._rng_state
+        self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
+
+    def _excluded_save_params(self) -> list[str]:
+        # Rebuilt by _setup_model; the random state is saved as a plain dict (_rng_state) instead.
+        return [*super()._excluded_save_params(), "explorer", "rule", "collector", "_rng", "exploration_schedule"]
+
+    def save(self, *args: Any, **kwargs: Any) -> None:
+        self._rng_state = self._rng.bit_generator.state
+        super().save(*args, **kwargs)
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        if force_reset or self.collector.n_envs != self.n_envs:
+            self.collector = self.collector_class(self.n_envs, self.gamma)
+
+    # ------------------------------------------------------------------ the table
+    @property
+    def q_table(self) -> np.ndarray:
+        """The live Q-table, shape ``(n_states, n_actions)`` (a numpy view of the policy's buffer)."""
+        return self.policy.q_values
+
+    def _update(self, cell: int, action: int, target: float) -> None:
+        """One application of the rule to ``Q(cell, action)`` toward ``target``."""
+        table, visits = self.policy.q_values, self.policy.visits
+        q = table.item(cell, action)
+        n = visits.item(cell, action)
+        alpha = self._current_lr
+        if self.visit_decay and self.rule.uses_step_size:
+            alpha /= (1.0 + n) ** self.visit_decay
+        table[cell, action] = self.rule(q, target, alpha)
+        visits[cell, action] = n + 1
+        self._n_updates += 1
+        self._log_updates += 1
+        self._log_td_sum += abs(target - q)
+        self._log_lower += target < q
+
+    def _close_segment(self, env_index: int, next_cell: int, terminated: bool) -> None:
+        """Pop the env's segment and update it with the (SMDP) target."""
+        cell, action, ret, discount, steps = self.collector.pop(env_index)
+        target = ret if terminated else ret + discount * self.policy.q_values[next_cell].max()
+        self._update(cell, action, float(target))
+        self._log_segments += 1
+        self._log_hold_steps += steps
+
+    # ------------------------------------------------------------------ acting
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy actions if ``deterministic``, else ε-greedy with the current rate and rule (as DQN)."""
+        if deterministic:
+            return self.policy.predict(observation, state, episode_start, deterministic=True)
+        cells, vectorized = self.policy.observation_cells(observation)
+        greedy = self.policy.greedy_indices(cells).tolist()
+        chosen = [self.explorer.choose(a, self.exploration_rate, self._rng) for a in greedy]
+        return self.policy.env_actions(np.array(chosen), vectorized), state
+
+    # ------------------------------------------------------------------ learning
+    def learn(
+        self: SelfTabularAlgorithm,
+        total_timesteps: int = 100_000,
+        callback: MaybeCallback = None,
+        log_interval: int = 100,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfTabularAlgorithm:
+        """Learn on-line for ``total_timesteps`` env steps (summed over sub-envs).
+
+        :param total_timesteps: env steps to learn for
+        :param callback: SB3 callback(s), called after each step's table update
+        :param log_interval: dump the logs every this many episodes (and at the end)
+        :param tb_log_name: tensorboard run name (default: the class name)
+        :param reset_num_timesteps: False continues the previous ``learn()`` (counters, held actions)
+        :param progress_bar: show a tqdm/rich progress bar
+        """
+        env_is_reset = reset_num_timesteps or self._last_obs is None
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name or type(self).__name__, progress_bar
+        )
+        if env_is_reset:
+            self.collector.reset()
+        self._last_cells = self.policy.grid.cells(self._last_obs).tolist()
+        self._episodes_at_last_dump = self._episode_num
+        callback.on_training_start(locals(), globals())
+        while self.num_timesteps < total_timesteps:
+            keep_going = self._collect_step(callback)
+            if log_interval and self._episode_num - self._episodes_at_last_dump >= log_interval:
+                self._dump_logs()
+            if not keep_going:
+                break
+        if self._log_updates or self._episode_num > self._episodes_at_last_dump:
+            self._dump_logs()
+        callback.on_training_end()
+        return self
+
+    def _collect_step(self, callback: BaseCallback) -> bool:
+        """One env step of every sub-env: choose, step, update; returns the callback's verdict."""
+        collector, cells, table = self.collector, self._last_cells, self.policy.q_values
+        for i in range(self.n_envs):
+            if collector.held[i] < 0:
+                greedy = int(table[cells[i]].argmax())
+                collector.begin(i, cells[i], self.explorer.choose(greedy, self.exploration_rate, self._rng))
+        actions = self.policy.codec.to_env(np.array(collector.held))
+        new_obs, rewards, dones, infos = self.env.step(actions)
+        next_cells = self.policy.grid.cells(new_obs).tolist()
+        for i in range(self.n_envs):
+            self._observe(i, next_cells[i], float(rewards[i]), bool(dones[i]), infos[i])
+        self.num_timesteps += self.n_envs
+        self._last_obs, self._last_cells, self._last_episode_starts = new_obs, next_cells, dones
+        self._update_info_buffer(infos, dones)
+        self._episode_num += int(dones.sum())
+        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
+        callback.update_locals({"actions": actions, "new_obs": new_obs, "rewards": rewards,
+                                "dones": dones, "infos": infos})
+        return callback.on_step()
+
+    def _observe(self, env_index: int, next_cell: int, reward: float, done: bool, info: dict) -> None:
+        """Add one step to the env's segment and close it if the collector says so."""
+        terminated = done and not info.get("TimeLimit.truncated", False)
+        if done and not terminated:
+            # Truncated: bootstrap from the last real observation, not from the reset one.
+            next_cell = self.policy.grid.cell(info["terminal_observation"])
+        self.collector.accumulate(env_index, reward)
+        if self.collector.segment_ends(env_index, next_cell, done):
+            self._close_segment(env_index, next_cell, terminated)
+
+    # ------------------------------------------------------------------ logging
+    def _reset_log_accumulators(self) -> None:
+        self._log_updates = 0
+        self._log_td_sum = 0.0
+        self._log_lower = 0
+        self._log_segments = 0
+        self._log_hold_steps = 0
+
+    def _dump_logs(self) -> None:
+        """Write SB3's usual keys plus the tabular ones, then clear the accumulators."""
+        elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
+        log = self.logger.record
+        if self.ep_info_buffer:
+            log("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
+            log("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
+        log("rollout/exploration_rate", self.exploration_rate)
+        log("time/episodes", self._episode_num, exclude="tensorboard")
+        log("time/fps", fps)
+        log("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        log("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        if self.rule.uses_step_size:
+            log("train/learning_rate", self._current_lr)
+        log("train/n_updates", self._n_updates, exclude="tensorboard")
+        log("train/q_mean", float(self.policy.q_values.mean()))
+        if self._log_updates:
+            log("train/td_error", self._log_td_sum / self._log_updates)
+            if self.rule.logs_lower_bound_fraction:
+                log("train/lower_bound_fraction", self._log_lower / self._log_updates)
+        if self.collector.logs_hold_steps and self._log_segments:
+            log("train/hold_steps_mean", self._log_hold_steps / self._log_segments)
+        self.logger.dump(step=self.num_timesteps)
+        self._reset_log_accumulators()
+        self._episodes_at_last_dump = self._episode_num
+
+
+def _accept_sb3_argument_order(
+    env: Any, policy: Any, aliases: dict[str, type[BasePolicy]]
+) -> tuple[Any, str | type[BasePolicy]]:
+    """Accept SB3's positional order ``Algo("TabularPolicy", env)`` as well as ``Algo(env)``."""
+    env_is_policy = (isinstance(env, str) and env in aliases) or (
+        isinstance(env, type) and issubclass(env, BasePolicy)
+    )
+    if env_is_policy and not (isinstance(policy, str) and policy in aliases):
+        return policy, env
+    return env, policy
+
