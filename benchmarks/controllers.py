@@ -56,18 +56,21 @@ def main() -> None:
     env.close()
 
     expert_steps = np.array([r[0] for r in results["ExpertController"]])
-    print(f"{args.trials} trials per controller, seeds {args.seed}..{args.seed + args.trials - 1}, "
-          f"ball at 250 cm, random bearing ({time.perf_counter() - start:.0f} s)\n")
-    print("| controller | mean steps | std | min | max | success | ball knocked beyond 50 cm | "
-          "faster than expert |")
+    print(
+        f"{args.trials} trials per controller, seeds {args.seed}..{args.seed + args.trials - 1}, "
+        f"ball at 250 cm, random bearing ({time.perf_counter() - start:.0f} s)\n"
+    )
+    print("| controller | mean steps | std | min | max | success | ball knocked beyond 50 cm | faster than expert |")
     print("|---|---|---|---|---|---|---|---|")
     for name, rows in results.items():
         steps = np.array([r[0] for r in rows])
         success = np.mean([r[1] for r in rows])
         knocked = np.mean([r[2] for r in rows])
         faster = np.mean(steps < expert_steps)
-        print(f"| {name} | {steps.mean():.1f} | {steps.std():.1f} | {steps.min()} | {steps.max()} | "
-              f"{success:.0%} | {knocked:.0%} | {faster:.0%} |")
+        print(
+            f"| {name} | {steps.mean():.1f} | {steps.std():.1f} | {steps.min()} | {steps.max()} | "
+            f"{success:.0%} | {knocked:.0%} | {faster:.0%} |"
+        )
     ratio = np.mean([r[0] for r in results["SuboptimalController"]]) / expert_steps.mean()
     print(f"\nsub-optimal / expert mean steps: {ratio:.2f} (paper: 152 / 48 = 3.2)")
 

@@ -63,6 +63,8 @@ class StateGrid:
                 "flatten Dict/Tuple observations first (gymnasium.wrappers.FlattenObservation).",
             )
         self.n_states = int(np.prod(self.shape))
+        # Discrete(n) starting at 0: the observation is its own cell (the learner's fast path).
+        self.is_identity = isinstance(observation_space, spaces.Discrete) and int(observation_space.start) == 0
 
     @staticmethod
     def _reject_bins(bins: BinsSpec | None, space: spaces.Space) -> None:
@@ -87,6 +89,12 @@ class StateGrid:
             return np.searchsorted(self._inner_edges[0], obs[:, 0], side="right").astype(np.int64)
         index = [np.searchsorted(e, obs[:, d], side="right") for d, e in enumerate(self._inner_edges)]
         return np.ravel_multi_index(index, self.shape).astype(np.int64)
+
+    def cell_list(self, observations: np.ndarray) -> list[int]:
+        """Cells of a batch as a Python list (what the per-step loop indexes with)."""
+        if self.is_identity:
+            return np.asarray(observations).reshape(-1).tolist()
+        return self.cells(observations).tolist()
 
     def cell(self, observation: np.ndarray | int) -> int:
         """Cell index of a single observation."""
@@ -152,11 +160,18 @@ class ActionCodec:
         # One row per table index: the per-actuator indices (0-based), precomputed so decoding is a lookup.
         self.actuator_table = np.stack(np.unravel_index(np.arange(self.n_actions), self.nvec), axis=1)
         self._env_table = self.actuator_table + self.start
+        self.is_identity = not self.multi and int(self.start[0]) == 0
 
     def to_env(self, indices: np.ndarray) -> np.ndarray:
         """Env actions for a batch of table indices: shape ``(n,)`` for Discrete, ``(n, k)`` otherwise."""
         rows = self._env_table[indices]
         return rows if self.multi else rows[:, 0]
+
+    def to_env_from_list(self, indices: list[int]) -> np.ndarray:
+        """As :meth:`to_env`, from a list of indices (the per-step loop's fast path)."""
+        if self.is_identity:
+            return np.array(indices, dtype=np.int64)
+        return self.to_env(np.array(indices, dtype=np.int64))
 
     def to_index(self, env_actions: np.ndarray) -> np.ndarray:
         """Table indices for a batch of env actions."""

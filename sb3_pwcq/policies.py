@@ -2,7 +2,12 @@
 
 The table and the visit counts are torch buffers, so SB3's ``save``/``load``/``get_parameters`` carry them;
 the learner works on numpy views of the same memory (``q_values``, ``visits``), so the per-step path never
-touches torch and nothing is copied. ``load_state_dict`` copies in place, which keeps the views valid.
+touches torch and nothing is copied.
+
+Each row's maximum and greedy action are cached (``row_max``, ``row_greedy``) and kept exact by
+:meth:`TabularPolicy.write`, so choosing an action and bootstrapping cost a list lookup instead of a
+reduction over the row (1296 actions on the robot). All writes go through ``write`` or ``set_q_values``;
+that is why ``model.q_table`` is a read-only view.
 """
 
 from __future__ import annotations
@@ -47,9 +52,42 @@ class TabularPolicy(BasePolicy):
         shape = (self.grid.n_states, self.codec.n_actions)
         self.register_buffer("q_table", th.zeros(shape, dtype=th.float64))
         self.register_buffer("visit_counts", th.zeros(shape, dtype=th.int64))
+        self.refresh_cache()
+
+    def refresh_cache(self) -> None:
+        """Rebind the numpy views and recompute every row's maximum and greedy action."""
         #: numpy views sharing memory with the buffers (the learner's hot path uses these)
         self.q_values: np.ndarray = self.q_table.numpy()
         self.visits: np.ndarray = self.visit_counts.numpy()
+        greedy = self.q_values.argmax(axis=1)
+        self.row_greedy: list[int] = greedy.tolist()
+        self.row_max: list[float] = self.q_values[np.arange(len(greedy)), greedy].tolist()
+
+    def write(self, cell: int, action: int, value: float) -> None:
+        """Set ``Q(cell, action)`` and keep the row's cached maximum and greedy action exact."""
+        self.q_values[cell, action] = value
+        best, greedy = self.row_max[cell], self.row_greedy[cell]
+        if value > best or (value == best and action < greedy):
+            self.row_max[cell], self.row_greedy[cell] = value, action
+        elif action == greedy and value < best:  # the greedy entry went down: rescan the row
+            row = self.q_values[cell]
+            greedy = int(row.argmax())
+            self.row_max[cell], self.row_greedy[cell] = row.item(greedy), greedy
+
+    def set_q_values(self, values: np.ndarray) -> None:
+        """Replace the whole table (same shape) and refresh the cache."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != self.q_values.shape:
+            raise ValueError(f"Q-table of shape {values.shape} given, expected {self.q_values.shape}.")
+        if not np.isfinite(values).all():
+            raise ValueError("The Q-table must be finite.")
+        self.q_values[...] = values
+        self.refresh_cache()
+
+    def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
+        result = super().load_state_dict(state_dict, strict=strict, assign=assign)
+        self.refresh_cache()
+        return result
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -68,7 +106,7 @@ class TabularPolicy(BasePolicy):
 
     def greedy_indices(self, cells: np.ndarray) -> np.ndarray:
         """Greedy table action index of each cell."""
-        return self.q_values[cells].argmax(axis=1)
+        return np.array([self.row_greedy[c] for c in cells.tolist()], dtype=np.int64)
 
     def env_actions(self, indices: np.ndarray, vectorized: bool) -> np.ndarray:
         """Table indices → the env's action format (batched if the observation was)."""

@@ -213,7 +213,7 @@ class TabularAlgorithm(BaseAlgorithm):
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
         self.policy = self.policy_class(self.observation_space, self.action_space, **self.policy_kwargs)
-        self.policy.q_values.fill(self.initial_q_value())
+        self.policy.set_q_values(np.full_like(self.policy.q_values, self.initial_q_value()))
         self.explorer = self._make_explorer(self.policy.codec)
         self.rule = self.rule_class()
         self.collector = self.collector_class(self.n_envs, self.gamma)
@@ -238,19 +238,28 @@ class TabularAlgorithm(BaseAlgorithm):
     # ------------------------------------------------------------------ the table
     @property
     def q_table(self) -> np.ndarray:
-        """The live Q-table, shape ``(n_states, n_actions)`` (a numpy view of the policy's buffer)."""
-        return self.policy.q_values
+        """The live Q-table, shape ``(n_states, n_actions)``: a read-only numpy view of the policy's buffer.
+
+        Assign ``model.q_table = values`` to replace it (that keeps the greedy cache exact).
+        """
+        view = self.policy.q_values.view()
+        view.flags.writeable = False
+        return view
+
+    @q_table.setter
+    def q_table(self, values: np.ndarray) -> None:
+        self.policy.set_q_values(values)
 
     def _update(self, cell: int, action: int, target: float) -> None:
         """One application of the rule to ``Q(cell, action)`` toward ``target``."""
-        table, visits = self.policy.q_values, self.policy.visits
-        q = table.item(cell, action)
-        n = visits.item(cell, action)
+        policy = self.policy
+        q = policy.q_values.item(cell, action)
+        n = policy.visits.item(cell, action)
         alpha = self._current_lr
         if self.visit_decay and self.rule.uses_step_size:
             alpha /= (1.0 + n) ** self.visit_decay
-        table[cell, action] = self.rule(q, target, alpha)
-        visits[cell, action] = n + 1
+        policy.write(cell, action, self.rule(q, target, alpha))
+        policy.visits[cell, action] = n + 1
         self._n_updates += 1
         self._log_updates += 1
         self._log_td_sum += abs(target - q)
@@ -259,8 +268,8 @@ class TabularAlgorithm(BaseAlgorithm):
     def _close_segment(self, env_index: int, next_cell: int, terminated: bool) -> None:
         """Pop the env's segment and update it with the (SMDP) target."""
         cell, action, ret, discount, steps = self.collector.pop(env_index)
-        target = ret if terminated else ret + discount * self.policy.q_values[next_cell].max()
-        self._update(cell, action, float(target))
+        target = ret if terminated else ret + discount * self.policy.row_max[next_cell]
+        self._update(cell, action, target)
         self._log_segments += 1
         self._log_hold_steps += steps
 
@@ -305,7 +314,7 @@ class TabularAlgorithm(BaseAlgorithm):
         )
         if env_is_reset:
             self.collector.reset()
-        self._last_cells = self.policy.grid.cells(self._last_obs).tolist()
+        self._last_cells = self.policy.grid.cell_list(self._last_obs)
         self._episodes_at_last_dump = self._episode_num
         callback.on_training_start(locals(), globals())
         while self.num_timesteps < total_timesteps:
@@ -321,25 +330,26 @@ class TabularAlgorithm(BaseAlgorithm):
 
     def _collect_step(self, callback: BaseCallback) -> bool:
         """One env step of every sub-env: choose, step, update; returns the callback's verdict."""
-        collector, cells, table = self.collector, self._last_cells, self.policy.q_values
+        collector, cells, row_greedy = self.collector, self._last_cells, self.policy.row_greedy
         for i in range(self.n_envs):
             if collector.held[i] < 0:
-                greedy = int(table[cells[i]].argmax())
-                collector.begin(i, cells[i], self.explorer.choose(greedy, self.exploration_rate, self._rng))
-        actions = self.policy.codec.to_env(np.array(collector.held))
+                action = self.explorer.choose(row_greedy[cells[i]], self.exploration_rate, self._rng)
+                collector.begin(i, cells[i], action)
+        actions = self.policy.codec.to_env_from_list(collector.held)
         new_obs, rewards, dones, infos = self.env.step(actions)
-        next_cells = self.policy.grid.cells(new_obs).tolist()
-        for i in range(self.n_envs):
-            self._observe(i, next_cells[i], float(rewards[i]), bool(dones[i]), infos[i])
+        next_cells = self.policy.grid.cell_list(new_obs)
+        for i, (reward, done) in enumerate(zip(rewards.tolist(), dones.tolist(), strict=True)):
+            self._observe(i, next_cells[i], reward, done, infos[i])
+            self._episode_num += done
         self.num_timesteps += self.n_envs
         self._last_obs, self._last_cells, self._last_episode_starts = new_obs, next_cells, dones
         self._update_info_buffer(infos, dones)
-        self._episode_num += int(dones.sum())
         self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
         self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
-        callback.update_locals({"actions": actions, "new_obs": new_obs, "rewards": rewards,
-                                "dones": dones, "infos": infos})
+        callback.update_locals(
+            {"actions": actions, "new_obs": new_obs, "rewards": rewards, "dones": dones, "infos": infos}
+        )
         return callback.on_step()
 
     def _observe(self, env_index: int, next_cell: int, reward: float, done: bool, info: dict) -> None:
@@ -392,10 +402,7 @@ def _accept_sb3_argument_order(
     env: Any, policy: Any, aliases: dict[str, type[BasePolicy]]
 ) -> tuple[Any, str | type[BasePolicy]]:
     """Accept SB3's positional order ``Algo("TabularPolicy", env)`` as well as ``Algo(env)``."""
-    env_is_policy = (isinstance(env, str) and env in aliases) or (
-        isinstance(env, type) and issubclass(env, BasePolicy)
-    )
+    env_is_policy = (isinstance(env, str) and env in aliases) or (isinstance(env, type) and issubclass(env, BasePolicy))
     if env_is_policy and not (isinstance(policy, str) and policy in aliases):
         return policy, env
     return env, policy
-

@@ -40,10 +40,12 @@ ROBOT_HEIGHT = 0.4
 """m. Only matters for contact with the ball (which it must always cover) and for rendering."""
 ROBOT_MASS = 30.0
 """kg. Typical MSL robot; 70x the ball, so a bump sends the ball off at about the robot's speed."""
-ROBOT_RESTITUTION = 0.8
-"""1. Bumper bounciness. Bullet multiplies the two bodies' values: robot x ball = 0.56, so a
-ball hit at speed v leaves at ~1.56 v and gets away from a robot that keeps driving at v. This
-is what makes the paper's high-speed failure happen."""
+ROBOT_RESTITUTION = 1.0
+"""1. Hard bumper. Bullet multiplies the two bodies' values, so the ball's own restitution sets the
+bounce: a ball hit head-on at 1.8 m/s leaves at ~2.3 m/s and, once its slide has turned into
+rolling, runs on at ~1.9 m/s (measured): a robot that keeps driving barely catches it, and a
+glancing hit while turning sends it off sideways, beyond 50 cm. This is the paper's high-speed
+failure; at 0.36 m/s the pushed ball stays at the bumper."""
 WHEEL_DISTANCE = 0.2
 """m. Distance from the robot centre to each omniwheel's contact point."""
 WHEEL_ANGLES_DEG = (90.0, 210.0, 330.0)
@@ -53,11 +55,12 @@ tangentially (perpendicular to its radius)."""
 MAX_SPEED = 1.8
 """m/s. Top translation speed (100 % speed action). The OCR's "8my/s" read as 1.8 m/s: 20 % of
 it (0.36 m/s) needs ~150 steps for the 2 m to the ball, as the paper's sub-optimal controller."""
-MAX_ROTATION_SPEED = 2.0 * math.pi
-"""rad/s. Rotation speed at 100 %. The actions only reach +-20 %, i.e. +-1.26 rad/s
-(72 deg/s, 2.9 deg per step): a half turn takes ~2.5 s, longer than the ~1.5 s full-speed run to
-a ball 2.5 m away, so a robot rushing at the ball while turning to face it sometimes arrives
-sideways and knocks it away, the paper's failure."""
+MAX_ROTATION_SPEED = 1.5 * math.pi
+"""rad/s (270 deg/s). Rotation speed at 100 % (the wheels could give ~9 rad/s; MSL robots cap
+rotation to keep the omnidirectional image sharp). The actions only reach +-20 %, i.e. +-0.94 rad/s
+(54 deg/s, 2.2 deg per step): a half turn takes ~3.3 s, longer than the ~1.5 s full-speed run to a
+ball 2.5 m away, so a robot rushing at the ball while turning to face it sometimes arrives sideways
+and knocks the ball away (the paper's failure). Calibrated: it sets the expert's ~46 steps."""
 MAX_LINEAR_ACCELERATION = 3.0
 """m/s^2. Traction-limited acceleration of an MSL robot: 0.6 s from standstill to 1.8 m/s."""
 MAX_ANGULAR_ACCELERATION = 12.0
@@ -68,14 +71,13 @@ BALL_RADIUS = 0.11
 """m. FIFA size-5 football (circumference 68-70 cm)."""
 BALL_MASS = 0.43
 """kg. FIFA size-5 football."""
-BALL_RESTITUTION = 0.7
-"""1. A pumped football; times the robot's 0.8 gives the bump restitution (floor has 0, so the
-ball does not hop)."""
+BALL_RESTITUTION = 0.85
+"""1. A pumped football on a hard surface (0.8-0.9); the floor has 0, so the ball does not hop."""
 BALL_LATERAL_FRICTION = 0.6
 """1. Ball on carpet: enough grip that it rolls rather than slides."""
-BALL_ROLLING_FRICTION = 0.002
+BALL_ROLLING_FRICTION = 0.003
 """m (Bullet's rolling-friction torque per unit normal force). Decelerates a rolling ball by about
-0.1 m/s^2 (measured), as on MSL carpet, where a bumped ball rolls metres."""
+0.18 m/s^2 (measured), as on MSL carpet, where a bumped ball rolls metres."""
 BALL_SPINNING_FRICTION = 0.001
 """m. Damps spin about the vertical axis."""
 FLOOR_LATERAL_FRICTION = 1.0

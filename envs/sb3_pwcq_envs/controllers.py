@@ -28,6 +28,18 @@ def _turn_pct(angle_deg: np.ndarray, gain: float, limit: float) -> np.ndarray:
     return np.clip(gain * angle_deg, -limit, limit)
 
 
+def _env_attr(env: Any, name: str) -> Any:
+    """An attribute of the (unwrapped) env, of a vectorized env's first env, or ``None``."""
+    if env is None:
+        return None
+    if hasattr(env, "get_attr"):  # SB3 VecEnv
+        try:
+            return env.get_attr(name, indices=[0])[0]
+        except AttributeError:
+            return None
+    return getattr(getattr(env, "unwrapped", env), name, None)
+
+
 class _Controller:
     """Common ``predict()`` for a stateless controller of the observation.
 
@@ -92,10 +104,17 @@ class ExpertController(_Controller):
     """cm. Within this distance the speed is capped at ``near_speed_pct``."""
     near_speed_pct = 80.0
 
-    def __init__(self, env: Any = None, max_speed: float = C.MAX_SPEED,
-                 max_rotation_speed: float = C.MAX_ROTATION_SPEED,
-                 max_acceleration: float = C.MAX_LINEAR_ACCELERATION, control_dt: float = C.CONTROL_DT) -> None:
+    def __init__(self, env: Any = None, max_speed: float | None = None,
+                 max_rotation_speed: float | None = None, max_acceleration: float | None = None,
+                 control_dt: float | None = None) -> None:
         super().__init__(env)
+        robot = _env_attr(env, "robot")
+        max_speed = max_speed or getattr(robot, "max_speed", C.MAX_SPEED)
+        max_rotation_speed = max_rotation_speed or getattr(robot, "max_rotation_speed", C.MAX_ROTATION_SPEED)
+        max_acceleration = max_acceleration or getattr(robot, "max_linear_acceleration",
+                                                       C.MAX_LINEAR_ACCELERATION)
+        control_dt = control_dt or _env_attr(env, "control_dt") or C.CONTROL_DT
+        self.control_dt = control_dt
         self.speed_cm_per_step = 100.0 * max_speed * control_dt
         self.turn_deg_per_step = np.degrees(max_rotation_speed) * MAX_ROTATION_PCT / 100.0 * control_dt
         self.brake_cm = 100.0 * max_acceleration  # cm/s^2
@@ -107,7 +126,7 @@ class ExpertController(_Controller):
         timed = 100.0 * gap / np.maximum(turn_steps, 1e-9) / self.speed_cm_per_step
         # speed from which it can still stop before touching the ball (36 cm centre to centre)
         stoppable = 100.0 * np.sqrt(2.0 * self.brake_cm * np.maximum(distance_cm - 40.0, 0.0)) / (
-            self.speed_cm_per_step / C.CONTROL_DT)
+            self.speed_cm_per_step / self.control_dt)
         facing = np.abs(angle_deg) < self.facing_deg
         speed = np.where(facing, 100.0, np.minimum(100.0, np.maximum(timed, 0.0)))
         speed = np.where(facing, speed, np.minimum(speed, np.maximum(stoppable, 0.0)))

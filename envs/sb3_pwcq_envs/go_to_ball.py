@@ -105,7 +105,8 @@ class OmniRobotGoToBallEnv(gym.Env):
 
     def repair_wheels(self) -> None:
         """Full grip on every wheel again."""
-        self.robot.grips[:] = 1.0
+        for wheel in range(3):
+            self.robot.set_grip(wheel, 1.0)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -117,32 +118,36 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.robot.reset_motion()
         ball = self.task.place_ball(self.np_random, options)
         self.physics.build(ball)
-        return self._observe()
+        n0, n1 = self.np_random.standard_normal(2).tolist()
+        return self._observe(n0, n1)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         act = validate_action(action)
-        robot, physics, dt = self.robot, self.physics, self.substep_dt
-        robot.command(act, self.np_random.standard_normal(3))
+        robot, dt = self.robot, self.substep_dt
+        # one draw per step for all noise: three wheels, then the camera's distance and angle
+        n0, n1, n2, n3, n4 = self.np_random.standard_normal(5).tolist()
+        robot.command(act, n0, n1, n2)
         robot.drain(self.control_dt)
-        set_velocity, step = physics.set_robot_velocity, physics.step
+        set_velocity, step, body = self.physics.set_velocity_fn, self.physics.step_fn, self.physics.robot
+        accelerate, cos, sin = robot.accelerate, math.cos, math.sin
         yaw = self._pose[2]
         for _ in range(self.n_substeps):
-            vx, vy, w = robot.accelerate(dt)
+            vx, vy, w = accelerate(dt)
             # the twist is in the body frame; the heading turns during the control step, so rotate
             # it by the heading of this substep (integrated, saving a pose query per substep)
-            c, s = math.cos(yaw), math.sin(yaw)
-            set_velocity(c * vx - s * vy, s * vx + c * vy, w)
+            c, s = cos(yaw), sin(yaw)
+            set_velocity(body, (c * vx - s * vy, s * vx + c * vy, 0.0), (0.0, 0.0, w))
             step()
             yaw += w * dt
-        obs, info = self._observe()
+        obs, info = self._observe(n3, n4)
         reward, terminated = self.task.reward(obs)
         return obs, reward, terminated, False, info
 
-    def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
+    def _observe(self, n_distance: float, n_angle: float) -> tuple[np.ndarray, dict[str, Any]]:
         self._pose = pose = self.physics.robot_pose()
         self._ball = ball = self.physics.ball_position()
         distance, angle = self.task.true_polar(pose, ball)
-        obs = self.task.perceive(distance, angle, self.np_random.standard_normal(2))
+        obs = self.task.perceive(distance, angle, n_distance, n_angle)
         info = {"distance_cm": distance, "angle_deg": angle, "battery": self.robot.battery}
         return obs, info
 

@@ -37,8 +37,9 @@ class Physics:
         self.timestep = 1.0 / physics_hz
         self.visuals = visuals
         c = self.client
-        self._step = c.stepSimulation
-        self._set_velocity = c.resetBaseVelocity
+        # bound once, for the env's inner loop: ``set_velocity_fn(body, linear, angular)``
+        self.step_fn = self._step = c.stepSimulation
+        self.set_velocity_fn = self._set_velocity = c.resetBaseVelocity
         self._get_pose = c.getBasePositionAndOrientation
         self._connection_info = c.getConnectionInfo  # bound to this id, still usable after close
         self.robot = self.ball = -1

@@ -83,8 +83,10 @@ class OmniRobot:
         self.battery_min = battery_min
         self.max_linear_acceleration = max_linear_acceleration
         self.max_angular_acceleration = max_angular_acceleration
-        self._wheel_table = wheel_command_table(max_speed, max_rotation_speed)
-        self.grips = np.ones(3)
+        self._wheel_lists = wheel_command_table(max_speed, max_rotation_speed).tolist()
+        self._fk = FK_MATRIX.tolist()
+        self._ik = IK_MATRIX.tolist()
+        self._grips = (1.0, 1.0, 1.0)
         self.work = 0.0  # m of summed wheel travel since the last recharge
         self.battery = 1.0
         self.reset_motion()
@@ -100,22 +102,40 @@ class OmniRobot:
         self.work = 0.0
         self.battery = 1.0
 
+    @property
+    def grips(self) -> tuple[float, float, float]:
+        """Grip of each wheel: the fraction of its commanded rim speed it delivers."""
+        return self._grips
+
     def set_grip(self, wheel: int, grip: float) -> None:
-        """Grip (fraction of the commanded rim speed delivered) of one wheel, 0..1."""
-        self.grips[wheel] = grip
+        """Grip of one wheel, 0..1."""
+        if not 0.0 <= grip <= 1.0:
+            raise ValueError(f"grip must be in [0, 1], got {grip}")
+        grips = list(self._grips)
+        grips[wheel] = float(grip)
+        self._grips = (grips[0], grips[1], grips[2])
 
     # ------------------------------------------------------------------ per control step
-    def command(self, action: tuple[int, int, int], noise: np.ndarray) -> tuple[float, float, float]:
+    def command(self, action: tuple[int, int, int], n0: float, n1: float, n2: float
+                ) -> tuple[float, float, float]:
         """Set the target twist of one control step from an action index.
 
         Each wheel delivers ``grip_i * battery * (1 + noise_i)`` of its command; the forward
-        kinematics of the delivered speeds is the twist the base heads for.
+        kinematics of the delivered speeds is the twist the base heads for. Plain floats, not
+        numpy: on three numbers numpy's per-call overhead would dominate the step.
 
-        :param noise: three standard-normal draws (scaled here by ``actuator_noise``).
+        :param n0, n1, n2: standard-normal draws for the three wheels (scaled by ``actuator_noise``).
         """
-        wheels = self._wheel_table[action] * self.grips * (self.battery * (1.0 + self.actuator_noise * noise))
-        vx, vy, w = FK_MATRIX @ wheels
-        self.target = (float(vx), float(vy), float(w))
+        c0, c1, c2 = self._wheel_lists[action[0]][action[1]][action[2]]
+        g0, g1, g2 = self._grips
+        k, sigma = self.battery, self.actuator_noise
+        w0 = c0 * g0 * k * (1.0 + sigma * n0)
+        w1 = c1 * g1 * k * (1.0 + sigma * n1)
+        w2 = c2 * g2 * k * (1.0 + sigma * n2)
+        f = self._fk
+        self.target = (f[0][0] * w0 + f[0][1] * w1 + f[0][2] * w2,
+                       f[1][0] * w0 + f[1][1] * w1 + f[1][2] * w2,
+                       f[2][0] * w0 + f[2][1] * w1 + f[2][2] * w2)
         return self.target
 
     def drain(self, dt: float) -> None:
@@ -123,15 +143,15 @@ class OmniRobot:
         if self.battery_drain <= 0.0:
             return
         vx, vy, w = self.target
-        travel = abs(IK_MATRIX[0, 0] * vx + IK_MATRIX[0, 1] * vy + IK_MATRIX[0, 2] * w)
-        travel += abs(IK_MATRIX[1, 0] * vx + IK_MATRIX[1, 1] * vy + IK_MATRIX[1, 2] * w)
-        travel += abs(IK_MATRIX[2, 0] * vx + IK_MATRIX[2, 1] * vy + IK_MATRIX[2, 2] * w)
+        travel = sum(abs(row[0] * vx + row[1] * vy + row[2] * w) for row in self._ik)
         self.work += travel * dt
         self.battery = max(self.battery_min, 1.0 - self.battery_drain * self.work)
 
     def accelerate(self, dt: float) -> tuple[float, float, float]:
         """Move the current twist toward the target within the acceleration limits over ``dt``."""
         tx, ty, tw = self.target
+        if tx == self.vx and ty == self.vy and tw == self.omega:  # cruising: the common case
+            return tx, ty, tw
         dx, dy, dw = tx - self.vx, ty - self.vy, tw - self.omega
         dv_max = self.max_linear_acceleration * dt
         dv2 = dx * dx + dy * dy

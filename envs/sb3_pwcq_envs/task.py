@@ -72,14 +72,15 @@ class GoToBallTask:
         dx, dy = ball[0] - robot[0], ball[1] - robot[1]
         return 100.0 * math.hypot(dx, dy), wrap_deg(math.degrees(math.atan2(dy, dx) - robot[2]))
 
-    def perceive(self, distance_cm: float, angle_deg: float, noise: np.ndarray) -> np.ndarray:
+    def perceive(self, distance_cm: float, angle_deg: float, n_distance: float, n_angle: float
+                 ) -> np.ndarray:
         """The camera's observation ``[distance cm, angle deg]`` (float32) of the true polar position.
 
-        :param noise: two standard-normal draws (scaled here), from the env's ``np_random``.
+        :param n_distance, n_angle: standard-normal draws (scaled here), from the env's ``np_random``.
         """
         sigma = self.distance_noise_floor_cm + self.distance_noise_fraction * distance_cm
-        d = min(max(distance_cm + sigma * noise[0], 0.0), C.CAMERA_RANGE_CM)
-        a = wrap_deg(angle_deg + self.angle_noise_deg * noise[1])
+        d = min(max(distance_cm + sigma * n_distance, 0.0), C.CAMERA_RANGE_CM)
+        a = (angle_deg + self.angle_noise_deg * n_angle + 180.0) % 360.0 - 180.0
         obs = np.array((d, a), dtype=np.float32)
         if obs[1] >= 180.0:  # float32 rounding of 179.99999 must not leave [-180, 180)
             obs[1] = -180.0
@@ -88,7 +89,8 @@ class GoToBallTask:
     @staticmethod
     def is_success(obs: np.ndarray) -> bool:
         """Success is judged on what the camera sees: distance < 50 cm, angle in [-15, 15)."""
-        return bool(obs[0] < C.SUCCESS_DISTANCE_CM and -C.SUCCESS_ANGLE_DEG <= obs[1] < C.SUCCESS_ANGLE_DEG)
+        d, a = obs.tolist()
+        return d < C.SUCCESS_DISTANCE_CM and -C.SUCCESS_ANGLE_DEG <= a < C.SUCCESS_ANGLE_DEG
 
     def reward(self, obs: np.ndarray) -> tuple[float, bool]:
         """``(reward, terminated)``: +10 and done on success, else -1."""
