@@ -4,10 +4,15 @@ The table and the visit counts are torch buffers, so SB3's ``save``/``load``/``g
 the learner works on numpy views of the same memory (``q_values``, ``visits``), so the per-step path never
 touches torch and nothing is copied.
 
-Each row's maximum and greedy action are cached (``row_max``, ``row_greedy``) and kept exact by
-:meth:`TabularPolicy.write`, so choosing an action and bootstrapping cost a list lookup instead of a
-reduction over the row (1296 actions on the robot). All writes go through ``write`` or ``set_q_values``;
-that is why ``model.q_table`` is a read-only view.
+Each row's maximum, first maximal action and number of maximal actions are cached (``row_max``,
+``row_greedy``, ``row_ties``) and kept exact by :meth:`TabularPolicy.write`, so choosing an action and
+bootstrapping cost a list lookup instead of a reduction over the row (1296 actions on the robot). All
+writes go through ``write`` or ``set_q_values``; that is why ``model.q_table`` is a read-only view.
+
+Ties: while learning, a greedy choice among equal maxima is drawn uniformly from them (with the
+algorithm's seeded generator): with a flat start and sparse rewards, always taking the first index would
+walk into one corner forever. ``predict(deterministic=True)`` takes the first maximal index, so the same
+observation always gives the same action.
 """
 
 from __future__ import annotations
@@ -55,24 +60,45 @@ class TabularPolicy(BasePolicy):
         self.refresh_cache()
 
     def refresh_cache(self) -> None:
-        """Rebind the numpy views and recompute every row's maximum and greedy action."""
+        """Rebind the numpy views and recompute every row's maximum, first maximal action and tie count."""
         #: numpy views sharing memory with the buffers (the learner's hot path uses these)
         self.q_values: np.ndarray = self.q_table.numpy()
         self.visits: np.ndarray = self.visit_counts.numpy()
         greedy = self.q_values.argmax(axis=1)
+        best = self.q_values[np.arange(len(greedy)), greedy]
         self.row_greedy: list[int] = greedy.tolist()
-        self.row_max: list[float] = self.q_values[np.arange(len(greedy)), greedy].tolist()
+        self.row_max: list[float] = best.tolist()
+        self.row_ties: list[int] = (self.q_values == best[:, None]).sum(axis=1).tolist()
+
+    def _rescan(self, cell: int) -> None:
+        row = self.q_values[cell]
+        greedy = int(row.argmax())
+        self.row_greedy[cell], self.row_max[cell] = greedy, row.item(greedy)
+        self.row_ties[cell] = int(np.count_nonzero(row == self.row_max[cell]))
 
     def write(self, cell: int, action: int, value: float) -> None:
-        """Set ``Q(cell, action)`` and keep the row's cached maximum and greedy action exact."""
+        """Set ``Q(cell, action)`` and keep the row's cache exact."""
+        old = self.q_values.item(cell, action)
         self.q_values[cell, action] = value
-        best, greedy = self.row_max[cell], self.row_greedy[cell]
-        if value > best or (value == best and action < greedy):
-            self.row_max[cell], self.row_greedy[cell] = value, action
-        elif action == greedy and value < best:  # the greedy entry went down: rescan the row
-            row = self.q_values[cell]
-            greedy = int(row.argmax())
-            self.row_max[cell], self.row_greedy[cell] = row.item(greedy), greedy
+        best = self.row_max[cell]
+        if value > best:
+            self.row_max[cell], self.row_greedy[cell], self.row_ties[cell] = value, action, 1
+        elif value == best:
+            if old != best:
+                self.row_ties[cell] += 1
+                self.row_greedy[cell] = min(self.row_greedy[cell], action)
+        elif old == best:  # a maximal entry went down
+            if self.row_ties[cell] == 1 or action == self.row_greedy[cell]:
+                self._rescan(cell)
+            else:
+                self.row_ties[cell] -= 1
+
+    def sample_greedy(self, cell: int, rng: np.random.Generator) -> int:
+        """A greedy action of ``cell``, uniform among tied maxima."""
+        if self.row_ties[cell] == 1:
+            return self.row_greedy[cell]
+        ties = np.flatnonzero(self.q_values[cell] == self.row_max[cell])
+        return int(ties[rng.integers(len(ties))])
 
     def set_q_values(self, values: np.ndarray) -> None:
         """Replace the whole table (same shape) and refresh the cache."""

@@ -132,9 +132,10 @@ class TabularAlgorithm(BaseAlgorithm):
         self._reset_log_accumulators()
         if self.env is not None:
             self._check_spaces()
-            self._apply_env_hook()
-        self._check_hyperparameters()
-        if _init_setup_model:
+        if _init_setup_model:  # SB3's load() restores the saved hyperparameters itself, then sets up
+            if self.env is not None:
+                self._apply_env_hook()
+            self._check_hyperparameters()
             self._setup_model()
 
     # ------------------------------------------------------------------ construction and validation
@@ -285,7 +286,7 @@ class TabularAlgorithm(BaseAlgorithm):
         if deterministic:
             return self.policy.predict(observation, state, episode_start, deterministic=True)
         cells, vectorized = self.policy.observation_cells(observation)
-        greedy = self.policy.greedy_indices(cells).tolist()
+        greedy = [self.policy.sample_greedy(cell, self._rng) for cell in cells.tolist()]
         chosen = [self.explorer.choose(a, self.exploration_rate, self._rng) for a in greedy]
         return self.policy.env_actions(np.array(chosen), vectorized), state
 
@@ -330,11 +331,11 @@ class TabularAlgorithm(BaseAlgorithm):
 
     def _collect_step(self, callback: BaseCallback) -> bool:
         """One env step of every sub-env: choose, step, update; returns the callback's verdict."""
-        collector, cells, row_greedy = self.collector, self._last_cells, self.policy.row_greedy
+        collector, cells, policy, rng = self.collector, self._last_cells, self.policy, self._rng
         for i in range(self.n_envs):
             if collector.held[i] < 0:
-                action = self.explorer.choose(row_greedy[cells[i]], self.exploration_rate, self._rng)
-                collector.begin(i, cells[i], action)
+                greedy = policy.sample_greedy(cells[i], rng)
+                collector.begin(i, cells[i], self.explorer.choose(greedy, self.exploration_rate, rng))
         actions = self.policy.codec.to_env_from_list(collector.held)
         new_obs, rewards, dones, infos = self.env.step(actions)
         next_cells = self.policy.grid.cell_list(new_obs)
