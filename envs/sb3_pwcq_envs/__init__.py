@@ -42,8 +42,9 @@ def _register() -> None:
     }
     for env_id, kwargs in specs.items():
         if env_id not in gymnasium.envs.registry:
-            gymnasium.register(id=env_id, entry_point=ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS,
-                               kwargs=dict(kwargs))
+            gymnasium.register(
+                id=env_id, entry_point=ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS, kwargs=dict(kwargs)
+            )
 
 
 _register()

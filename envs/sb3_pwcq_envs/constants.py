@@ -99,11 +99,17 @@ ACTUATOR_NOISE = 0.05
 """1. Std of each wheel's relative speed error, drawn per control step: slip and motor control."""
 FAULT_GRIP = 0.6
 """1. Grip of a faulty wheel (the paper's anecdote: a wheel losing grip makes the robot drift)."""
+FAULT_WHEEL = 2
+"""Index of the wheel that loses grip by default: the front-right one (at 330 deg). Driving ahead,
+it makes the robot drift right and turn clockwise (forward kinematics: 0.93 of the speed, 0.12
+sideways to the right, -0.33 rad/s per m/s), as the paper's robot drifted right."""
 
 # --------------------------------------------------------------------------- battery
 BATTERY_DRAIN_PER_METER = 2.0e-4
-"""1/m of summed wheel travel. With drain on, a 2.5 m episode drives the wheels ~7 m, so the
-battery (top speed) fades ~0.14 % per episode, to ~80 % after 150 episodes."""
+"""1/m of summed wheel travel (used when drain is on, as in the non-stationary id). The expert's
+~2.5 m episode drives the wheels ~4.5 m, so the battery (hence top speed) fades ~0.09 % per
+episode: to 0.91 after 100 episodes and 0.86 after 150 (measured), a slow drift the paper's
+fixed Q-table must follow."""
 BATTERY_MIN = 0.5
 """1. Floor of the battery factor: the controller's voltage cut-off keeps at least half speed."""
 

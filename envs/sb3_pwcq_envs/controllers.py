@@ -43,8 +43,8 @@ def _env_attr(env: Any, name: str) -> Any:
 class _Controller:
     """Common ``predict()`` for a stateless controller of the observation.
 
-    :param env: unused except as documentation of the env it drives (kept for the
-        ``Controller(env)`` idiom of the README); may be ``None``.
+    :param env: the env it drives (a gymnasium env, wrapped or not, or an SB3 VecEnv), or ``None``.
+        Only :class:`ExpertController` reads it, for the robot's speeds; the others ignore it.
     """
 
     def __init__(self, env: Any = None) -> None:
@@ -54,8 +54,9 @@ class _Controller:
         """Continuous commands, shape (n, 3), for n observations."""
         raise NotImplementedError
 
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
         """SB3-style: actions for one observation of shape (2,) or a batch of shape (n, 2)."""
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
@@ -104,15 +105,19 @@ class ExpertController(_Controller):
     """cm. Within this distance the speed is capped at ``near_speed_pct``."""
     near_speed_pct = 80.0
 
-    def __init__(self, env: Any = None, max_speed: float | None = None,
-                 max_rotation_speed: float | None = None, max_acceleration: float | None = None,
-                 control_dt: float | None = None) -> None:
+    def __init__(
+        self,
+        env: Any = None,
+        max_speed: float | None = None,
+        max_rotation_speed: float | None = None,
+        max_acceleration: float | None = None,
+        control_dt: float | None = None,
+    ) -> None:
         super().__init__(env)
         robot = _env_attr(env, "robot")
         max_speed = max_speed or getattr(robot, "max_speed", C.MAX_SPEED)
         max_rotation_speed = max_rotation_speed or getattr(robot, "max_rotation_speed", C.MAX_ROTATION_SPEED)
-        max_acceleration = max_acceleration or getattr(robot, "max_linear_acceleration",
-                                                       C.MAX_LINEAR_ACCELERATION)
+        max_acceleration = max_acceleration or getattr(robot, "max_linear_acceleration", C.MAX_LINEAR_ACCELERATION)
         control_dt = control_dt or _env_attr(env, "control_dt") or C.CONTROL_DT
         self.control_dt = control_dt
         self.speed_cm_per_step = 100.0 * max_speed * control_dt
@@ -125,8 +130,11 @@ class ExpertController(_Controller):
         gap = np.maximum(distance_cm - 45.0, 0.0)
         timed = 100.0 * gap / np.maximum(turn_steps, 1e-9) / self.speed_cm_per_step
         # speed from which it can still stop before touching the ball (36 cm centre to centre)
-        stoppable = 100.0 * np.sqrt(2.0 * self.brake_cm * np.maximum(distance_cm - 40.0, 0.0)) / (
-            self.speed_cm_per_step / self.control_dt)
+        stoppable = (
+            100.0
+            * np.sqrt(2.0 * self.brake_cm * np.maximum(distance_cm - 40.0, 0.0))
+            / (self.speed_cm_per_step / self.control_dt)
+        )
         facing = np.abs(angle_deg) < self.facing_deg
         speed = np.where(facing, 100.0, np.minimum(100.0, np.maximum(timed, 0.0)))
         speed = np.where(facing, speed, np.minimum(speed, np.maximum(stoppable, 0.0)))

@@ -54,26 +54,40 @@ class OmniRobotGoToBallEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / C.CONTROL_DT)}
 
-    def __init__(self, render_mode: str | None = None, *, control_dt: float = C.CONTROL_DT,
-                 physics_hz: int = C.PHYSICS_HZ, max_speed: float = C.MAX_SPEED,
-                 max_rotation_speed: float = C.MAX_ROTATION_SPEED,
-                 actuator_noise: float = C.ACTUATOR_NOISE,
-                 distance_noise_fraction: float = C.DISTANCE_NOISE_FRACTION,
-                 angle_noise_deg: float = C.ANGLE_NOISE_DEG,
-                 battery_drain: float = 0.0, battery_min: float = C.BATTERY_MIN,
-                 wheel_fault_after_episodes: int | None = None, fault_wheel: int = 0,
-                 fault_grip: float = C.FAULT_GRIP,
-                 render_width: int = C.RENDER_WIDTH, render_height: int = C.RENDER_HEIGHT) -> None:
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        *,
+        control_dt: float = C.CONTROL_DT,
+        physics_hz: int = C.PHYSICS_HZ,
+        max_speed: float = C.MAX_SPEED,
+        max_rotation_speed: float = C.MAX_ROTATION_SPEED,
+        actuator_noise: float = C.ACTUATOR_NOISE,
+        distance_noise_fraction: float = C.DISTANCE_NOISE_FRACTION,
+        angle_noise_deg: float = C.ANGLE_NOISE_DEG,
+        battery_drain: float = 0.0,
+        battery_min: float = C.BATTERY_MIN,
+        wheel_fault_after_episodes: int | None = None,
+        fault_wheel: int = C.FAULT_WHEEL,
+        fault_grip: float = C.FAULT_GRIP,
+        render_width: int = C.RENDER_WIDTH,
+        render_height: int = C.RENDER_HEIGHT,
+    ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.observation_space = spaces.Box(low=np.array([0.0, -180.0], dtype=np.float32),
-                                            high=np.array([C.CAMERA_RANGE_CM, 180.0], dtype=np.float32),
-                                            dtype=np.float32)
+        self.observation_space = spaces.Box(
+            low=np.array([0.0, -180.0], dtype=np.float32),
+            high=np.array([C.CAMERA_RANGE_CM, 180.0], dtype=np.float32),
+            dtype=np.float32,
+        )
         self.action_space = spaces.MultiDiscrete(list(ACTION_NVEC))
         # the hook the core package reads so PWCQLB(env) and QHat(env) need no arguments
-        self.pwcq_defaults = {"bins": [list(C.DISTANCE_BINS_CM), list(C.ANGLE_BINS_DEG)],
-                              "circular_actions": [False, True, False], "max_reward": C.SUCCESS_REWARD}
+        self.pwcq_defaults = {
+            "bins": [list(C.DISTANCE_BINS_CM), list(C.ANGLE_BINS_DEG)],
+            "circular_actions": [False, True, False],
+            "max_reward": C.SUCCESS_REWARD,
+        }
         self.control_dt = control_dt
         self.n_substeps = max(1, round(control_dt * physics_hz))
         self.substep_dt = control_dt / self.n_substeps
@@ -85,6 +99,7 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.render_size = (render_width, render_height)
         self.episodes = 0  # episodes started on this instance (the wheel fault counts them)
         self.physics = Physics(round(1.0 / self.substep_dt), visuals=render_mode is not None)
+        self.physics.timestep = self.substep_dt  # exact, even if control_dt * physics_hz is not whole
         self._pose = (0.0, 0.0, 0.0)
         self._ball = (0.0, 0.0)
 
@@ -100,8 +115,7 @@ class OmniRobotGoToBallEnv(gym.Env):
 
     def inject_wheel_fault(self, wheel: int | None = None, grip: float | None = None) -> None:
         """Make one wheel lose grip now (defaults: ``fault_wheel`` and ``fault_grip``)."""
-        self.robot.set_grip(self.fault_wheel if wheel is None else wheel,
-                            self.fault_grip if grip is None else grip)
+        self.robot.set_grip(self.fault_wheel if wheel is None else wheel, self.fault_grip if grip is None else grip)
 
     def repair_wheels(self) -> None:
         """Full grip on every wheel again."""
@@ -109,8 +123,9 @@ class OmniRobotGoToBallEnv(gym.Env):
             self.robot.set_grip(wheel, 1.0)
 
     # ------------------------------------------------------------------ gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.episodes += 1
         if self.wheel_fault_after_episodes is not None and self.episodes > self.wheel_fault_after_episodes:

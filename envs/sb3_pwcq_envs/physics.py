@@ -46,8 +46,9 @@ class Physics:
         self.connected = True
 
     # ------------------------------------------------------------------ scene
-    def build(self, ball_xy: tuple[float, float], robot_xy: tuple[float, float] = (0.0, 0.0),
-              robot_yaw: float = 0.0) -> None:
+    def build(
+        self, ball_xy: tuple[float, float], robot_xy: tuple[float, float] = (0.0, 0.0), robot_yaw: float = 0.0
+    ) -> None:
         """Empty the world and build the scene afresh.
 
         ``resetSimulation`` + rebuild (not teleporting bodies) makes a reset bit-identical for
@@ -66,23 +67,30 @@ class Physics:
         c = self.client
         half_x = C.FIELD_LENGTH / 2 + C.FIELD_MARGIN
         half_y = C.FIELD_WIDTH / 2 + C.FIELD_MARGIN
+        # a static slab (top at z = 0), not a GEOM_PLANE: building a plane costs ~1.8 ms per reset
+        slab = [half_x, half_y, 0.05]
         floor_visual = -1
         if self.visuals:
-            floor_visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[half_x, half_y, 0.005],
-                                               rgbaColor=_FLOOR_RGBA, visualFramePosition=[0, 0, -0.005])
-        floor = c.createMultiBody(0, c.createCollisionShape(pybullet.GEOM_PLANE), floor_visual)
+            floor_visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=slab, rgbaColor=_FLOOR_RGBA)
+        floor_shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=slab)
+        floor = c.createMultiBody(0, floor_shape, floor_visual, [0.0, 0.0, -slab[2]])
         c.changeDynamics(floor, -1, lateralFriction=C.FLOOR_LATERAL_FRICTION, restitution=0.0)
         t, h = C.WALL_THICKNESS, C.WALL_HEIGHT
         # four boxes around the floor, as one static body
         extents = [[half_x + t, t / 2, h / 2]] * 2 + [[t / 2, half_y + t, h / 2]] * 2
-        positions = [[0, half_y + t / 2, h / 2], [0, -half_y - t / 2, h / 2],
-                     [half_x + t / 2, 0, h / 2], [-half_x - t / 2, 0, h / 2]]
+        positions = [
+            [0, half_y + t / 2, h / 2],
+            [0, -half_y - t / 2, h / 2],
+            [half_x + t / 2, 0, h / 2],
+            [-half_x - t / 2, 0, h / 2],
+        ]
         types = [pybullet.GEOM_BOX] * 4
         shape = c.createCollisionShapeArray(types, halfExtents=extents, collisionFramePositions=positions)
         visual = -1
         if self.visuals:
-            visual = c.createVisualShapeArray(types, halfExtents=extents, visualFramePositions=positions,
-                                              rgbaColors=[_WALL_RGBA] * 4)
+            visual = c.createVisualShapeArray(
+                types, halfExtents=extents, visualFramePositions=positions, rgbaColors=[_WALL_RGBA] * 4
+            )
         walls = c.createMultiBody(0, shape, visual)
         c.changeDynamics(walls, -1, restitution=C.WALL_RESTITUTION, lateralFriction=0.5)
 
@@ -94,15 +102,27 @@ class Physics:
         if self.visuals:
             # body plus a blue marker at the front, so a picture shows the heading
             visual = c.createVisualShapeArray(
-                [pybullet.GEOM_CYLINDER, pybullet.GEOM_BOX], radii=[r, 0], lengths=[h, 0],
-                halfExtents=[[0, 0, 0], [0.05, 0.08, 0.02]], rgbaColors=[_ROBOT_RGBA, _MARKER_RGBA],
-                visualFramePositions=[[0, 0, 0], [r - 0.06, 0, h / 2 + 0.02]])
+                [pybullet.GEOM_CYLINDER, pybullet.GEOM_BOX],
+                radii=[r, 0],
+                lengths=[h, 0],
+                halfExtents=[[0, 0, 0], [0.05, 0.08, 0.02]],
+                rgbaColors=[_ROBOT_RGBA, _MARKER_RGBA],
+                visualFramePositions=[[0, 0, 0], [r - 0.06, 0, h / 2 + 0.02]],
+            )
         orn = c.getQuaternionFromEuler([0.0, 0.0, yaw])
         body = c.createMultiBody(C.ROBOT_MASS, shape, visual, [xy[0], xy[1], h / 2], orn)
         # frictionless: the base velocity is imposed every substep, so floor friction would only
         # fight it; the bumper pushes the ball through normal (restitution) forces alone
-        c.changeDynamics(body, -1, lateralFriction=0.0, rollingFriction=0.0, spinningFriction=0.0,
-                         restitution=C.ROBOT_RESTITUTION, linearDamping=0.0, angularDamping=0.0)
+        c.changeDynamics(
+            body,
+            -1,
+            lateralFriction=0.0,
+            rollingFriction=0.0,
+            spinningFriction=0.0,
+            restitution=C.ROBOT_RESTITUTION,
+            linearDamping=0.0,
+            angularDamping=0.0,
+        )
         return body
 
     def _build_ball(self, xy: tuple[float, float]) -> int:
@@ -111,9 +131,16 @@ class Physics:
         shape = c.createCollisionShape(pybullet.GEOM_SPHERE, radius=r)
         visual = c.createVisualShape(pybullet.GEOM_SPHERE, radius=r, rgbaColor=_BALL_RGBA) if self.visuals else -1
         body = c.createMultiBody(C.BALL_MASS, shape, visual, [xy[0], xy[1], r])
-        c.changeDynamics(body, -1, lateralFriction=C.BALL_LATERAL_FRICTION,
-                         rollingFriction=C.BALL_ROLLING_FRICTION, spinningFriction=C.BALL_SPINNING_FRICTION,
-                         restitution=C.BALL_RESTITUTION, linearDamping=0.0, angularDamping=0.0)
+        c.changeDynamics(
+            body,
+            -1,
+            lateralFriction=C.BALL_LATERAL_FRICTION,
+            rollingFriction=C.BALL_ROLLING_FRICTION,
+            spinningFriction=C.BALL_SPINNING_FRICTION,
+            restitution=C.BALL_RESTITUTION,
+            linearDamping=0.0,
+            angularDamping=0.0,
+        )
         return body
 
     # ------------------------------------------------------------------ hot path
@@ -139,9 +166,14 @@ class Physics:
     def render(self, width: int, height: int, target: tuple[float, float]) -> np.ndarray:
         """An RGB picture (height, width, 3) uint8 from above and behind ``target``, tiny renderer."""
         c = self.client
-        view = c.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[target[0], target[1], 0.0],
-                                                   distance=5.0, yaw=0.0, pitch=-65.0, roll=0.0,
-                                                   upAxisIndex=2)
+        view = c.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=[target[0], target[1], 0.0],
+            distance=5.0,
+            yaw=0.0,
+            pitch=-65.0,
+            roll=0.0,
+            upAxisIndex=2,
+        )
         proj = c.computeProjectionMatrixFOV(fov=60.0, aspect=width / height, nearVal=0.1, farVal=30.0)
         _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()

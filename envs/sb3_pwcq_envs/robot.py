@@ -20,8 +20,9 @@ from . import constants as C
 from .actions import ACTION_NVEC, DIRECTION_VALUES, ROTATION_VALUES, SPEED_VALUES
 
 
-def kinematics_matrix(wheel_angles_deg: tuple[float, ...] = C.WHEEL_ANGLES_DEG,
-                      wheel_distance: float = C.WHEEL_DISTANCE) -> np.ndarray:
+def kinematics_matrix(
+    wheel_angles_deg: tuple[float, ...] = C.WHEEL_ANGLES_DEG, wheel_distance: float = C.WHEEL_DISTANCE
+) -> np.ndarray:
     """The 3 x 3 inverse-kinematics matrix: wheel rim speeds = M @ (vx, vy, omega)."""
     a = np.radians(np.asarray(wheel_angles_deg, dtype=np.float64))
     return np.stack([-np.sin(a), np.cos(a), np.full_like(a, wheel_distance)], axis=1)
@@ -43,9 +44,13 @@ def forward_kinematics(wheel_speeds: np.ndarray) -> np.ndarray:
     return FK_MATRIX @ np.asarray(wheel_speeds, dtype=np.float64)
 
 
-def command_twist(speed_pct: float, direction_deg: float, rotation_pct: float,
-                  max_speed: float = C.MAX_SPEED,
-                  max_rotation_speed: float = C.MAX_ROTATION_SPEED) -> np.ndarray:
+def command_twist(
+    speed_pct: float,
+    direction_deg: float,
+    rotation_pct: float,
+    max_speed: float = C.MAX_SPEED,
+    max_rotation_speed: float = C.MAX_ROTATION_SPEED,
+) -> np.ndarray:
     """Body twist of a continuous command ``(speed %, direction deg, rotation %)``."""
     v = speed_pct / 100.0 * max_speed
     d = math.radians(direction_deg)
@@ -71,11 +76,16 @@ class OmniRobot:
     :param battery_min: floor of the battery factor.
     """
 
-    def __init__(self, max_speed: float = C.MAX_SPEED, max_rotation_speed: float = C.MAX_ROTATION_SPEED,
-                 actuator_noise: float = C.ACTUATOR_NOISE, battery_drain: float = 0.0,
-                 battery_min: float = C.BATTERY_MIN,
-                 max_linear_acceleration: float = C.MAX_LINEAR_ACCELERATION,
-                 max_angular_acceleration: float = C.MAX_ANGULAR_ACCELERATION) -> None:
+    def __init__(
+        self,
+        max_speed: float = C.MAX_SPEED,
+        max_rotation_speed: float = C.MAX_ROTATION_SPEED,
+        actuator_noise: float = C.ACTUATOR_NOISE,
+        battery_drain: float = 0.0,
+        battery_min: float = C.BATTERY_MIN,
+        max_linear_acceleration: float = C.MAX_LINEAR_ACCELERATION,
+        max_angular_acceleration: float = C.MAX_ANGULAR_ACCELERATION,
+    ) -> None:
         self.max_speed = max_speed
         self.max_rotation_speed = max_rotation_speed
         self.actuator_noise = actuator_noise
@@ -116,8 +126,7 @@ class OmniRobot:
         self._grips = (grips[0], grips[1], grips[2])
 
     # ------------------------------------------------------------------ per control step
-    def command(self, action: tuple[int, int, int], n0: float, n1: float, n2: float
-                ) -> tuple[float, float, float]:
+    def command(self, action: tuple[int, int, int], n0: float, n1: float, n2: float) -> tuple[float, float, float]:
         """Set the target twist of one control step from an action index.
 
         Each wheel delivers ``grip_i * battery * (1 + noise_i)`` of its command; the forward
@@ -133,9 +142,11 @@ class OmniRobot:
         w1 = c1 * g1 * k * (1.0 + sigma * n1)
         w2 = c2 * g2 * k * (1.0 + sigma * n2)
         f = self._fk
-        self.target = (f[0][0] * w0 + f[0][1] * w1 + f[0][2] * w2,
-                       f[1][0] * w0 + f[1][1] * w1 + f[1][2] * w2,
-                       f[2][0] * w0 + f[2][1] * w1 + f[2][2] * w2)
+        self.target = (
+            f[0][0] * w0 + f[0][1] * w1 + f[0][2] * w2,
+            f[1][0] * w0 + f[1][1] * w1 + f[1][2] * w2,
+            f[2][0] * w0 + f[2][1] * w1 + f[2][2] * w2,
+        )
         return self.target
 
     def drain(self, dt: float) -> None:

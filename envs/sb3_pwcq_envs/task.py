@@ -28,9 +28,12 @@ class GoToBallTask:
     :param angle_noise_deg: std of the perceived angle (deg).
     """
 
-    def __init__(self, distance_noise_fraction: float = C.DISTANCE_NOISE_FRACTION,
-                 distance_noise_floor_cm: float = C.DISTANCE_NOISE_FLOOR_CM,
-                 angle_noise_deg: float = C.ANGLE_NOISE_DEG) -> None:
+    def __init__(
+        self,
+        distance_noise_fraction: float = C.DISTANCE_NOISE_FRACTION,
+        distance_noise_floor_cm: float = C.DISTANCE_NOISE_FLOOR_CM,
+        angle_noise_deg: float = C.ANGLE_NOISE_DEG,
+    ) -> None:
         self.distance_noise_fraction = distance_noise_fraction
         self.distance_noise_floor_cm = distance_noise_floor_cm
         self.angle_noise_deg = angle_noise_deg
@@ -72,8 +75,7 @@ class GoToBallTask:
         dx, dy = ball[0] - robot[0], ball[1] - robot[1]
         return 100.0 * math.hypot(dx, dy), wrap_deg(math.degrees(math.atan2(dy, dx) - robot[2]))
 
-    def perceive(self, distance_cm: float, angle_deg: float, n_distance: float, n_angle: float
-                 ) -> np.ndarray:
+    def perceive(self, distance_cm: float, angle_deg: float, n_distance: float, n_angle: float) -> np.ndarray:
         """The camera's observation ``[distance cm, angle deg]`` (float32) of the true polar position.
 
         :param n_distance, n_angle: standard-normal draws (scaled here), from the env's ``np_random``.

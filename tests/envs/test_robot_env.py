@@ -1,0 +1,355 @@
+"""Tests of the simulated omnidirectional robot env (sb3_pwcq_envs)."""
+
+from __future__ import annotations
+
+import importlib
+import math
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sb3_pwcq_envs
+from sb3_pwcq_envs import constants as C
+from sb3_pwcq_envs.go_to_ball import OmniRobotGoToBallEnv
+from sb3_pwcq_envs.robot import FK_MATRIX, IK_MATRIX, forward_kinematics, inverse_kinematics
+from sb3_pwcq_envs.task import GoToBallTask
+
+NOISELESS = {"actuator_noise": 0.0, "distance_noise_fraction": 0.0, "angle_noise_deg": 0.0}
+
+
+def quiet_env(**kwargs) -> OmniRobotGoToBallEnv:
+    """An unwrapped env with every noise off, so physics can be checked against kinematics."""
+    env = OmniRobotGoToBallEnv(**{**NOISELESS, **kwargs})
+    env.task.distance_noise_floor_cm = 0.0
+    return env
+
+
+def rollout(env: gym.Env, seed: int, n: int = 40, options: dict | None = None) -> list[np.ndarray]:
+    """Observations of ``n`` seeded random actions (the action draws are seeded too)."""
+    obs, _ = env.reset(seed=seed, options=options)
+    env.action_space.seed(seed)
+    out = [obs]
+    for _ in range(n):
+        obs, *_ = env.step(env.action_space.sample())
+        out.append(obs)
+    return out
+
+
+# ---------------------------------------------------------------------------- package and registry
+def test_import_does_not_import_pybullet() -> None:
+    code = "import sys, sb3_pwcq_envs; print('pybullet' in sys.modules or 'pybullet_utils' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_ids_registered_once_with_time_limit() -> None:
+    importlib.reload(sb3_pwcq_envs)  # a second import must not re-register (no error, same spec)
+    for env_id in ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0"):
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == 200
+        assert isinstance(spec.entry_point, str)
+    assert gym.spec("OmniRobotGoToBallNonStationary-v0").kwargs["wheel_fault_after_episodes"] == 100
+
+
+def test_spaces_and_pwcq_defaults() -> None:
+    env = gym.make("OmniRobotGoToBall-v0")
+    assert env.observation_space == gym.spaces.Box(
+        np.array([0, -180], np.float32), np.array([600, 180], np.float32), dtype=np.float32
+    )
+    assert env.action_space == gym.spaces.MultiDiscrete([6, 24, 9])
+    assert env.unwrapped.pwcq_defaults == {
+        "bins": [[0, 50, 100, 200, 350, 600], list(range(-180, 181, 15))],
+        "circular_actions": [False, True, False],
+        "max_reward": 10.0,
+    }
+    env.close()
+
+
+def test_gymnasium_and_sb3_env_checkers() -> None:
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make("OmniRobotGoToBall-v0", render_mode="rgb_array")
+    gym_check(env.unwrapped)
+    sb3_check(env.unwrapped, warn=True)
+    env.close()
+
+
+def test_time_limit_truncates_at_200() -> None:
+    env = gym.make("OmniRobotGoToBall-v0")
+    env.reset(seed=0, options={"ball_position": (-400.0, 0.0)})
+    still = np.array([0, 0, 4])
+    for i in range(200):
+        _, reward, terminated, truncated, _ = env.step(still)
+        assert reward == -1.0 and not terminated
+        assert truncated == (i == 199)
+    env.close()
+
+
+# ---------------------------------------------------------------------------- determinism
+def test_same_seed_fresh_instance_bit_identical() -> None:
+    a, b = gym.make("OmniRobotGoToBall-v0"), gym.make("OmniRobotGoToBall-v0")
+    ta, tb = rollout(a, 7), rollout(b, 7)
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(ta, tb, strict=True))
+    assert rollout(a, 8)[1].tobytes() != ta[1].tobytes()
+
+
+def test_deterministic_after_episode_ending_in_contact() -> None:
+    used, fresh = gym.make("OmniRobotGoToBall-v0"), gym.make("OmniRobotGoToBall-v0")
+    # drive into the ball (placed sideways so it is not a success) and stop while touching it
+    obs, _ = used.reset(seed=3, options={"ball_position": (0.0, 60.0)})
+    for _ in range(15):
+        obs, *_ = used.step(np.array([1, 6, 4]))  # 20 % speed to the left, no rotation
+    assert obs[0] < 40.0  # robot and ball in contact (36 cm centre to centre)
+    ta, tb = rollout(used, 11), rollout(fresh, 11)
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(ta, tb, strict=True))
+
+
+# ---------------------------------------------------------------------------- kinematics
+def test_kinematics_round_trip() -> None:
+    twist = np.array([0.7, -0.3, 1.1])
+    np.testing.assert_allclose(forward_kinematics(inverse_kinematics(twist)), twist)
+    np.testing.assert_allclose(FK_MATRIX @ IK_MATRIX, np.eye(3), atol=1e-12)
+
+
+@pytest.mark.parametrize("direction_idx", [0, 6, 9, 18])
+def test_pure_translation_moves_straight(direction_idx: int) -> None:
+    env = quiet_env()
+    env.reset(seed=0, options={"ball_position": (-600.0, -500.0)})
+    for _ in range(25):
+        env.step(np.array([3, direction_idx, 4]))
+    x, y, yaw = env.physics.robot_pose()
+    heading = math.radians(15 * direction_idx)
+    assert abs(yaw) < 1e-6
+    assert math.hypot(x, y) > 0.8
+    # perpendicular deviation from the commanded line
+    assert abs(-math.sin(heading) * x + math.cos(heading) * y) < 1e-3
+    env.close()
+
+
+@pytest.mark.parametrize("wheel", [0, 1, 2])
+def test_weak_wheel_turns_the_predicted_way(wheel: int) -> None:
+    grips = np.ones(3)
+    grips[wheel] = 0.6
+    commanded = IK_MATRIX @ np.array([1.0, 0.0, 0.0])  # straight ahead
+    predicted_omega = (FK_MATRIX @ (grips * commanded))[2]
+    env = quiet_env()
+    env.inject_wheel_fault(wheel, 0.6)
+    env.reset(seed=0, options={"ball_position": (-600.0, -500.0)})
+    for _ in range(10):
+        env.step(np.array([3, 0, 4]))
+    yaw = env.physics.robot_pose()[2]
+    if abs(predicted_omega) < 1e-9:  # the wheel perpendicular to the motion: it drifts, no turn
+        assert abs(yaw) < 1e-6
+    else:
+        assert np.sign(yaw) == np.sign(predicted_omega) and abs(yaw) > 0.01
+    env.close()
+
+
+def test_acceleration_limit_and_top_speed() -> None:
+    env = quiet_env()
+    env.reset(seed=0, options={"ball_position": (-600.0, 0.0)})
+    env.step(np.array([5, 0, 4]))
+    assert env.physics.robot_pose()[0] == pytest.approx(0.5 * C.MAX_LINEAR_ACCELERATION * 0.04**2, rel=0.3)
+    for _ in range(30):
+        env.step(np.array([5, 0, 4]))
+    x0 = env.physics.robot_pose()[0]
+    env.step(np.array([5, 0, 4]))
+    assert (env.physics.robot_pose()[0] - x0) / 0.04 == pytest.approx(C.MAX_SPEED, rel=1e-3)
+    env.close()
+
+
+# ---------------------------------------------------------------------------- task
+def test_reward_and_termination() -> None:
+    env = quiet_env()
+    stop = np.array([0, 0, 4])
+    env.reset(seed=0, options={"ball_position": (45.0, 0.0)})
+    obs, reward, terminated, truncated, _ = env.step(stop)
+    assert obs[0] == pytest.approx(45.0, abs=0.5) and (reward, terminated, truncated) == (10.0, True, False)
+    for position in [(70.0, 0.0), (45 * math.cos(0.5), 45 * math.sin(0.5))]:  # too far; 28.6 deg off
+        env.reset(seed=0, options={"ball_position": position})
+        _, reward, terminated, _, _ = env.step(stop)
+        assert (reward, terminated) == (-1.0, False)
+    env.close()
+
+
+def test_success_sector_edges() -> None:
+    ok = GoToBallTask.is_success
+    assert ok(np.array([49.9, -15.0], np.float32)) and ok(np.array([0.0, 14.9], np.float32))
+    assert not ok(np.array([49.9, 15.0], np.float32)) and not ok(np.array([50.0, 0.0], np.float32))
+
+
+def test_reset_options_and_camera_range() -> None:
+    env = quiet_env()
+    obs, info = env.reset(seed=0)
+    assert info["distance_cm"] == pytest.approx(250.0, abs=0.5)
+    obs, _ = env.reset(seed=0, options={"ball_position": (0.0, 100.0)})
+    assert obs[0] == pytest.approx(100.0, abs=0.5) and obs[1] == pytest.approx(90.0, abs=0.1)
+    obs, _ = env.reset(seed=0, options={"ball_position": (700.0, 0.0)})
+    assert obs[0] == 600.0
+    distances = [env.reset(seed=s, options={"ball_within_cm": 400})[1]["distance_cm"] for s in range(200)]
+    assert min(distances) >= 60.0 and max(distances) <= 400.5
+    # uniform over the ring's area: the median radius is sqrt((60^2 + 400^2) / 2) = 286 cm
+    assert np.median(distances) == pytest.approx(286.0, abs=25.0)
+    with pytest.raises(ValueError):
+        env.reset(options={"ball_position": (5000.0, 0.0)})
+    env.close()
+
+
+def test_invalid_action_raises() -> None:
+    env = gym.make("OmniRobotGoToBall-v0")
+    env.reset(seed=0)
+    for bad in ([6, 0, 0], [0, 24, 0], [0, 0, 9], [-1, 0, 0], [0.5, 1.0, 2.0], [1, 2], 7):
+        with pytest.raises(ValueError, match="action"):
+            env.unwrapped.step(bad)
+    env.unwrapped.step([1, 2, 3])  # a list of ints is fine
+    env.close()
+
+
+# ---------------------------------------------------------------------------- non-stationarity
+def test_battery_fades_across_episodes_and_recharges() -> None:
+    env = gym.make("OmniRobotGoToBall-v0", battery_drain=0.01)
+    levels = []
+    for episode in range(3):
+        env.reset(seed=episode)
+        for _ in range(20):
+            _, _, _, _, info = env.step(np.array([5, 0, 4]))
+        levels.append(info["battery"])
+    assert levels[0] < 1.0 and levels[1] < levels[0] and levels[2] < levels[1]
+    env.reset(seed=0)
+    assert env.unwrapped.battery == levels[2]  # reset() does not recharge
+    env.unwrapped.recharge()
+    assert env.unwrapped.battery == 1.0
+    env.close()
+
+
+def test_weaker_battery_drives_slower() -> None:
+    env = quiet_env()
+    env.robot.battery = 0.5
+    env.reset(seed=0, options={"ball_position": (-600.0, 0.0)})
+    for _ in range(40):
+        env.step(np.array([5, 0, 4]))
+    x0 = env.physics.robot_pose()[0]
+    env.step(np.array([5, 0, 4]))
+    assert (env.physics.robot_pose()[0] - x0) / 0.04 == pytest.approx(0.5 * C.MAX_SPEED, rel=1e-3)
+    env.close()
+
+
+def test_default_fault_drifts_right() -> None:
+    env = quiet_env()
+    env.inject_wheel_fault()
+    env.reset(seed=0, options={"ball_position": (-600.0, 500.0)})
+    for _ in range(20):
+        env.step(np.array([3, 0, 4]))  # straight ahead, no rotation
+    x, y, yaw = env.physics.robot_pose()
+    assert x > 0.5 and y < -0.02 and yaw < -0.05  # drifted and turned right (clockwise)
+    env.close()
+
+
+def test_wheel_fault_after_episodes_and_on_demand() -> None:
+    env = gym.make("OmniRobotGoToBall-v0", wheel_fault_after_episodes=2, fault_wheel=1)
+    u = env.unwrapped
+    env.reset(seed=0)
+    env.reset()
+    assert u.robot.grips == (1.0, 1.0, 1.0)
+    env.reset()
+    assert u.robot.grips == (1.0, C.FAULT_GRIP, 1.0)
+    u.repair_wheels()
+    assert u.robot.grips == (1.0, 1.0, 1.0)
+    u.inject_wheel_fault(2, 0.3)
+    assert u.robot.grips == (1.0, 1.0, 0.3)
+    env.close()
+
+
+def test_non_stationary_id() -> None:
+    env = gym.make("OmniRobotGoToBallNonStationary-v0")
+    u = env.unwrapped
+    assert u.robot.battery_drain > 0
+    for _ in range(101):
+        env.reset(seed=0)
+    assert min(u.robot.grips) == C.FAULT_GRIP
+    env.close()
+
+
+# ---------------------------------------------------------------------------- process and resources
+def test_many_envs_in_one_process_are_independent() -> None:
+    envs = [gym.make("OmniRobotGoToBall-v0") for _ in range(3)]
+    ids = {e.unwrapped.physics.client_id for e in envs}
+    assert len(ids) == 3
+    alone = rollout(gym.make("OmniRobotGoToBall-v0"), 5, n=20)
+    # interleave: every env steps between the steps of the others
+    for i, e in enumerate(envs):
+        e.reset(seed=5 if i == 0 else 100 + i)
+        e.action_space.seed(5 if i == 0 else 100 + i)
+    mixed = [alone[0]]
+    for _ in range(20):
+        for i, e in enumerate(envs):
+            obs, *_ = e.step(e.action_space.sample())
+            if i == 0:
+                mixed.append(obs)
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(alone, mixed, strict=True))
+    for e in envs:
+        e.close()
+
+
+def _make_env() -> gym.Env:
+    import sb3_pwcq_envs  # noqa: F401  (the subprocess must register the ids itself)
+
+    return gym.make("OmniRobotGoToBall-v0")
+
+
+def test_subproc_vec_env() -> None:
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([_make_env, _make_env])
+    venv.seed(0)
+    obs = venv.reset()
+    assert obs.shape == (2, 2)
+    actions, _ = sb3_pwcq_envs.ExpertController(venv).predict(obs)
+    obs, rewards, _dones, infos = venv.step(actions)
+    assert obs.shape == (2, 2) and rewards.shape == (2,) and len(infos) == 2
+    venv.close()
+
+
+def test_close_releases_client() -> None:
+    env = gym.make("OmniRobotGoToBall-v0")
+    env.reset(seed=0)
+    physics = env.unwrapped.physics
+    assert physics.is_connected()
+    env.close()
+    assert not physics.is_connected()
+    env.close()  # twice is harmless
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_thousand_resets_without_memory_growth() -> None:
+    env = gym.make("OmniRobotGoToBall-v0")
+    for _ in range(100):  # warm up allocator pools
+        env.reset()
+    before = _rss_mb()
+    for _ in range(1000):
+        env.reset()
+    assert _rss_mb() - before < 5.0
+    env.close()
+
+
+# ---------------------------------------------------------------------------- rendering
+def test_rgb_array_render() -> None:
+    env = gym.make("OmniRobotGoToBall-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 3  # floor, robot, marker, ball
+    env.close()
+    blind = gym.make("OmniRobotGoToBall-v0")
+    blind.reset(seed=0)
+    assert blind.render() is None
+    blind.close()
