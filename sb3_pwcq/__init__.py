@@ -1,10 +1,26 @@
 """sb3-pwcq: piecewise-constant and lower-bound tabular Q-learning as Stable-Baselines3 algorithms."""
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot env ids; does not import pybullet)
-from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning, load_model
+from sb3_pwcq.demonstrations import Demonstrations, DemonstrationFormatError, collect_demonstrations
 from sb3_pwcq.policies import TabularPolicy
+from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.tabular import TabularAlgorithm
 
 __version__ = "0.1.0"
 
-__all__ = ["PWCQ", "PWCQLB", "QLB", "QHat", "QLearning", "TabularAlgorithm", "TabularPolicy"]
+__all__ = [
+    "PWCQ",
+    "PWCQLB",
+    "QLB",
+    "DemonstrationFormatError",
+    "Demonstrations",
+    "ExploitationTrial",
+    "ExploitationTrials",
+    "QHat",
+    "QLearning",
+    "TabularAlgorithm",
+    "TabularPolicy",
+    "collect_demonstrations",
+    "load_model",
+]

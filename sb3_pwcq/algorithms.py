@@ -11,6 +11,11 @@ All take the hyperparameters documented on :class:`sb3_pwcq.tabular.TabularAlgor
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.save_util import load_from_zip_file
+
 from sb3_pwcq.collectors import PerStepCollector, PiecewiseConstantCollector
 from sb3_pwcq.rules import LowerBoundRule, MinimaxRule, StandardRule
 from sb3_pwcq.tabular import TabularAlgorithm
@@ -53,3 +58,13 @@ class PWCQLB(TabularAlgorithm):
 
     rule_class = LowerBoundRule
     collector_class = PiecewiseConstantCollector
+
+
+def load_model(path: str | Path, env: Any = None, **kwargs: Any) -> TabularAlgorithm:
+    """Load a saved model with the class that saved it (``QLearning``, ..., ``PWCQLB``)."""
+    data, _, _ = load_from_zip_file(path, load_data=True)
+    name = (data or {}).get("algorithm_name")
+    classes = {cls.__name__: cls for cls in (QLearning, QHat, QLB, PWCQ, PWCQLB)}
+    if name not in classes:
+        raise ValueError(f"{path} was not saved by an sb3-pwcq algorithm (algorithm_name={name!r}).")
+    return classes[name].load(path, env=env, **kwargs)

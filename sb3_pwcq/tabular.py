@@ -25,9 +25,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import LinearSchedule, safe_mean
+from stable_baselines3.common.utils import LinearSchedule, configure_logger, safe_mean
 
 from sb3_pwcq.collectors import Collector
+from sb3_pwcq.demonstrations import Demonstrations, space_to_json
 from sb3_pwcq.exploration import EpsilonGreedy
 from sb3_pwcq.grid import ActionCodec, StateGrid
 from sb3_pwcq.policies import TabularPolicy
@@ -125,6 +126,9 @@ class TabularAlgorithm(BaseAlgorithm):
         self.exploration_delta = exploration_delta
         self.circular_actions = circular_actions
         self.exploration_rate = exploration_initial_eps
+        #: saved with the model, so :func:`sb3_pwcq.load_model` and the CLI can rebuild it without being told
+        self.algorithm_name = type(self).__name__
+        self.env_id = _env_id(self.env)
         # A silent logger until learn() configures the real one, so `model.logger` never raises.
         self._logger = Logger(folder=None, output_formats=[])
         self._rng_state: dict[str, Any] | None = None
@@ -266,9 +270,11 @@ class TabularAlgorithm(BaseAlgorithm):
         self._log_td_sum += abs(target - q)
         self._log_lower += target < q
 
-    def _close_segment(self, env_index: int, next_cell: int, terminated: bool) -> None:
-        """Pop the env's segment and update it with the (SMDP) target."""
-        cell, action, ret, discount, steps = self.collector.pop(env_index)
+    def _close_segment(
+        self, next_cell: int, terminated: bool, collector: Collector | None = None, env_index: int = 0
+    ) -> None:
+        """Pop a segment (of the on-line collector by default) and update it with its (SMDP) target."""
+        cell, action, ret, discount, steps = (collector or self.collector).pop(env_index)
         target = ret if terminated else ret + discount * self.policy.row_max[next_cell]
         self._update(cell, action, target)
         self._log_segments += 1
@@ -361,7 +367,76 @@ class TabularAlgorithm(BaseAlgorithm):
             next_cell = self.policy.grid.cell(info["terminal_observation"])
         self.collector.accumulate(env_index, reward)
         if self.collector.segment_ends(env_index, next_cell, done):
-            self._close_segment(env_index, next_cell, terminated)
+            self._close_segment(next_cell, terminated, env_index=env_index)
+
+    # ------------------------------------------------------------------ the supervised phase
+    def pretrain(self: SelfTabularAlgorithm, demonstrations: Demonstrations, n_epochs: int = 1) -> SelfTabularAlgorithm:
+        """Replay recorded transitions through this algorithm's own rule and collector (the paper's first phase).
+
+        Per-step algorithms update every transition. Piecewise-constant ones replay the recording as held
+        actions: a segment ends when the cell changes or the episode ends (an ordinary SMDP update), or
+        when the demonstrator changes its action inside the same cell ``s``. In that last case the held
+        action ``a`` is closed with the target ``Σ γ^(i−1) r_i + γ^N Q(s, a_next)``: it bootstraps from the
+        action the demonstrator switched to, never from ``Q(s, a)`` itself (which would be a self-update).
+
+        Logs ``pretrain/...`` keys to the model's logger (configuring it as ``learn()`` would, if needed)
+        and does not advance ``num_timesteps``.
+
+        :param demonstrations: the recording (its spaces must be this model's)
+        :param n_epochs: number of passes over the recording
+        """
+        self._check_demonstration_spaces(demonstrations)
+        if n_epochs < 1:
+            raise ValueError(f"n_epochs={n_epochs} must be at least 1.")
+        cells = self.policy.grid.cell_list(demonstrations.observations)
+        next_cells = self.policy.grid.cell_list(demonstrations.next_observations)
+        actions = self.policy.codec.to_index(demonstrations.actions).tolist()
+        ends = (demonstrations.terminated | demonstrations.truncated).tolist()
+        terminated, rewards = demonstrations.terminated.tolist(), demonstrations.rewards.tolist()
+        if not self._custom_logger:  # share one run with the learn() that follows
+            self.set_logger(configure_logger(self.verbose, self.tensorboard_log, type(self).__name__))
+        replay, table = self.collector_class(1, self.gamma), self.policy.q_values
+        self._reset_log_accumulators()
+        for _ in range(n_epochs):
+            replay.reset()
+            for t, action in enumerate(actions):
+                held = replay.held[0]
+                if held >= 0 and action != held:  # switched inside the cell: bootstrap from Q(s, a_next)
+                    cell, _, ret, discount, steps = replay.pop(0)
+                    self._update(cell, held, ret + discount * table.item(cell, action))
+                    self._log_segments += 1
+                    self._log_hold_steps += steps
+                if replay.held[0] < 0:
+                    replay.begin(0, cells[t], action)
+                replay.accumulate(0, rewards[t])
+                if replay.segment_ends(0, next_cells[t], ends[t]):
+                    self._close_segment(next_cells[t], terminated[t], replay)
+        self.logger.record("pretrain/transitions", len(demonstrations) * n_epochs)
+        self.logger.record("pretrain/episodes", demonstrations.n_episodes * n_epochs)
+        self._record_update_stats("pretrain")
+        self.logger.dump(step=self.num_timesteps)
+        return self
+
+    def _check_demonstration_spaces(self, demonstrations: Demonstrations) -> None:
+        for kind, ours, theirs in (
+            ("observation", self.observation_space, demonstrations.observation_space),
+            ("action", self.action_space, demonstrations.action_space),
+        ):
+            if space_to_json(ours) != space_to_json(theirs):
+                raise ValueError(
+                    f"The demonstrations' {kind} space {theirs} is not this model's {ours}; record them on the "
+                    "same env."
+                )
+
+    def replace_last_observation(self, observation: np.ndarray) -> None:
+        """Tell the learner that the training env now shows ``observation`` (shape ``(n_envs, ...)``).
+
+        For callbacks that step the training env themselves between two learning episodes (the
+        exploitation protocol): segments in progress are dropped, learning resumes from this observation.
+        """
+        self._last_obs = observation
+        self._last_cells = self.policy.grid.cell_list(observation)
+        self.collector.reset()
 
     # ------------------------------------------------------------------ logging
     def _reset_log_accumulators(self) -> None:
@@ -386,17 +461,22 @@ class TabularAlgorithm(BaseAlgorithm):
         log("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
         if self.rule.uses_step_size:
             log("train/learning_rate", self._current_lr)
-        log("train/n_updates", self._n_updates, exclude="tensorboard")
-        log("train/q_mean", float(self.policy.q_values.mean()))
-        if self._log_updates:
-            log("train/td_error", self._log_td_sum / self._log_updates)
-            if self.rule.logs_lower_bound_fraction:
-                log("train/lower_bound_fraction", self._log_lower / self._log_updates)
-        if self.collector.logs_hold_steps and self._log_segments:
-            log("train/hold_steps_mean", self._log_hold_steps / self._log_segments)
+        self._record_update_stats("train")
         self.logger.dump(step=self.num_timesteps)
-        self._reset_log_accumulators()
         self._episodes_at_last_dump = self._episode_num
+
+    def _record_update_stats(self, prefix: str) -> None:
+        """Record the table statistics accumulated since the last dump under ``prefix/``, then clear them."""
+        log = self.logger.record
+        log(f"{prefix}/n_updates", self._n_updates, exclude="tensorboard")
+        log(f"{prefix}/q_mean", float(self.policy.q_values.mean()))
+        if self._log_updates:
+            log(f"{prefix}/td_error", self._log_td_sum / self._log_updates)
+            if self.rule.logs_lower_bound_fraction:
+                log(f"{prefix}/lower_bound_fraction", self._log_lower / self._log_updates)
+        if self.collector.logs_hold_steps and self._log_segments:
+            log(f"{prefix}/hold_steps_mean", self._log_hold_steps / self._log_segments)
+        self._reset_log_accumulators()
 
 
 def _accept_sb3_argument_order(
@@ -407,3 +487,14 @@ def _accept_sb3_argument_order(
     if env_is_policy and not (isinstance(policy, str) and policy in aliases):
         return policy, env
     return env, policy
+
+
+def _env_id(env: Any) -> str | None:
+    """The registered id of a VecEnv's first env, if it has one."""
+    if env is None:
+        return None
+    try:
+        spec = env.get_attr("spec", indices=[0])[0]
+    except AttributeError:
+        return None
+    return spec.id if spec is not None else None

@@ -1,0 +1,214 @@
+"""The paper's two-phase experiment as one function: demonstrations → supervised phase → on-line learning
+with an exploitation trial every k episodes. The CLI's ``train`` and the benchmark grid both call it.
+
+Env instances: the demonstrations are recorded on their own fresh env instance (a recording session), and
+learning runs on another fresh instance; so a recording can be reused across algorithms and each run's
+non-stationarity (battery, wheel fault after N episodes) counts the same episodes: the learning episodes
+and the exploitation trials, in order.
+
+The ε and α schedules run over ``episodes × time limit`` env steps, an upper bound of the on-line phase
+(which stops after ``episodes`` learning episodes).
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_pwcq_envs
+from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
+from sb3_pwcq.presets import load_preset
+from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
+from sb3_pwcq.tabular import TabularAlgorithm
+
+#: the CLI's names of the five algorithms
+ALGORITHMS: dict[str, type[TabularAlgorithm]] = {
+    "q": QLearning,
+    "qhat": QHat,
+    "qlb": QLB,
+    "pwcq": PWCQ,
+    "pwcqlb": PWCQLB,
+}
+DEFAULT_TIME_LIMIT = 1000  # env steps, for envs registered without one
+
+
+@dataclass
+class TwoPhaseConfig:
+    """One run of the experiment.
+
+    :param algo: one of :data:`ALGORITHMS` (``q``, ``qhat``, ``qlb``, ``pwcq``, ``pwcqlb``)
+    :param env_id: a registered gymnasium id
+    :param seed: seeds the recording, the model and the learning env
+    :param demo_episodes: demonstration episodes (0: no supervised phase)
+    :param episodes: on-line learning episodes
+    :param exploit_every: learning episodes between two exploitation trials
+    :param hyperparameters: overrides of the env's preset (see :mod:`sb3_pwcq.presets`)
+    :param env_kwargs: keyword arguments of ``gym.make``
+    :param tensorboard_log: folder for tensorboard logs, or None
+    """
+
+    algo: str = "pwcqlb"
+    env_id: str = "OmniRobotGoToBall-v0"
+    seed: int = 0
+    demo_episodes: int = 60
+    episodes: int = 150
+    exploit_every: int = 5
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    tensorboard_log: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo={self.algo!r}: choose one of {sorted(ALGORITHMS)}.")
+        for name in ("demo_episodes", "episodes", "exploit_every"):
+            if getattr(self, name) < (0 if name == "demo_episodes" else 1):
+                raise ValueError(f"{name}={getattr(self, name)} is out of range.")
+
+
+@dataclass
+class TwoPhaseResult:
+    """What one run produced."""
+
+    config: TwoPhaseConfig
+    model: TabularAlgorithm
+    demonstrations: Demonstrations | None
+    trials: list[ExploitationTrial]
+    reference_steps: dict[str, float]
+    learning_steps: int  #: env steps of the on-line phase (exploitation trials excluded)
+    wall_seconds: float
+
+    @property
+    def total_env_steps(self) -> int:
+        """Every env step the run took: demonstrations, learning and exploitation trials."""
+        demo = len(self.demonstrations) if self.demonstrations is not None else 0
+        return demo + self.learning_steps + sum(t.steps for t in self.trials)
+
+
+def make_controller(name: str, env: gym.Env) -> Any:
+    """A reference controller of :mod:`sb3_pwcq_envs` by class name."""
+    try:
+        return getattr(sb3_pwcq_envs, name)(env)
+    except AttributeError:
+        raise ValueError(f"No controller named {name!r} in sb3_pwcq_envs.") from None
+
+
+def record_demonstrations(config: TwoPhaseConfig) -> Demonstrations | None:
+    """The preset's demonstrator drives a fresh env for ``demo_episodes`` episodes (None if 0)."""
+    if config.demo_episodes == 0:
+        return None
+    preset = load_preset(config.env_id)
+    if preset.demonstration_controller is None:
+        raise ValueError(f"{config.env_id} has no demonstration controller in its preset; use demo_episodes=0.")
+    env = gym.make(config.env_id, **config.env_kwargs)
+    try:
+        expert = make_controller(preset.demonstration_controller, env)
+        return collect_demonstrations(
+            env, expert, config.demo_episodes, seed=config.seed, reset_options=preset.demonstration_reset_options
+        )
+    finally:
+        env.close()
+
+
+def reference_steps(env_id: str, n_episodes: int = 20, seed: int = 10_000, **env_kwargs: Any) -> dict[str, float]:
+    """Mean episode length of each of the preset's reference controllers from the default start."""
+    means = {}
+    for label, name in load_preset(env_id).reference_controllers.items():
+        env = gym.make(env_id, **env_kwargs)
+        controller, lengths = make_controller(name, env), []
+        for episode in range(n_episodes):
+            observation, _ = env.reset(seed=seed if episode == 0 else None)
+            steps, done = 0, False
+            while not done:
+                observation, _, terminated, truncated, _ = env.step(controller.predict(observation)[0])
+                steps, done = steps + 1, terminated or truncated
+            lengths.append(steps)
+        env.close()
+        means[label] = float(np.mean(lengths))
+    return means
+
+
+def run_two_phase(
+    config: TwoPhaseConfig,
+    demonstrations: Demonstrations | None = None,
+    references: dict[str, float] | None = None,
+    on_episode: Callable[[int], None] | None = None,
+) -> TwoPhaseResult:
+    """Run the experiment: record (unless ``demonstrations`` are given), pretrain, learn with trials.
+
+    :param config: the run
+    :param demonstrations: a recording to reuse instead of recording one
+    :param references: reference controllers' mean steps to reuse instead of measuring them
+    :param on_episode: called after each learning episode with their count (a progress bar)
+    """
+    start = time.perf_counter()
+    if demonstrations is None:
+        demonstrations = record_demonstrations(config)
+    env = gym.make(config.env_id, **config.env_kwargs)
+    env.reset(seed=config.seed)  # seeds the learning env's random stream; learn() resets it again
+    hyperparameters = {**load_preset(config.env_id).hyperparameters_for(config.algo), **config.hyperparameters}
+    model = ALGORITHMS[config.algo](env, seed=config.seed, tensorboard_log=config.tensorboard_log, **hyperparameters)
+    if demonstrations is not None:
+        model.pretrain(demonstrations)
+    protocol = ExploitationTrials(config.exploit_every, config.episodes, on_episode=on_episode)
+    time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
+    model.learn(total_timesteps=config.episodes * time_limit, callback=protocol, log_interval=config.exploit_every)
+    if references is None:
+        references = reference_steps(config.env_id, **config.env_kwargs)
+    return TwoPhaseResult(
+        config=config,
+        model=model,
+        demonstrations=demonstrations,
+        trials=protocol.trials,
+        reference_steps=references,
+        learning_steps=model.num_timesteps,
+        wall_seconds=time.perf_counter() - start,
+    )
+
+
+def write_trials_csv(trials: list[ExploitationTrial], path: Path) -> Path:
+    """One row per exploitation trial: index, learning episodes so far, steps, return, success."""
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(ExploitationTrial.__dataclass_fields__))
+        writer.writeheader()
+        writer.writerows(trial.as_row() for trial in trials)
+    return path
+
+
+def read_trials_csv(path: Path) -> list[ExploitationTrial]:
+    with path.open(newline="") as handle:
+        return [
+            ExploitationTrial(
+                int(row["index"]),
+                int(row["learning_episodes"]),
+                int(row["steps"]),
+                float(row["episode_return"]),
+                row["success"] == "True",
+            )
+            for row in csv.DictReader(handle)
+        ]
+
+
+def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
+    """``model.zip``, ``demonstrations.npz``, ``exploit.csv`` and ``learning_curve.png`` in ``out_dir``."""
+    from sb3_pwcq.plots import plot_learning_curve
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {"model": out_dir / "model.zip"}
+    result.model.save(paths["model"])
+    if result.demonstrations is not None:
+        paths["demonstrations"] = result.demonstrations.save(out_dir / "demonstrations.npz")
+    paths["exploit"] = write_trials_csv(result.trials, out_dir / "exploit.csv")
+    title = f"{type(result.model).__name__} on {result.config.env_id}, seed {result.config.seed}"
+    time_limit = result.model.env.envs[0].spec.max_episode_steps if result.model.env is not None else None
+    paths["learning_curve"] = plot_learning_curve(
+        result.trials, result.reference_steps, out_dir / "learning_curve.png", title, time_limit
+    )
+    return paths
