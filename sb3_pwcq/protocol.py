@@ -10,7 +10,8 @@ then learning resumes. The trials do not touch the table and do not count as tra
 
 A trial starts from the observation the env shows right after the learning episode ended (the VecEnv
 has just reset it, with the env's default reset); after the trial the env resets again and learning
-resumes from there.
+resumes from there. The callback works with SB3's own algorithms too (DQN, PPO, A2C), so deep baselines
+run under the same protocol.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ class ExploitationTrial:
     steps: int
     episode_return: float
     success: bool  #: the episode terminated (reached its goal) rather than hitting the time limit
+    learning_timesteps: int = 0  #: the learner's ``num_timesteps`` when the trial ran (trials excluded)
 
     def as_row(self) -> dict[str, int | float | bool]:
         return asdict(self)
@@ -85,10 +87,11 @@ class ExploitationTrials(BaseCallback):
 
     def _run_trial(self, observation: np.ndarray) -> None:
         steps, episode_return, success, observation = greedy_episode(self.model, self.training_env, observation)
-        trial = ExploitationTrial(len(self.trials) + 1, self.learning_episodes, steps, episode_return, success)
+        trial = ExploitationTrial(
+            len(self.trials) + 1, self.learning_episodes, steps, episode_return, success, self.num_timesteps
+        )
         self.trials.append(trial)
-        # The VecEnv has reset the env at the trial's end: learning resumes from that observation.
-        self.model.replace_last_observation(observation)
+        self._resume_learning_from(observation)
         self.logger.record("exploit/ep_len", steps)
         self.logger.record("exploit/ep_rew", episode_return)
         self.logger.record("exploit/success", float(success))
@@ -96,6 +99,15 @@ class ExploitationTrials(BaseCallback):
         self.logger.dump(step=self.num_timesteps)
         if self.verbose:
             print(f"exploitation trial {trial.index}: {steps} steps, return {episode_return:.1f}, success {success}")
+
+    def _resume_learning_from(self, observation: np.ndarray) -> None:
+        """The VecEnv reset the env at the trial's end: learning must resume from that observation."""
+        if hasattr(self.model, "replace_last_observation"):  # ours
+            self.model.replace_last_observation(observation)
+        else:
+            # SB3's own algorithms store the step's local ``new_obs`` as their next observation after this
+            # callback returns; VecEnvs return a fresh array each step, so overwriting it in place is safe.
+            self.locals["new_obs"][...] = observation
 
 
 def greedy_episode(model: Any, env: VecEnv, observation: np.ndarray) -> tuple[int, float, bool, np.ndarray]:
