@@ -174,7 +174,7 @@ def run_two_phase(
 
 
 def write_trials_csv(trials: list[ExploitationTrial], path: Path) -> Path:
-    """One row per exploitation trial: index, learning episodes so far, steps, return, success."""
+    """One row per exploitation trial: index, learning episodes so far, steps, return, success, timesteps."""
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(ExploitationTrial.__dataclass_fields__))
         writer.writeheader()
@@ -191,6 +191,7 @@ def read_trials_csv(path: Path) -> list[ExploitationTrial]:
                 int(row["steps"]),
                 float(row["episode_return"]),
                 row["success"] == "True",
+                int(row["learning_timesteps"]),
             )
             for row in csv.DictReader(handle)
         ]
