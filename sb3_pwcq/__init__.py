@@ -2,7 +2,7 @@
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot env ids; does not import pybullet)
 from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning, load_model
-from sb3_pwcq.demonstrations import Demonstrations, DemonstrationFormatError, collect_demonstrations
+from sb3_pwcq.demonstrations import DemonstrationFormatError, Demonstrations, collect_demonstrations
 from sb3_pwcq.policies import TabularPolicy
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.tabular import TabularAlgorithm

@@ -157,8 +157,8 @@ class Demonstrations:
             missing = [name for name in ("meta", *ARRAY_FIELDS) if name not in archive.files]
             if missing:
                 raise DemonstrationFormatError(f"{path} lacks the field(s) {missing}; is it an sb3-pwcq recording?")
-            meta = _read_meta(archive["meta"], path)
-            arrays = {name: archive[name] for name in ARRAY_FIELDS}
+            meta = _read_meta(_read_array(archive, "meta", path), path)
+            arrays = {name: _read_array(archive, name, path) for name in ARRAY_FIELDS}
         for name in ("terminated", "truncated"):
             if arrays[name].dtype != bool:
                 raise DemonstrationFormatError(f"Field '{name}' has dtype {arrays[name].dtype}, expected bool.")
@@ -198,6 +198,7 @@ class Demonstrations:
             observation_space=self.observation_space,
             action_space=self.action_space,
             algorithm_name=metadata.pop("algorithm_name", "sb3-pwcq demonstrations"),
+            description=metadata.pop("description", f"{self.n_episodes} episodes recorded with sb3-pwcq"),
             **metadata,
         )
 
@@ -224,6 +225,13 @@ class Demonstrations:
             env_id=env_spec.id if env_spec is not None else None,
             **{name: np.concatenate(values) for name, values in parts.items()},
         )
+
+
+def _read_array(archive: Any, name: str, path: str | Path) -> np.ndarray:
+    try:
+        return archive[name]
+    except ValueError as error:  # object arrays: they would need pickle, which we never load
+        raise DemonstrationFormatError(f"{path}: field '{name}' cannot be read without pickle ({error}).") from error
 
 
 def _read_meta(raw: np.ndarray, path: str | Path) -> dict[str, Any]:

@@ -24,18 +24,10 @@ from matplotlib.ticker import MaxNLocator
 from PIL import Image
 from stable_baselines3.common.logger import Figure as LoggedFigure
 
-from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.algorithms import load_model
 from sb3_pwcq.tabular import TabularAlgorithm
 from sb3_pwcq_envs.actions import ACTION_NVEC, SPEED_VALUES, action_to_command
 
-#: ``show(algo=...)`` names → algorithm classes
-ALGORITHMS: dict[str, type[TabularAlgorithm]] = {
-    "q": QLearning,
-    "qhat": QHat,
-    "qlb": QLB,
-    "pwcq": PWCQ,
-    "pwcqlb": PWCQLB,
-}
 #: the outputs a figure must not go to: a picture only makes sense as a tensorboard image
 NOT_TENSORBOARD = ("stdout", "log", "json", "csv")
 UNVISITED_COLOUR = "0.85"
@@ -355,31 +347,21 @@ def record_rollout(
     return path
 
 
-def show(
-    model_path: str,
-    out_dir: str | None = None,
-    video: bool = False,
-    env_id: str | None = None,
-    algo: str | None = None,
-) -> list[Path]:
+def show(model_path: str, out_dir: str | None = None, video: bool = False, env_id: str | None = None) -> list[Path]:
     """Load a saved model and write its pictures (and optionally a rollout GIF): ``sb3-pwcq show MODEL``.
 
-    :param model_path: the saved ``.zip``
+    :param model_path: the saved ``.zip`` (loaded with the class that saved it)
     :param out_dir: where to write (default: the model's folder)
     :param video: also write ``rollout.gif`` of one greedy episode
-    :param env_id: env of the rollout (default ``OmniRobotGoToBall-v0``)
-    :param algo: the algorithm that trained it (``q``, ``qhat``, ``qlb``, ``pwcq``, ``pwcqlb``); only names the
-        pictures: the zip does not record the class, and every algorithm shares the data layout, so by
-        default it is loaded as ``PWCQLB`` and titled by the file name
+    :param env_id: env of the rollout (default: the env the model was trained on)
     :return: the paths written
     """
-    if algo is not None and algo.lower() not in ALGORITHMS:
-        raise ValueError(f"algo={algo!r} is not one of {sorted(ALGORITHMS)}.")
-    algorithm = ALGORITHMS[algo.lower()] if algo else PWCQLB
-    model = algorithm.load(model_path, device="cpu")
-    title = algorithm.__name__ if algo else Path(model_path).stem
+    model = load_model(model_path, device="cpu")
     out = Path(out_dir) if out_dir is not None else Path(model_path).resolve().parent
-    paths = save_pictures(model, out, title)
+    paths = save_pictures(model, out, model.algorithm_name)
     if video:
-        paths.append(record_rollout(model, env_id or "OmniRobotGoToBall-v0", out / "rollout.gif"))
+        rollout_env = env_id or model.env_id
+        if rollout_env is None:
+            raise ValueError("The model does not know its env; pass env_id for the rollout.")
+        paths.append(record_rollout(model, rollout_env, out / "rollout.gif"))
     return paths

@@ -8,10 +8,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")  # files only: never needs a display
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
+import matplotlib.pyplot as plt
+from matplotlib.axes import Axes
 
-from sb3_pwcq.protocol import ExploitationTrial  # noqa: E402
+from sb3_pwcq.protocol import ExploitationTrial
 
 REFERENCE_STYLE = {"sub_optimal": ("tab:orange", "sub-optimal controller"), "expert": ("tab:green", "expert")}
 

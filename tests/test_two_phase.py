@@ -1,0 +1,231 @@
+"""Demonstrations, the supervised phase, the exploitation protocol, presets and the CLI."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from stable_baselines3.common.logger import Logger
+
+from sb3_pwcq import (
+    PWCQ,
+    PWCQLB,
+    DemonstrationFormatError,
+    Demonstrations,
+    ExploitationTrials,
+    QLearning,
+    collect_demonstrations,
+)
+from sb3_pwcq.cli import main
+from sb3_pwcq.experiment import read_trials_csv
+from sb3_pwcq_envs import SuboptimalController
+from tests.test_sb3_citizenship import Recorder
+from tests.toy_envs import Chain
+
+ROBOT = "OmniRobotGoToBall-v0"
+
+
+@pytest.fixture(scope="module")
+def robot_demos() -> Demonstrations:
+    env = gym.make(ROBOT)
+    return collect_demonstrations(env, SuboptimalController(env), 60, seed=0, reset_options={"ball_within_cm": 400})
+
+
+def hand_recording() -> Demonstrations:
+    """s0 –a0→ s0 (−1), s0 –a1→ s1 (−1): the demonstrator switched inside s0; s1 –a1→ s2 (+10, terminal)."""
+    return Demonstrations(
+        observation_space=spaces.Discrete(3),
+        action_space=spaces.Discrete(2),
+        observations=np.array([0, 0, 1]),
+        actions=np.array([0, 1, 1]),
+        rewards=np.array([-1.0, -1.0, 10.0]),
+        next_observations=np.array([0, 1, 2]),
+        terminated=np.array([False, False, True]),
+        truncated=np.array([False, False, False]),
+    )
+
+
+def test_import_does_not_load_pybullet() -> None:
+    code = "import sb3_pwcq, sys; assert 'pybullet' not in sys.modules, 'pybullet imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_record_save_load_round_trip(robot_demos: Demonstrations, tmp_path) -> None:
+    assert robot_demos.n_episodes == 60 and robot_demos.env_id == ROBOT
+    path = robot_demos.save(tmp_path / "demos.npz")
+    loaded = Demonstrations.load(path)
+    for name in ("observations", "actions", "rewards", "next_observations", "terminated", "truncated"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(robot_demos, name))
+    assert loaded.observation_space == robot_demos.observation_space
+    assert loaded.action_space == robot_demos.action_space and loaded.env_id == ROBOT
+
+
+def corrupt(tmp_path, **changes) -> str:
+    demos = hand_recording()
+    arrays = {n: getattr(demos, n) for n in ("observations", "actions", "rewards", "next_observations")}
+    arrays |= {"terminated": demos.terminated, "truncated": demos.truncated}
+    demos.save(tmp_path / "good.npz")
+    with np.load(tmp_path / "good.npz") as archive:
+        arrays["meta"] = archive["meta"]
+    for key, value in changes.items():
+        if value is None:
+            arrays.pop(key)
+        else:
+            arrays[key] = value
+    np.savez(tmp_path / "bad.npz", **arrays)
+    return str(tmp_path / "bad.npz")
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        (dict(rewards=None), "lacks the field"),
+        (dict(meta=np.array('{"format": "something-else"}')), "not an sb3-pwcq recording"),
+        (dict(meta=np.array("not json")), "not JSON"),
+        (dict(rewards=np.zeros(5)), "shape"),
+        (dict(actions=np.zeros((3, 2))), "shape"),
+        (dict(terminated=np.zeros(3, dtype=np.int64)), "dtype"),
+        (dict(rewards=np.array(["a", "b", "c"])), "dtype"),
+    ],
+)
+def test_bad_files_are_named(changes: dict, match: str, tmp_path) -> None:
+    with pytest.raises(DemonstrationFormatError, match=match):
+        Demonstrations.load(corrupt(tmp_path, **changes))
+
+
+def test_not_an_npz_and_pickled_content(tmp_path) -> None:
+    (tmp_path / "notes.npz").write_text("hello")
+    with pytest.raises(DemonstrationFormatError, match="not a readable"):
+        Demonstrations.load(tmp_path / "notes.npz")
+    with pytest.raises(DemonstrationFormatError):
+        Demonstrations.load(corrupt(tmp_path, actions=np.array([{}, {}, {}], dtype=object)))
+
+
+def test_pretrain_refuses_other_spaces_before_touching_the_table(robot_demos: Demonstrations) -> None:
+    model = QLearning(Chain())
+    before = model.q_table.copy()
+    with pytest.raises(ValueError, match="observation space"):
+        model.pretrain(robot_demos)
+    np.testing.assert_array_equal(model.q_table, before)
+
+
+HAND = dict(learning_rate=0.5, gamma=0.5, visit_decay=0.0)
+START = np.array([[6.0, 4.0], [0.0, 0.0], [0.0, 0.0]])
+
+
+def test_pwc_replay_switch_inside_a_cell_by_hand() -> None:
+    # Segment (s0, a0) ends when the demonstrator switches to a1 in s0: U = −1 + .5·Q(s0, a1) = −1 + 2 = 1
+    #   → Q(0,0) = 6 + .5(1 − 6) = 3.5   (bootstrapping from Q(s0, a0) itself would give U = 2, Q = 4)
+    # Segment (s0, a1) ends on the cell change: U = −1 + .5·max Q(s1,·) = −1 → Q(0,1) = 4 + .5(−1 − 4) = 1.5
+    # Segment (s1, a1) ends on termination: U = 10 → Q(1,1) = 5
+    model = PWCQ(Chain(), seed=0, **HAND)
+    model.q_table = START
+    model.pretrain(hand_recording())
+    np.testing.assert_array_equal(model.q_table, [[3.5, 1.5], [0.0, 5.0], [0.0, 0.0]])
+    assert model.num_timesteps == 0
+
+
+def test_per_step_replay_by_hand() -> None:
+    # t0: U = −1 + .5·max(6, 4) = 2 → Q(0,0) = 4 ; t1: U = −1 → Q(0,1) = 1.5 ; t2: U = 10 → Q(1,1) = 5
+    model = QLearning(Chain(), seed=0, **HAND)
+    model.q_table = START
+    recorder = Recorder()
+    model.set_logger(Logger(folder=None, output_formats=[recorder]))
+    model.pretrain(hand_recording(), n_epochs=1)
+    np.testing.assert_array_equal(model.q_table, [[4.0, 1.5], [0.0, 5.0], [0.0, 0.0]])
+    assert recorder.dumps[-1]["pretrain/transitions"] == 3 and "pretrain/td_error" in recorder.dumps[-1]
+
+
+@pytest.mark.parametrize("algo_class", [QLearning, PWCQLB])
+def test_pretraining_alone_reaches_the_ball(algo_class: type, robot_demos: Demonstrations) -> None:
+    # Measured: 20/20 (QLearning) and 16/20 (PWCQLB) from the paper's start. The floor of 12/20 leaves room
+    # for the sensor noise of other seeds while still failing a policy that does not follow the demonstrator.
+    env = gym.make(ROBOT)
+    model = algo_class(env, seed=0, q_init=-100.0).pretrain(robot_demos)
+    successes = 0
+    for episode in range(20):
+        observation, _ = env.reset(seed=100 + episode)
+        done = terminated = False
+        while not done:
+            observation, _, terminated, truncated, _ = env.step(model.predict(observation, deterministic=True)[0])
+            done = terminated or truncated
+        successes += terminated
+    assert successes >= 12
+
+
+def test_protocol_thirty_trials_that_do_not_update_the_table() -> None:
+    model = QLearning(Chain(), seed=0)
+    recorder = Recorder()
+    model.set_logger(Logger(folder=None, output_formats=[recorder]))
+    protocol = ExploitationTrials(every=5, max_learning_episodes=150)
+    model.learn(total_timesteps=10_000, callback=protocol)
+    assert len(protocol.trials) == 30 and protocol.learning_episodes == 150
+    assert [t.learning_episodes for t in protocol.trials] == list(range(5, 151, 5))
+    assert model.num_timesteps == 300  # 150 learning episodes of 2 steps; the trials' steps are not counted
+    assert model.policy.visits.sum() == 300  # ... and did not update the table
+    assert all(t.steps == 2 and t.success and t.episode_return == 9.0 for t in protocol.trials)
+    exploit = [d for d in recorder.dumps if "exploit/ep_len" in d]
+    assert len(exploit) == 30 and exploit[0]["exploit/success"] == 1.0
+
+
+def test_protocol_needs_one_env() -> None:
+    from stable_baselines3.common.env_util import make_vec_env
+
+    with pytest.raises(ValueError, match="n_envs=1"):
+        QLearning(make_vec_env(Chain, n_envs=2)).learn(100, callback=ExploitationTrials())
+
+
+TINY = ["--env", ROBOT, "--demo-episodes", "2", "--episodes", "4", "--exploit-every", "2", "--no-progress"]
+
+
+def test_cli_train_writes_every_file_and_is_deterministic(tmp_path) -> None:
+    for name in ("a", "b"):
+        main(["train", "--algo", "pwcqlb", "--seed", "3", "--out", str(tmp_path / name), *TINY])
+    out = tmp_path / "a"
+    for name in ("model.zip", "demonstrations.npz", "exploit.csv", "learning_curve.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert list((out / "tensorboard").rglob("events.out.tfevents.*"))
+    assert len(read_trials_csv(out / "exploit.csv")) == 2
+    assert (out / "exploit.csv").read_bytes() == (tmp_path / "b" / "exploit.csv").read_bytes()
+    np.testing.assert_array_equal(
+        Demonstrations.load(out / "demonstrations.npz").actions,
+        Demonstrations.load(tmp_path / "b" / "demonstrations.npz").actions,
+    )
+    main(["evaluate", str(out / "model.zip"), "--episodes", "2"])
+    main(["show", str(out / "model.zip")])
+    assert (out / "policy_map.png").exists()
+
+
+def test_cli_overrides_and_reused_demos(tmp_path, robot_demos: Demonstrations) -> None:
+    robot_demos.save(tmp_path / "demos.npz")
+    args = ["train", "--algo", "qhat", "--demos", str(tmp_path / "demos.npz"), "--out", str(tmp_path / "run")]
+    main([*args, *TINY, "--set", "exploration_delta=[0, 1, 0]", "--set", "q_init=50"])
+    from sb3_pwcq import load_model
+
+    model = load_model(tmp_path / "run" / "model.zip")
+    assert model.exploration_delta == [0, 1, 0] and model.q_init == 50 and model.algorithm_name == "QHat"
+    with pytest.raises(SystemExit):
+        main(["train", "--algo", "dqn", "--out", str(tmp_path / "x")])
+
+
+def test_module_entry_point() -> None:
+    result = subprocess.run([sys.executable, "-m", "sb3_pwcq", "--help"], capture_output=True, text=True, check=True)
+    assert "train" in result.stdout and "evaluate" in result.stdout
+
+
+def test_minari_round_trip(robot_demos: Demonstrations, tmp_path, monkeypatch) -> None:
+    pytest.importorskip("minari")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    small = Demonstrations.load(robot_demos.save(tmp_path / "d.npz"))
+    dataset = small.to_minari("sb3pwcq/robot/demo-v0")
+    back = Demonstrations.from_minari(dataset)
+    for name in ("observations", "actions", "rewards", "next_observations", "terminated", "truncated"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(small, name))
+    assert back.n_episodes == 60
+    model = PWCQLB(gym.make(ROBOT), q_init=-100.0)
+    model.pretrain(back)  # a Minari recording bootstraps a model
+    assert model.policy.visits.sum() > 0
