@@ -4,6 +4,7 @@
                    --exploit-every 5 --seed 0 --out results/pwcqlb-s0
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
+    sb3-pwcq reproduce [--backend ray] [--seeds 0 1 2 3 4] ...
 """
 
 from __future__ import annotations
@@ -69,6 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", type=Path, help="output folder (default: the model's)")
     show.add_argument("--video", action="store_true", help="also a short greedy rollout as a GIF")
     show.add_argument("--env", help="env id for the rollout (default: the one the model was trained on)")
+    reproduce = commands.add_parser(
+        "reproduce", add_help=False, help="the Figure 2 grid (sb3-pwcq reproduce --help for its options)"
+    )
+    reproduce.add_argument("arguments", nargs=argparse.REMAINDER)
     return parser
 
 
@@ -168,9 +173,20 @@ def show(args: argparse.Namespace) -> None:
     console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
+def reproduce(args: argparse.Namespace) -> None:
+    from sb3_pwcq.reproduce import main as reproduce_main
+
+    reproduce_main(args.arguments)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    {"train": train, "evaluate": evaluate, "show": show}[args.command](args)
+    parser = build_parser()
+    args, unknown = parser.parse_known_args(argv)
+    if args.command == "reproduce":  # its options belong to sb3_pwcq.reproduce's own parser
+        args.arguments = [*unknown, *args.arguments]
+    elif unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    {"train": train, "evaluate": evaluate, "show": show, "reproduce": reproduce}[args.command](args)
 
 
 if __name__ == "__main__":
