@@ -17,6 +17,8 @@ Actions
 
 from __future__ import annotations
 
+import bisect
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -54,6 +56,7 @@ class StateGrid:
             self.edges = _box_edges(observation_space, bins)
             # Inner edges only: searchsorted on them gives the cell, clipped into the outer cells for free.
             self._inner_edges = [e[1:-1] for e in self.edges]
+            self._inner_edge_lists = [e.tolist() for e in self._inner_edges]
             self.shape = tuple(len(e) - 1 for e in self.edges)
         else:
             raise _unsupported(
@@ -91,10 +94,24 @@ class StateGrid:
         return np.ravel_multi_index(index, self.shape).astype(np.int64)
 
     def cell_list(self, observations: np.ndarray) -> list[int]:
-        """Cells of a batch as a Python list (what the per-step loop indexes with)."""
+        """Cells of a batch as a Python list (what the per-step loop indexes with).
+
+        Same result as :meth:`cells`; for Box grids it bisects plain lists, which for the few observations
+        of one env step is several times cheaper than numpy's vectorised calls.
+        """
         if self.is_identity:
             return np.asarray(observations).reshape(-1).tolist()
-        return self.cells(observations).tolist()
+        if not self.edges:
+            return self.cells(observations).tolist()
+        cells = []
+        for row in np.asarray(observations).reshape(-1, len(self.shape)).tolist():
+            cell = 0
+            for value, edges, size in zip(row, self._inner_edge_lists, self.shape, strict=True):
+                if not math.isfinite(value):
+                    self.cells(np.array([row]))  # raises the NaN/inf error with the whole observation
+                cell = cell * size + bisect.bisect_right(edges, value)
+            cells.append(cell)
+        return cells
 
     def cell(self, observation: np.ndarray | int) -> int:
         """Cell index of a single observation."""

@@ -20,6 +20,15 @@ def test_paper_grid_cells_and_clipping() -> None:
     np.testing.assert_array_equal(grid.cells(obs), [np.ravel_multi_index(e, (5, 24)) for e in expected])
 
 
+def test_cell_list_agrees_with_cells() -> None:
+    grid = StateGrid(ROBOT_OBS, PAPER_BINS)
+    rng = np.random.default_rng(0)
+    obs = np.concatenate([rng.uniform([-50, -200], [700, 200], size=(2000, 2)), [[50, 15], [350, -180], [600, 180]]])
+    assert grid.cell_list(obs) == grid.cells(obs).tolist()
+    with pytest.raises(ValueError, match="NaN or infinity"):
+        grid.cell_list(np.array([[10.0, np.nan]]))
+
+
 def test_uniform_bins_from_bounds() -> None:
     grid = StateGrid(spaces.Box(-1.0, 1.0, shape=(2,)), [4, 2])
     np.testing.assert_array_equal(grid.cells(np.array([[-1, -1], [-0.49, 0.0], [0.99, 0.99]])), [0, 3, 7])
