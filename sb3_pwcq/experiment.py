@@ -198,7 +198,9 @@ def read_trials_csv(path: Path) -> list[ExploitationTrial]:
 
 
 def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
-    """``model.zip``, ``demonstrations.npz``, ``exploit.csv`` and ``learning_curve.png`` in ``out_dir``."""
+    """``model.zip``, ``demonstrations.npz``, ``exploit.csv``, ``learning_curve.png`` and the model's pictures
+    (``policy_map.png`` where the grid allows, ``q_values.png``; also logged as tensorboard images)."""
+    from sb3_pwcq.pictures import log_pictures, save_pictures
     from sb3_pwcq.plots import plot_learning_curve
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -212,4 +214,7 @@ def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
     paths["learning_curve"] = plot_learning_curve(
         result.trials, result.reference_steps, out_dir / "learning_curve.png", title, time_limit
     )
+    for picture in save_pictures(result.model, out_dir, type(result.model).__name__):
+        paths[picture.stem] = picture
+    log_pictures(result.model)  # the same pictures as tensorboard images
     return paths

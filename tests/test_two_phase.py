@@ -186,7 +186,7 @@ def test_cli_train_writes_every_file_and_is_deterministic(tmp_path) -> None:
     for name in ("a", "b"):
         main(["train", "--algo", "pwcqlb", "--seed", "3", "--out", str(tmp_path / name), *TINY])
     out = tmp_path / "a"
-    for name in ("model.zip", "demonstrations.npz", "exploit.csv", "learning_curve.png"):
+    for name in ("model.zip", "demonstrations.npz", "exploit.csv", "learning_curve.png", "policy_map.png"):
         assert (out / name).stat().st_size > 0, name
     assert list((out / "tensorboard").rglob("events.out.tfevents.*"))
     assert len(read_trials_csv(out / "exploit.csv")) == 2
