@@ -33,7 +33,7 @@ import os
 import re
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +44,7 @@ import numpy as np
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)
 from sb3_pwcq.experiment import read_trials_csv, reference_steps, write_trials_csv
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
+from sb3_pwcq.scaleout import process_pool
 from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, scale_observation
 
 DEFAULT_ENV = "OmniRobotGoToBall-v0"
@@ -177,7 +178,7 @@ def run_grid(specs: list[RunSpec], out_dir: Path, workers: int) -> None:
     """Run every spec in a process pool, merging each finished run into ``runs.json`` as it completes."""
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with process_pool(workers) as pool:
         futures = {pool.submit(run_file, spec, out_dir): spec for spec in specs}
         for future in as_completed(futures):
             meta = future.result()

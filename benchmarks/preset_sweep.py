@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 import itertools
 import statistics
-from concurrent.futures import ProcessPoolExecutor
 
 from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, reference_steps, run_two_phase
+from sb3_pwcq.scaleout import process_pool
 
 GRID = {
     "learning_rate": [0.1, 0.3],
@@ -41,7 +41,7 @@ def main() -> None:
     references = reference_steps("OmniRobotGoToBall-v0")
     settings = [dict(zip(GRID, values, strict=True)) for values in itertools.product(*GRID.values())]
     jobs = [(args.algo, seed, setting, references) for setting in settings for seed in args.seeds]
-    with ProcessPoolExecutor(args.workers) as pool:
+    with process_pool(args.workers) as pool:
         results = list(pool.map(one_run, *zip(*jobs, strict=True)))
 
     print(f"# {args.algo} on OmniRobotGoToBall-v0, seeds {args.seeds}; references {references}\n")

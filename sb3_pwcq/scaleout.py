@@ -7,6 +7,7 @@ which worker) ran a job. Progress for the whole grid is shown with rich.
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
@@ -14,6 +15,12 @@ from typing import Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 BACKENDS = ("local", "ray", "serial")
+
+
+def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
+    """A process pool whose workers are *spawned*, not forked: forking a process that already runs threads
+    (tensorboard writers, torch, a Ray client) can deadlock the child."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
 def _progress(disable: bool) -> Progress:
@@ -52,7 +59,7 @@ def run_grid(
                 results[index] = function(job)
                 progress.advance(task)
         elif backend == "local":
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            with process_pool(workers) as pool:
                 futures = {pool.submit(function, job): index for index, job in enumerate(jobs)}
                 for future in as_completed(futures):
                     results[futures[future]] = future.result()

@@ -114,12 +114,11 @@ def test_wrapped_robot_env_passes_gymnasium_env_checker() -> None:
 
 
 def load_baselines() -> Any:
-    """``benchmarks/`` is not a package: load the script as a module."""
-    spec = importlib.util.spec_from_file_location("baselines_benchmark", BASELINES)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # the process pool pickles its functions by module name
-    spec.loader.exec_module(module)
-    return module
+    """``benchmarks/`` is not a package: import the script from its folder, which also goes on ``sys.path`` so
+    the process pool's spawned workers can import it by the same name."""
+    if str(BASELINES.parent) not in sys.path:
+        sys.path.insert(0, str(BASELINES.parent))
+    return importlib.import_module("baselines")
 
 
 def test_baselines_smoke_writes_csvs(tmp_path: Path) -> None:
