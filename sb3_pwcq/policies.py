@@ -27,6 +27,9 @@ from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_pwcq.grid import ActionCodec, BinsSpec, StateGrid
 
+#: rows up to this many actions are scanned in Python when drawing among tied maxima
+SMALL_ROW = 32
+
 
 class TabularPolicy(BasePolicy):
     """A Q-table over the cells of a state grid and the (raveled) actions; acts greedily.
@@ -95,10 +98,19 @@ class TabularPolicy(BasePolicy):
 
     def sample_greedy(self, cell: int, rng: np.random.Generator) -> int:
         """A greedy action of ``cell``, uniform among tied maxima."""
-        if self.row_ties[cell] == 1:
+        n_ties = self.row_ties[cell]
+        if n_ties == 1:
             return self.row_greedy[cell]
-        ties = np.flatnonzero(self.q_values[cell] == self.row_max[cell])
-        return int(ties[rng.integers(len(ties))])
+        pick = int(rng.integers(n_ties))
+        if self.codec.n_actions > SMALL_ROW:
+            return int(np.flatnonzero(self.q_values[cell] == self.row_max[cell])[pick])
+        best = self.row_max[cell]  # a short row: scanning a list beats numpy's call overhead
+        for action, value in enumerate(self.q_values[cell].tolist()):
+            if value == best:
+                if pick == 0:
+                    return action
+                pick -= 1
+        raise AssertionError("row_ties out of date")  # unreachable while the cache is exact
 
     def set_q_values(self, values: np.ndarray) -> None:
         """Replace the whole table (same shape) and refresh the cache."""

@@ -226,6 +226,7 @@ class TabularAlgorithm(BaseAlgorithm):
         if self._rng_state is not None:
             self._rng.bit_generator.state = self._rng_state
         self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
+        self._lr_varies = callable(self.learning_rate)  # a constant α needs no per-step schedule call
 
     def _excluded_save_params(self) -> list[str]:
         # Rebuilt by _setup_model; the random state is saved as a plain dict (_rng_state) instead.
@@ -353,7 +354,8 @@ class TabularAlgorithm(BaseAlgorithm):
         self._update_info_buffer(infos, dones)
         self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
-        self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
+        if self._lr_varies:
+            self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
         callback.update_locals(
             {"actions": actions, "new_obs": new_obs, "rewards": rewards, "dones": dones, "infos": infos}
         )
