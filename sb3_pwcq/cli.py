@@ -64,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, default=20)
     evaluate.add_argument("--env", help="env id (default: the one the model was trained on)")
     evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON, as given to train")
 
     show = commands.add_parser("show", help="policy map and Q-value pictures of a saved model")
     show.add_argument("model", type=Path)
@@ -146,7 +147,7 @@ def evaluate(args: argparse.Namespace) -> None:
     env_id = args.env or model.env_id
     if env_id is None:
         raise SystemExit("The model does not know its env; pass --env.")
-    venv = make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=args.seed)
+    venv = make_vec_env(lambda: gym.make(env_id, **args.env_kwargs), n_envs=1, seed=args.seed)
     observation, lengths, returns, successes = venv.reset(), [], [], 0
     for _ in range(args.episodes):
         steps, episode_return, success, observation = greedy_episode(model, venv, observation)

@@ -47,17 +47,20 @@ def space_to_json(space: spaces.Space) -> dict[str, Any]:
     raise TypeError(f"Demonstrations support Discrete, MultiDiscrete and Box spaces, not {space}.")
 
 
-def space_from_json(data: dict[str, Any]) -> spaces.Space:
+def space_from_json(data: Any) -> spaces.Space:
     """Inverse of :func:`space_to_json`."""
-    kind = data.get("type")
-    if kind == "Discrete":
-        return spaces.Discrete(data["n"], start=data["start"])
-    if kind == "MultiDiscrete":
-        return spaces.MultiDiscrete(data["nvec"], start=data["start"])
-    if kind == "Box":
-        dtype = np.dtype(data["dtype"])
-        return spaces.Box(np.array(data["low"], dtype=dtype), np.array(data["high"], dtype=dtype), dtype=dtype)
-    raise DemonstrationFormatError(f"Unknown space description {data!r}.")
+    try:
+        kind = data.get("type")
+        if kind == "Discrete":
+            return spaces.Discrete(data["n"], start=data["start"])
+        if kind == "MultiDiscrete":
+            return spaces.MultiDiscrete(data["nvec"], start=data["start"])
+        if kind == "Box":
+            dtype = np.dtype(data["dtype"])
+            return spaces.Box(np.array(data["low"], dtype=dtype), np.array(data["high"], dtype=dtype), dtype=dtype)
+    except (AttributeError, KeyError, TypeError, ValueError) as error:
+        raise DemonstrationFormatError(f"Damaged space description {data!r:.120} ({error!r}).") from error
+    raise DemonstrationFormatError(f"Unknown space description {data!r:.120}.")
 
 
 @dataclass
@@ -110,6 +113,8 @@ class Demonstrations:
             start = end
 
     def _check(self) -> None:
+        if self.rewards.ndim != 1:
+            raise DemonstrationFormatError(f"Field 'rewards' has shape {self.rewards.shape}, expected (n,).")
         n = len(self.rewards)
         obs_shape, action_shape = self.observation_space.shape, self.action_space.shape
         expected = {
@@ -129,6 +134,16 @@ class Demonstrations:
             kind = getattr(self, name).dtype.kind
             if kind not in "iuf":
                 raise DemonstrationFormatError(f"Field '{name}' has dtype {getattr(self, name).dtype}, not numeric.")
+        if not np.isfinite(self.rewards).all():
+            raise DemonstrationFormatError("Field 'rewards' contains NaN or infinity.")
+        for name, space in (
+            ("observations", self.observation_space),
+            ("next_observations", self.observation_space),
+            ("actions", self.action_space),
+        ):
+            problem = _outside(getattr(self, name), space)
+            if problem:
+                raise DemonstrationFormatError(f"Field '{name}' {problem} for {space}.")
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | Path) -> Path:
@@ -153,6 +168,8 @@ class Demonstrations:
             archive = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as error:
             raise DemonstrationFormatError(f"{path} is not a readable .npz file: {error}") from error
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise DemonstrationFormatError(f"{path} holds a single array, not an sb3-pwcq recording (.npz).")
         with archive:
             missing = [name for name in ("meta", *ARRAY_FIELDS) if name not in archive.files]
             if missing:
@@ -165,8 +182,8 @@ class Demonstrations:
         if arrays["rewards"].dtype.kind != "f":
             raise DemonstrationFormatError(f"Field 'rewards' has dtype {arrays['rewards'].dtype}, expected float.")
         return cls(
-            observation_space=space_from_json(meta.pop("observation_space")),
-            action_space=space_from_json(meta.pop("action_space")),
+            observation_space=space_from_json(meta.pop("observation_space", None)),
+            action_space=space_from_json(meta.pop("action_space", None)),
             env_id=meta.pop("env_id", None),
             meta={k: v for k, v in meta.items() if k not in ("format", "version")},
             **arrays,
@@ -216,8 +233,12 @@ class Demonstrations:
             parts["next_observations"].append(observations[1:])
             parts["actions"].append(np.asarray(episode.actions))
             parts["rewards"].append(np.asarray(episode.rewards, dtype=np.float64))
-            parts["terminated"].append(np.asarray(episode.terminations, dtype=bool))
-            parts["truncated"].append(np.asarray(episode.truncations, dtype=bool))
+            terminated = np.asarray(episode.terminations, dtype=bool)
+            truncated = np.asarray(episode.truncations, dtype=bool).copy()
+            if len(truncated) and not (terminated[-1] or truncated[-1]):
+                truncated[-1] = True  # an episode that ends unflagged was cut: never replay across it
+            parts["terminated"].append(terminated)
+            parts["truncated"].append(truncated)
         env_spec = dataset.spec.env_spec
         return cls(
             observation_space=dataset.observation_space,
@@ -225,6 +246,20 @@ class Demonstrations:
             env_id=env_spec.id if env_spec is not None else None,
             **{name: np.concatenate(values) for name, values in parts.items()},
         )
+
+
+def _outside(values: np.ndarray, space: spaces.Space) -> str | None:
+    """Why ``values`` (one row per step) do not fit ``space``, or None. Box values may lie beyond the bounds
+    (the grid files them into the outer cells, as at run time) but must be finite."""
+    if isinstance(space, spaces.Box):
+        return None if np.isfinite(values).all() else "contains NaN or infinity"
+    if not np.array_equal(values, np.round(values)):
+        return "has non-integral values"
+    nvec = space.n if isinstance(space, spaces.Discrete) else space.nvec
+    low = np.asarray(space.start)
+    if np.any(values < low) or np.any(values >= low + nvec):
+        return "has values outside the space"
+    return None
 
 
 def _read_array(archive: Any, name: str, path: str | Path) -> np.ndarray:

@@ -100,7 +100,7 @@ class StateGrid:
         of one env step is several times cheaper than numpy's vectorised calls.
         """
         if self.is_identity:
-            return np.asarray(observations).reshape(-1).tolist()
+            return np.asarray(observations, dtype=np.int64).reshape(-1).tolist()
         if not self.edges:
             return self.cells(observations).tolist()
         cells = []
@@ -144,7 +144,8 @@ def _box_edges(space: spaces.Box, bins: BinsSpec | None) -> list[np.ndarray]:
         edge = np.asarray(spec, dtype=np.float64)
         if edge.ndim != 1 or len(edge) < 2 or not np.isfinite(edge).all() or np.any(np.diff(edge) <= 0):
             raise ValueError(
-                f"bins[{dim}]={list(spec)!r} must be a strictly increasing list of at least 2 finite edges."
+                f"bins[{dim}]={spec!r} must be an int (number of cells) or a strictly increasing list of at "
+                "least 2 finite edges."
             )
         edges.append(edge)
     return edges

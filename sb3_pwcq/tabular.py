@@ -132,6 +132,7 @@ class TabularAlgorithm(BaseAlgorithm):
         # A silent logger until learn() configures the real one, so `model.logger` never raises.
         self._logger = Logger(folder=None, output_formats=[])
         self._rng_state: dict[str, Any] | None = None
+        self._logger_from_pretrain = False
         self._n_updates = 0
         self._reset_log_accumulators()
         if self.env is not None:
@@ -228,6 +229,12 @@ class TabularAlgorithm(BaseAlgorithm):
         self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
         self._lr_varies = callable(self.learning_rate)  # a constant α needs no per-step schedule call
 
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """Seed everything SB3 seeds, and this algorithm's own generator (exploration, tie draws)."""
+        super().set_random_seed(seed)
+        if seed is not None and hasattr(self, "_rng"):
+            self._rng = np.random.default_rng(seed)
+
     def _excluded_save_params(self) -> list[str]:
         # Rebuilt by _setup_model; the random state is saved as a plain dict (_rng_state) instead.
         return [*super()._excluded_save_params(), "explorer", "rule", "collector", "_rng", "exploration_schedule"]
@@ -317,9 +324,16 @@ class TabularAlgorithm(BaseAlgorithm):
         :param progress_bar: show a tqdm/rich progress bar
         """
         env_is_reset = reset_num_timesteps or self._last_obs is None
-        total_timesteps, callback = self._setup_learn(
-            total_timesteps, callback, reset_num_timesteps, tb_log_name or type(self).__name__, progress_bar
-        )
+        reuse_pretrain_logger, self._logger_from_pretrain = self._logger_from_pretrain, False
+        if reuse_pretrain_logger:  # the first learn() after pretrain() writes into the same run
+            self._custom_logger = True
+        try:
+            total_timesteps, callback = self._setup_learn(
+                total_timesteps, callback, reset_num_timesteps, tb_log_name or type(self).__name__, progress_bar
+            )
+        finally:
+            if reuse_pretrain_logger:
+                self._custom_logger = False
         if env_is_reset:
             self.collector.reset()
         self._last_cells = self.policy.grid.cell_list(self._last_obs)
@@ -345,7 +359,12 @@ class TabularAlgorithm(BaseAlgorithm):
                 collector.begin(i, cells[i], self.explorer.choose(greedy, self.exploration_rate, rng))
         actions = self.policy.codec.to_env_from_list(collector.held)
         new_obs, rewards, dones, infos = self.env.step(actions)
-        next_cells = self.policy.grid.cell_list(new_obs)
+        try:
+            next_cells = self.policy.grid.cell_list(new_obs)
+        except ValueError:  # a sensor fault: the env moved on, so the next learn() must start afresh
+            self._last_obs = None
+            self.collector.reset()
+            raise
         for i, (reward, done) in enumerate(zip(rewards.tolist(), dones.tolist(), strict=True)):
             self._observe(i, next_cells[i], reward, done, infos[i])
             self._episode_num += done
@@ -395,8 +414,9 @@ class TabularAlgorithm(BaseAlgorithm):
         actions = self.policy.codec.to_index(demonstrations.actions).tolist()
         ends = (demonstrations.terminated | demonstrations.truncated).tolist()
         terminated, rewards = demonstrations.terminated.tolist(), demonstrations.rewards.tolist()
-        if not self._custom_logger:  # share one run with the learn() that follows
-            self.set_logger(configure_logger(self.verbose, self.tensorboard_log, type(self).__name__))
+        if not self._custom_logger and not self._logger_from_pretrain:  # the next learn() continues this run
+            self._logger = configure_logger(self.verbose, self.tensorboard_log, type(self).__name__)
+            self._logger_from_pretrain = True
         replay, table = self.collector_class(1, self.gamma), self.policy.q_values
         self._reset_log_accumulators()
         for _ in range(n_epochs):

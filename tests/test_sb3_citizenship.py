@@ -258,8 +258,10 @@ def test_box_observation_with_nan_raises_at_run_time() -> None:
             obs, *rest = super().step(action)
             return np.array([np.nan], dtype=np.float32) if self.x == 3 else obs, *rest
 
+    model = QLearning(Broken(), policy_kwargs=dict(bins=[4]), seed=0)
     with pytest.raises(ValueError, match="NaN"):
-        QLearning(Broken(), policy_kwargs=dict(bins=[4]), seed=0).learn(total_timesteps=10)
+        model.learn(total_timesteps=10)
+    assert model._last_obs is None  # the env moved on: the next learn() resets it instead of continuing
 
 
 class Hooked(Ramp):

@@ -97,6 +97,45 @@ def test_bad_files_are_named(changes: dict, match: str, tmp_path) -> None:
         Demonstrations.load(corrupt(tmp_path, **changes))
 
 
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        (dict(observations=np.array([0, -1, 1])), "outside the space"),
+        (dict(observations=np.array([0.0, 0.5, 1.0])), "non-integral"),
+        (dict(actions=np.array([0, 1, 2])), "outside the space"),
+        (dict(rewards=np.array([-1.0, np.nan, 10.0])), "NaN"),
+        (dict(rewards=np.array(1.0)), "shape"),
+        (dict(meta=np.array('{"format": "sb3-pwcq-demonstrations", "version": 1}')), "space description"),
+        (
+            dict(
+                meta=np.array(
+                    '{"format": "sb3-pwcq-demonstrations", "version": 1, "observation_space": '
+                    '{"type": "Discrete"}, "action_space": {"type": "Discrete", "n": 2, "start": 0}}'
+                )
+            ),
+            "Damaged space description",
+        ),
+    ],
+)
+def test_values_and_spaces_are_checked(changes: dict, match: str, tmp_path) -> None:
+    with pytest.raises(DemonstrationFormatError, match=match):
+        Demonstrations.load(corrupt(tmp_path, **changes))
+
+
+def test_a_single_npy_array_is_refused(tmp_path) -> None:
+    np.save(tmp_path / "x.npy", np.arange(3))
+    with pytest.raises(DemonstrationFormatError, match="single array"):
+        Demonstrations.load(tmp_path / "x.npy")
+
+
+def test_pretrain_then_learn_share_one_tensorboard_run(tmp_path) -> None:
+    model = QLearning(Chain(), tensorboard_log=str(tmp_path), seed=0)
+    model.pretrain(hand_recording())
+    model.learn(200, tb_log_name="online")
+    model.learn(200, tb_log_name="second")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["QLearning_1", "second_1"]
+
+
 def test_not_an_npz_and_pickled_content(tmp_path) -> None:
     (tmp_path / "notes.npz").write_text("hello")
     with pytest.raises(DemonstrationFormatError, match="not a readable"):

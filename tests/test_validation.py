@@ -63,6 +63,11 @@ def test_unsupported_spaces(observation_space, action_space, kwargs, error, matc
         PWCQLB(Spaces(observation_space, action_space), policy_kwargs=kwargs)
 
 
+def test_a_float_cell_count_is_named() -> None:
+    with pytest.raises(ValueError, match=r"bins\[0\]=5.0 must be an int"):
+        QLearning(gym.make("MountainCar-v0"), policy_kwargs=dict(bins=[5.0, 5]))
+
+
 def test_box_without_bins_names_the_fix() -> None:
     with pytest.raises(ValueError, match=r"policy_kwargs=dict\(bins="):
         QLearning(Ramp())
