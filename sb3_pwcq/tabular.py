@@ -279,11 +279,23 @@ class TabularAlgorithm(BaseAlgorithm):
         self._log_lower += target < q
 
     def _close_segment(
-        self, next_cell: int, terminated: bool, collector: Collector | None = None, env_index: int = 0
+        self,
+        next_cell: int,
+        terminated: bool,
+        collector: Collector | None = None,
+        env_index: int = 0,
+        bootstrap: float | None = None,
     ) -> None:
-        """Pop a segment (of the on-line collector by default) and update it with its (SMDP) target."""
+        """Pop a segment (of the on-line collector by default) and update it with its (SMDP) target.
+
+        The target bootstraps from ``max Q(next_cell, ·)``, or from ``bootstrap`` when given (the replay of
+        a demonstrator that switched actions inside a cell), and not at all on termination.
+        """
         cell, action, ret, discount, steps = (collector or self.collector).pop(env_index)
-        target = ret if terminated else ret + discount * self.policy.row_max[next_cell]
+        if terminated:
+            target = ret
+        else:
+            target = ret + discount * (self.policy.row_max[next_cell] if bootstrap is None else bootstrap)
         self._update(cell, action, target)
         self._log_segments += 1
         self._log_hold_steps += steps
@@ -422,12 +434,9 @@ class TabularAlgorithm(BaseAlgorithm):
         for _ in range(n_epochs):
             replay.reset()
             for t, action in enumerate(actions):
-                held = replay.held[0]
+                held, start = replay.held[0], replay.start[0]
                 if held >= 0 and action != held:  # switched inside the cell: bootstrap from Q(s, a_next)
-                    cell, _, ret, discount, steps = replay.pop(0)
-                    self._update(cell, held, ret + discount * table.item(cell, action))
-                    self._log_segments += 1
-                    self._log_hold_steps += steps
+                    self._close_segment(start, False, replay, bootstrap=table.item(start, action))
                 if replay.held[0] < 0:
                     replay.begin(0, cells[t], action)
                 replay.accumulate(0, rewards[t])
