@@ -32,7 +32,6 @@ import json
 import os
 import re
 import time
-from collections.abc import Callable
 from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,9 +39,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.utils import LinearSchedule
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)
 from sb3_pwcq.experiment import read_trials_csv, reference_steps, write_trials_csv
+from sb3_pwcq.plots import draw_references
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.scaleout import process_pool
 from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, scale_observation
@@ -52,15 +53,6 @@ DEFAULT_BUDGET = 37_000  # total env steps of a tabular PWCQLB run (60 demo + 15
 TIME_LIMIT = 200  # the robot env's TimeLimit: a trial of 200 steps failed
 EXPERT_FACTOR = 1.2  # "close to the expert": within 1.2x its mean steps
 LAST_TRIALS = 10
-
-
-def linear_schedule(initial: float) -> Callable[[float], float]:
-    """rl-zoo3's ``lin_<value>``: decays linearly from ``initial`` to 0 over training."""
-
-    def schedule(progress_remaining: float) -> float:
-        return progress_remaining * initial
-
-    return schedule
 
 
 # ----------------------------------------------------------------------------------------------- hyperparameters
@@ -99,7 +91,7 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
     "a2c": {
         "gamma": 0.995,
         "n_steps": 5,
-        "learning_rate": linear_schedule(0.00083),  # lin_0.00083
+        "learning_rate": LinearSchedule(0.00083, 0.0, 1.0),  # rl-zoo3 lin_0.00083: linear to 0
         "ent_coef": 0.00001,
     },
 }
@@ -327,9 +319,7 @@ def plot(
                 ax.plot(x, y, color=colours[method], alpha=0.15, linewidth=0.7)
             cx, cy = binned_mean([x for x, _ in runs], [y for _, y in runs], x_right)
             ax.plot(cx, cy, color=colours[method], linewidth=2, label=f"{method} ({len(runs)} seeds)")
-        ax.axhline(TIME_LIMIT, color="k", linestyle=":", linewidth=1, label=f"time limit ({TIME_LIMIT})")
-        for (label, steps), style in zip(references.items(), ("--", "-."), strict=False):
-            ax.axhline(steps, color="grey", linestyle=style, linewidth=1, label=f"{label} controller ({steps:.0f})")
+        draw_references(ax, references, TIME_LIMIT)
         ax.set_xlim(0, x_right)
         ax.set_ylim(0, TIME_LIMIT * 1.05)
         ax.set_xlabel("env steps (learning; tabular: demonstrations + learning)")

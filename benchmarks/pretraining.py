@@ -16,6 +16,7 @@ import gymnasium as gym
 
 from sb3_pwcq.experiment import ALGORITHMS, TwoPhaseConfig, record_demonstrations
 from sb3_pwcq.presets import load_preset
+from sb3_pwcq.protocol import run_episode
 
 ENV = "OmniRobotGoToBall-v0"
 
@@ -31,13 +32,8 @@ for seed in args.seeds:
         env = gym.make(ENV)
         model = algo_class(env, seed=seed, **load_preset(ENV).hyperparameters_for(algo)).pretrain(demos)
         for trial in range(args.trials):
-            observation, _ = env.reset(seed=1000 * seed + trial)
-            steps, done = 0, False
-            while not done:
-                action, _ = model.predict(observation, deterministic=True)
-                observation, _, terminated, truncated, _ = env.step(action)
-                steps, done = steps + 1, terminated or truncated
-            results[algo].append((steps, terminated))
+            steps, _, success = run_episode(model, env, seed=1000 * seed + trial)
+            results[algo].append((steps, success))
         env.close()
 
 print(f"# Pretraining only: {len(args.seeds)} recordings of 60 demonstrations, {args.trials} greedy trials each\n")

@@ -26,7 +26,7 @@ import sb3_pwcq_envs
 from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.presets import load_preset
-from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
+from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials, run_episode
 from sb3_pwcq.tabular import TabularAlgorithm
 
 #: the CLI's names of the five algorithms
@@ -122,14 +122,8 @@ def reference_steps(env_id: str, n_episodes: int = 20, seed: int = 10_000, **env
     means = {}
     for label, name in load_preset(env_id).reference_controllers.items():
         env = gym.make(env_id, **env_kwargs)
-        controller, lengths = make_controller(name, env), []
-        for episode in range(n_episodes):
-            observation, _ = env.reset(seed=seed if episode == 0 else None)
-            steps, done = 0, False
-            while not done:
-                observation, _, terminated, truncated, _ = env.step(controller.predict(observation)[0])
-                steps, done = steps + 1, terminated or truncated
-            lengths.append(steps)
+        controller = make_controller(name, env)
+        lengths = [run_episode(controller, env, seed if episode == 0 else None)[0] for episode in range(n_episodes)]
         env.close()
         means[label] = float(np.mean(lengths))
     return means

@@ -124,3 +124,19 @@ def greedy_episode(model: Any, env: VecEnv, observation: np.ndarray) -> tuple[in
         episode_return += float(rewards[0])
         if dones[0]:
             return steps, episode_return, not infos[0].get("TimeLimit.truncated", False), observation
+
+
+def run_episode(
+    policy: Any, env: Any, seed: int | None = None, options: dict[str, Any] | None = None
+) -> tuple[int, float, bool]:
+    """One greedy episode of ``policy`` (anything with SB3's ``predict``) on a plain gymnasium env.
+
+    :return: steps, return, and whether it terminated (reached its goal) rather than being truncated
+    """
+    observation, _ = env.reset(seed=seed, options=options)
+    steps, episode_return, done, terminated = 0, 0.0, False, False
+    while not done:
+        action, _ = policy.predict(observation, deterministic=True)
+        observation, reward, terminated, truncated, _ = env.step(action)
+        steps, episode_return, done = steps + 1, episode_return + float(reward), terminated or truncated
+    return steps, episode_return, bool(terminated)
