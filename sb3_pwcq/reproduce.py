@@ -31,7 +31,7 @@ import numpy as np
 from sb3_pwcq.demonstrations import Demonstrations
 from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, reference_steps, run_two_phase
 from sb3_pwcq.protocol import ExploitationTrial
-from sb3_pwcq.scaleout import BACKENDS, run_grid
+from sb3_pwcq.scaleout import BACKENDS, Grid
 
 ENVS = ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0")
 ALGOS = ("q", "qhat", "qlb", "pwcq", "pwcqlb")
@@ -46,8 +46,10 @@ LATE_EPISODE = 50  # "hit 200 steps after trial 50": after learning episode 50
 
 
 # ----------------------------------------------------------------------------- the jobs (run in workers)
-def record_job(job: dict[str, Any]) -> str:
-    """Record one env × seed's demonstrations to ``job["path"]``."""
+def prepare_job(job: dict[str, Any]) -> Any:
+    """The first stage: one env's reference controllers' mean steps, or one env × seed's recording."""
+    if job["kind"] == "references":
+        return reference_steps(job["env"], n_episodes=job["episodes"])
     config = TwoPhaseConfig(env_id=job["env"], seed=job["seed"], demo_episodes=job["demo_episodes"])
     demos = record_demonstrations(config)
     return str(demos.save(job["path"])) if demos is not None else ""
@@ -66,6 +68,15 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         "total_env_steps": result.total_env_steps,
         "wall_seconds": result.wall_seconds,
     }
+
+
+def expected_cost(job: dict[str, Any]) -> tuple[bool, ...]:
+    """A sort key, larger for longer runs (as measured): without demonstrations a run never reaches the ball
+    (200 steps every episode); Q̂, then Q-learning, take the most steps; the non-stationary env's runs are
+    longer. Longest first, the pool does not end on one long run while the other workers idle."""
+    config = job["config"]
+    algo = config["algo"]
+    return (config["demo_episodes"] == 0, algo == "qhat", "NonStationary" in config["env_id"], algo == "q")
 
 
 def build_jobs(args: argparse.Namespace, demo_paths: dict[tuple[str, int], str], references: dict) -> list[dict]:
@@ -242,18 +253,25 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     }
 
     # 1. the reference controllers' mean steps, and one recording per env and seed
-    references = {env: reference_steps(env, n_episodes=args.reference_episodes) for env in args.envs}
     demo_paths = {
         (env, seed): str(args.out / "demos" / f"{env}-s{seed}.npz") for env in args.envs for seed in args.seeds
     }
+    prepare = [{"kind": "references", "env": env, "episodes": args.reference_episodes} for env in args.envs]
     if args.demo_episodes:
-        record_jobs = [
-            {"env": e, "seed": s, "demo_episodes": args.demo_episodes, "path": p} for (e, s), p in demo_paths.items()
+        prepare += [
+            {"kind": "demos", "env": e, "seed": s, "demo_episodes": args.demo_episodes, "path": p}
+            for (e, s), p in demo_paths.items()
         ]
-        run_grid(record_job, record_jobs, description="demonstrations", **grid)
+    with Grid(**grid) as workers:
+        prepared = workers.map(prepare_job, prepare, "references, demonstrations")
+        references = dict(zip(args.envs, prepared[: len(args.envs)], strict=True))
 
-    # 2. every run of the grid
-    runs = run_grid(run_job, build_jobs(args, demo_paths, references), description="runs", **grid)
+        # 2. every run of the grid, longest first (results come back in job order all the same)
+        jobs = build_jobs(args, demo_paths, references)
+        order = sorted(range(len(jobs)), key=lambda i: expected_cost(jobs[i]), reverse=True)
+        runs: list[dict[str, Any]] = [{}] * len(jobs)
+        for index, run in zip(order, workers.map(run_job, [jobs[i] for i in order], "runs"), strict=True):
+            runs[index] = run
     wall = time.perf_counter() - start
 
     # 3. outputs

@@ -1,8 +1,10 @@
-"""Run a grid of independent jobs: a local process pool (default, nothing to start) or Ray (clusters).
+"""Run grids of independent jobs: a local process pool (default, nothing to start) or Ray (clusters).
 
 Each job is a plain dict and the function a module-level callable, so both backends run the same code on
 the same inputs; results come back in job order, so the output does not depend on which backend (or
-which worker) ran a job. Progress for the whole grid is shown with rich.
+which worker) ran a job. A :class:`Grid` keeps one pool (or one Ray session) for several stages of jobs —
+starting workers costs seconds (each imports torch and SB3), Ray's start more — and shows one progress bar
+per stage with rich.
 """
 
 from __future__ import annotations
@@ -10,11 +12,14 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from types import TracebackType
 from typing import Any
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 BACKENDS = ("local", "ray", "serial")
+
+Job = dict[str, Any]
 
 
 def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
@@ -23,79 +28,103 @@ def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
-def _progress(disable: bool) -> Progress:
-    return Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), disable=disable
-    )
+class Grid:
+    """Workers for several stages of jobs; use it as a context manager.
+
+    :param backend: ``"local"`` (process pool), ``"ray"`` (``pip install sb3-pwcq[ray]``) or ``"serial"``
+    :param workers: parallel workers (local: processes; Ray without an address: CPUs of the local
+        instance it starts); default: all cores
+    :param address: an existing Ray cluster's address (``"auto"`` or ``"ray://host:10001"``)
+    :param show_progress: show a progress bar per stage
+
+        with Grid("local", workers=2) as grid:
+            demos = grid.map(record, demo_jobs, "demonstrations")
+            runs = grid.map(train, run_jobs, "runs")
+    """
+
+    def __init__(
+        self, backend: str = "local", workers: int | None = None, address: str | None = None, show_progress: bool = True
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r}: choose one of {BACKENDS}.")
+        self.backend, self.workers, self.address = backend, workers, address
+        self._progress = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            disable=not show_progress,
+        )
+        self._pool: ProcessPoolExecutor | None = None
+        self._ray: Any = None
+        self._ray_started_here = False
+
+    def __enter__(self) -> Grid:
+        self._progress.start()
+        if self.backend == "local":
+            self._pool = process_pool(self.workers)
+        elif self.backend == "ray":
+            self._start_ray()
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, tb: TracebackType | None) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=error is not None)
+        if self._ray_started_here:
+            self._ray.shutdown()
+        self._progress.stop()
+
+    def map(self, function: Callable[[Job], Any], jobs: Sequence[Job], description: str = "runs") -> list[Any]:
+        """``[function(job) for job in jobs]``, in parallel, in job order.
+
+        :param function: a module-level function (it is sent to other processes)
+        :param jobs: one dict of arguments per run
+        :param description: label of this stage's progress bar
+        """
+        task = self._progress.add_task(description, total=len(jobs))
+        results: list[Any] = [None] * len(jobs)
+        if self._pool is not None:
+            futures = {self._pool.submit(function, job): index for index, job in enumerate(jobs)}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                self._progress.advance(task)
+        elif self._ray is not None:
+            remote = self._ray.remote(function)
+            pending = {remote.remote(job): index for index, job in enumerate(jobs)}
+            while pending:
+                done, _ = self._ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    results[pending.pop(ref)] = self._ray.get(ref)
+                    self._progress.advance(task)
+        else:
+            for index, job in enumerate(jobs):
+                results[index] = function(job)
+                self._progress.advance(task)
+        return results
+
+    def _start_ray(self) -> None:
+        try:
+            import ray
+        except ImportError as error:
+            raise ImportError("The Ray backend needs Ray: pip install 'sb3-pwcq[ray]'.") from error
+        self._ray = ray
+        if not ray.is_initialized():
+            options: dict[str, Any] = {"address": self.address, "include_dashboard": False, "log_to_driver": False}
+            if self.address is None:
+                options["num_cpus"] = self.workers
+            ray.init(**options)
+            self._ray_started_here = True
 
 
 def run_grid(
-    function: Callable[[dict[str, Any]], Any],
-    jobs: Sequence[dict[str, Any]],
+    function: Callable[[Job], Any],
+    jobs: Sequence[Job],
     backend: str = "local",
     workers: int | None = None,
     address: str | None = None,
     description: str = "runs",
     show_progress: bool = True,
 ) -> list[Any]:
-    """``[function(job) for job in jobs]``, in parallel.
-
-    :param function: a module-level function (it is sent to other processes)
-    :param jobs: one dict of arguments per run
-    :param backend: ``"local"`` (process pool), ``"ray"`` (``pip install sb3-pwcq[ray]``) or ``"serial"``
-    :param workers: parallel workers (local: processes; Ray without an address: CPUs of the local
-        instance it starts); default: all cores
-    :param address: an existing Ray cluster's address (``"auto"`` or ``"ray://host:10001"``)
-    :param description: label of the progress bar
-    :param show_progress: show a progress bar for the whole grid
-    """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend={backend!r}: choose one of {BACKENDS}.")
-    results: list[Any] = [None] * len(jobs)
-    with _progress(not show_progress) as progress:
-        task = progress.add_task(description, total=len(jobs))
-        if backend == "serial":
-            for index, job in enumerate(jobs):
-                results[index] = function(job)
-                progress.advance(task)
-        elif backend == "local":
-            with process_pool(workers) as pool:
-                futures = {pool.submit(function, job): index for index, job in enumerate(jobs)}
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    progress.advance(task)
-        else:
-            results = _run_on_ray(function, jobs, workers, address, lambda: progress.advance(task))
-    return results
-
-
-def _run_on_ray(
-    function: Callable[[dict[str, Any]], Any],
-    jobs: Sequence[dict[str, Any]],
-    workers: int | None,
-    address: str | None,
-    advance: Callable[[], None],
-) -> list[Any]:
-    try:
-        import ray
-    except ImportError as error:
-        raise ImportError("The Ray backend needs Ray: pip install 'sb3-pwcq[ray]'.") from error
-    started_here = not ray.is_initialized()
-    if started_here:
-        options: dict[str, Any] = {"address": address, "include_dashboard": False, "log_to_driver": False}
-        if address is None:
-            options["num_cpus"] = workers
-        ray.init(**options)
-    try:
-        remote = ray.remote(function)
-        pending = {remote.remote(job): index for index, job in enumerate(jobs)}
-        results: list[Any] = [None] * len(jobs)
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                results[pending.pop(ref)] = ray.get(ref)
-                advance()
-        return results
-    finally:
-        if started_here:
-            ray.shutdown()
+    """One stage on its own :class:`Grid`: ``[function(job) for job in jobs]``, in parallel, in job order."""
+    with Grid(backend, workers, address, show_progress) as grid:
+        return grid.map(function, jobs, description)

@@ -26,6 +26,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import LinearSchedule, configure_logger, safe_mean
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pwcq.collectors import Collector
 from sb3_pwcq.demonstrations import Demonstrations, space_to_json
@@ -33,6 +34,7 @@ from sb3_pwcq.exploration import EpsilonGreedy
 from sb3_pwcq.grid import ActionCodec, StateGrid
 from sb3_pwcq.policies import TabularPolicy
 from sb3_pwcq.rules import MinimaxRule, UpdateRule
+from sb3_pwcq.vec_env import vectorize
 
 SelfTabularAlgorithm = TypeVar("SelfTabularAlgorithm", bound="TabularAlgorithm")
 
@@ -211,6 +213,12 @@ class TabularAlgorithm(BaseAlgorithm):
     def _make_explorer(self, codec: ActionCodec) -> EpsilonGreedy:
         circular = False if self.circular_actions is None else self.circular_actions
         return EpsilonGreedy(codec.actuator_table, codec.nvec, self.exploration_delta, circular)
+
+    @staticmethod
+    def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        """SB3's wrapping, with :class:`~sb3_pwcq.vec_env.ArrayCopyDummyVecEnv` for a plain env (that
+        module says why)."""
+        return BaseAlgorithm._wrap_env(vectorize(env, monitor_wrapper), verbose, monitor_wrapper)
 
     def _setup_model(self) -> None:
         self._setup_lr_schedule()

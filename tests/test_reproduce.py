@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from sb3_pwcq.reproduce import fault_learning_episode, main
-from sb3_pwcq.scaleout import run_grid
+from sb3_pwcq.scaleout import Grid, run_grid
 
 TINY = [
     "--algos",
@@ -40,6 +42,17 @@ def test_run_grid_keeps_job_order_on_every_backend() -> None:
     assert run_grid(square, jobs, backend="local", workers=2, show_progress=False) == [x * x for x in range(7)]
     with pytest.raises(ValueError, match="backend"):
         run_grid(square, jobs, backend="slurm")
+
+
+def worker_pid(job: dict) -> int:
+    return os.getpid()
+
+
+def test_a_grid_keeps_its_workers_for_every_stage() -> None:
+    with Grid("local", workers=1, show_progress=False) as grid:
+        first = grid.map(worker_pid, [{}], "first")
+        second = grid.map(worker_pid, [{}, {}], "second")
+    assert len(set(first + second)) == 1 and first[0] != os.getpid()
 
 
 def test_local_and_ray_backends_give_identical_runs(tmp_path) -> None:

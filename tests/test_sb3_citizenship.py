@@ -7,11 +7,14 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback, StopTrainingOnMaxEpisodes
-from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.env_util import is_wrapped, make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pwcq import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.vec_env import ArrayCopyDummyVecEnv
 from tests.toy_envs import Faulty, Ramp
 
 ALL = [QLearning, QHat, QLB, PWCQ, PWCQLB]
@@ -155,6 +158,23 @@ def test_set_env() -> None:
     model = trained(PWCQ)
     model.set_env(lake())
     model.learn(total_timesteps=200, reset_num_timesteps=False)
+    assert isinstance(model.get_env(), ArrayCopyDummyVecEnv)
+
+
+def test_plain_env_is_wrapped_like_sb3_and_learns_the_same_table() -> None:
+    plain = PWCQLB(Ramp(), policy_kwargs=dict(bins=[4]), seed=3)
+    assert isinstance(plain.get_env(), ArrayCopyDummyVecEnv)
+    assert is_wrapped(plain.get_env().envs[0], Monitor)
+    # SB3's own DummyVecEnv around the same env: the same observations, so the same table, bit for bit
+    sb3 = PWCQLB(DummyVecEnv([lambda: Monitor(Ramp())]), policy_kwargs=dict(bins=[4]), seed=3)
+    for model in (plain, sb3):
+        model.learn(total_timesteps=800)
+    assert plain.q_table.tobytes() == sb3.q_table.tobytes()
+    # the observations handed out are copies: changing one does not change the buffer or the next one
+    vec_env = plain.get_env()
+    first = vec_env.reset()
+    first[:] = -99.0
+    assert not np.any(vec_env.buf_obs[None] == -99.0)
 
 
 def test_logger_keys_and_silent_logger_before_learning() -> None:
