@@ -7,14 +7,18 @@ episodes, exactly as the tabular runs do.
 
 - DQN sees the 1296 actions flattened to ``Discrete(1296)`` (SB3's DQN supports only ``Discrete``);
 - PPO and A2C use the native ``MultiDiscrete([6, 24, 9])`` (one categorical head per actuator);
-- all three see the continuous observation rescaled to [-1, 1] (an affine map, nothing else).
+- all three see the continuous observation rescaled to [-1, 1] (an affine map, nothing else);
+- ``dqn-demos`` is DQN whose replay buffer starts with the tabular runs' recording (60 sub-optimal episodes,
+  the same seed), so the learners are also compared on the same data; the recording's steps count in its
+  budget, as they do for the tabular runs.
 
 Budgets: ``1x`` = the tabular run's total env steps (mean ``total_env_steps`` of ``--tabular-results``, else
 37,000, a PWCQLB run's measured total), ``10x`` = ``--budget-multiplier`` times that. ``learn(total_timesteps=
 budget)`` counts learning steps only: the exploitation trials come on top, as they do for the tabular runs'
 ``learning_timesteps`` (but the tabular budget counts its trials, so the baselines get slightly more steps).
 
-    python benchmarks/baselines.py                       # 3 methods x 2 budgets x 5 seeds, 2 workers
+    python benchmarks/baselines.py                       # 4 methods x 2 budgets x 5 seeds, 2 workers
+    python benchmarks/baselines.py --which 1x --methods dqn-demos --seeds 0 1 2
     python benchmarks/baselines.py --which 1x --seeds 0 1 2 3 4
     python benchmarks/baselines.py --report-only         # rebuild table and plot from the CSVs in --out
     python benchmarks/baselines.py --tabular-results results/tabular   # budget from, and overlay of, PWCQLB
@@ -39,10 +43,18 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.wrappers import RescaleObservation
 from stable_baselines3.common.utils import LinearSchedule
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)
-from sb3_pwcq.experiment import read_trials_csv, reference_steps, write_trials_csv
+from sb3_pwcq.demonstrations import Demonstrations
+from sb3_pwcq.experiment import (
+    TwoPhaseConfig,
+    read_trials_csv,
+    record_demonstrations,
+    reference_steps,
+    write_trials_csv,
+)
 from sb3_pwcq.plots import draw_references
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.scaleout import process_pool
@@ -95,41 +107,84 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
         "ent_coef": 0.00001,
     },
 }
-METHODS = tuple(HYPERPARAMETERS)
+#: DQN with the tabular runs' recording in its replay buffer (the same 60 sub-optimal episodes, the same seed):
+#: the learners compared on the same data, not only the whole recipes. The recording's steps count in the
+#: budget, as they do for the tabular runs; the buffer (50k) holds them for the whole 1x run.
+WITH_DEMONSTRATIONS = {"dqn-demos": "dqn"}
+METHODS = (*HYPERPARAMETERS, *WITH_DEMONSTRATIONS)
+DEMO_EPISODES = 60  # as the Figure 2 runs
 
 
 # ----------------------------------------------------------------------------------------------- one run
 def make_env(method: str, env_id: str) -> gym.Env:
     """The robot env as ``method`` sees it: observations in [-1, 1], flattened actions for DQN."""
     env = scale_observation(gym.make(env_id))
-    return FlattenMultiDiscreteAction(env) if method == "dqn" else env
+    return FlattenMultiDiscreteAction(env) if method.startswith("dqn") else env
+
+
+def seed_replay_buffer(model: Any, env: gym.Env, demos: Demonstrations) -> None:
+    """Every recorded transition into ``model``'s replay buffer, as ``env`` (``make_env``'s) shows them to it:
+    observations rescaled, actions flattened; a time-limit end is stored as a timeout, as SB3 does."""
+    rescale = env
+    while not isinstance(rescale, RescaleObservation):
+        rescale = rescale.env
+    observations = np.array([rescale.observation(o) for o in demos.observations])
+    next_observations = np.array([rescale.observation(o) for o in demos.next_observations])
+    actions = np.ravel_multi_index(tuple(demos.actions.T), env.unwrapped.action_space.nvec)
+    dones = demos.terminated | demos.truncated
+    for i in range(len(demos)):
+        model.replay_buffer.add(
+            observations[i : i + 1],
+            next_observations[i : i + 1],
+            actions[i : i + 1],
+            demos.rewards[i : i + 1],
+            dones[i : i + 1],
+            [{"TimeLimit.truncated": bool(demos.truncated[i] and not demos.terminated[i])}],
+        )
 
 
 def run_baseline(
-    method: str, env_id: str, seed: int, budget: int, out_dir: Path | None = None, budget_name: str | None = None
-) -> list[ExploitationTrial]:
-    """Train ``method`` for ``budget`` learning steps with an exploitation trial every 5 learning episodes.
+    method: str,
+    env_id: str,
+    seed: int,
+    budget: int,
+    out_dir: Path | None = None,
+    budget_name: str | None = None,
+    demo_episodes: int = DEMO_EPISODES,
+) -> tuple[list[ExploitationTrial], int]:
+    """Train ``method`` for ``budget`` env steps with an exploitation trial every 5 learning episodes.
 
     :param out_dir: if given, the trials are written to ``out_dir / f"{method}-{budget_name}-s{seed}.csv"``
     :param budget_name: the file name's budget label (default: the budget itself)
-    :return: the exploitation trials, in order (``learning_timesteps`` = env steps learned before each)
+    :param demo_episodes: episodes of the recording a ``WITH_DEMONSTRATIONS`` method starts from
+    :return: the exploitation trials, in order (``learning_timesteps`` = env steps learned before each), and
+        the recording's steps (0 without one; they count in the budget)
     """
     # imported here so a worker process pays for torch only when it runs something
     import torch
     from stable_baselines3 import A2C, DQN, PPO
 
     torch.set_num_threads(1)  # the machine is shared: one core per worker
-    algorithm = {"dqn": DQN, "ppo": PPO, "a2c": A2C}[method]
+    base = WITH_DEMONSTRATIONS.get(method, method)
+    algorithm = {"dqn": DQN, "ppo": PPO, "a2c": A2C}[base]
     env = make_env(method, env_id)
     env.reset(seed=seed)  # seeds the env's random stream, as run_two_phase does for the tabular runs
-    model = algorithm("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **HYPERPARAMETERS[method])
+    model = algorithm("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **HYPERPARAMETERS[base])
+    demo_steps = 0
+    if method in WITH_DEMONSTRATIONS:
+        demos = record_demonstrations(TwoPhaseConfig(env_id=env_id, seed=seed, demo_episodes=demo_episodes))
+        if demos is not None:
+            seed_replay_buffer(model, env, demos)
+            demo_steps = len(demos)
+        if budget <= demo_steps:
+            raise ValueError(f"budget {budget} <= the recording's {demo_steps} steps: raise it or record fewer.")
     protocol = ExploitationTrials(every=5)
-    model.learn(total_timesteps=budget, callback=protocol)
+    model.learn(total_timesteps=budget - demo_steps, callback=protocol)
     env.close()
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         write_trials_csv(protocol.trials, out_dir / f"{method}-{budget_name or budget}-s{seed}.csv")
-    return protocol.trials
+    return protocol.trials, demo_steps
 
 
 @dataclass(frozen=True)
@@ -141,6 +196,7 @@ class RunSpec:
     seed: int
     budget: int
     budget_name: str  #: "1x" or "10x" (or whatever multiplier)
+    demo_episodes: int = DEMO_EPISODES  #: for a WITH_DEMONSTRATIONS method
 
     @property
     def name(self) -> str:
@@ -150,7 +206,9 @@ class RunSpec:
 def run_file(spec: RunSpec, out_dir: Path) -> dict[str, Any]:
     """Run one spec in a worker, write its CSV, return its metadata (for ``runs.json``)."""
     start = time.perf_counter()
-    trials = run_baseline(spec.method, spec.env_id, spec.seed, spec.budget, out_dir, spec.budget_name)
+    trials, demo_steps = run_baseline(
+        spec.method, spec.env_id, spec.seed, spec.budget, out_dir, spec.budget_name, spec.demo_episodes
+    )
     wall = time.perf_counter() - start
     return {
         "name": spec.name,
@@ -161,6 +219,7 @@ def run_file(spec: RunSpec, out_dir: Path) -> dict[str, Any]:
         "budget_name": spec.budget_name,
         "wall_seconds": wall,
         "trials": len(trials),
+        "demo_steps": demo_steps,
         "learning_steps": trials[-1].learning_timesteps if trials else 0,
         "trial_steps": sum(t.steps for t in trials),
     }
@@ -345,7 +404,7 @@ def report(out_dir: Path, env_id: str, tabular: TabularRuns | None, budgets: dic
     rows, curves, grouped = [], {}, {}
     for r in sorted(runs, key=lambda r: (r["method"], r["budget"], r["seed"])):
         trials = read_trials_csv(out_dir / f"{r['name']}.csv")
-        x = np.array([t.learning_timesteps for t in trials], dtype=float)
+        x = np.array([r.get("demo_steps", 0) + t.learning_timesteps for t in trials], dtype=float)
         y = np.array([t.steps for t in trials], dtype=float)
         curves.setdefault(r["method"], {}).setdefault(r["budget_name"], []).append((x, y))
         grouped.setdefault((r["method"], r["budget_name"]), []).append((trials, x, r["wall_seconds"]))
@@ -395,6 +454,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--budget-multiplier", type=int, default=10)
     parser.add_argument("--which", choices=["both", "1x", "multiplied"], default="both", help="budgets to run")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--demo-episodes", type=int, default=DEMO_EPISODES, help="recording of the *-demos methods (in the budget)"
+    )
     parser.add_argument("--out", type=Path, default=Path("results/baselines"))
     parser.add_argument("--tabular-results", type=Path, default=None, help="summary JSON/CSV or folder of runs")
     parser.add_argument("--tabular-algo", default="pwcqlb")
@@ -417,9 +479,9 @@ def main(argv: list[str] | None = None) -> None:
     if not args.report_only:
         # longest runs first, so the pool does not end on one long run with the other worker idle
         specs = [
-            RunSpec(method, args.env_id, seed, budgets[name], name)
+            RunSpec(method, args.env_id, seed, budgets[name], name, args.demo_episodes)
             for name in reversed(chosen)
-            for method in sorted(args.methods, key=lambda m: m != "dqn")
+            for method in sorted(args.methods, key=lambda m: not m.startswith("dqn"))
             for seed in args.seeds
         ]
         print(f"{len(specs)} runs, budgets {budgets}, {args.workers} workers, os.nice={os.nice(0)}", flush=True)

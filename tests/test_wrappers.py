@@ -125,14 +125,15 @@ def test_baselines_smoke_writes_csvs(tmp_path: Path) -> None:
     """A tiny budget, one seed, DQN + PPO + A2C through the pool: per-run CSVs, aggregate, table and plot."""
     baselines = load_baselines()
     # called alone (no pool): 400 steps are only a few learning episodes, so maybe no trial yet
-    trials = baselines.run_baseline("a2c", "OmniRobotGoToBall-v0", 0, 400, tmp_path / "alone", "tiny")
-    assert trials == [] or all(isinstance(t, ExploitationTrial) for t in trials)
+    trials, demo_steps = baselines.run_baseline("a2c", "OmniRobotGoToBall-v0", 0, 400, tmp_path / "alone", "tiny")
+    assert demo_steps == 0 and (trials == [] or all(isinstance(t, ExploitationTrial) for t in trials))
     assert (tmp_path / "alone" / "a2c-tiny-s0.csv").read_text().startswith("index,learning_episodes,steps")
 
     out = tmp_path / "grid"
-    baselines.main(["--budget", "600", "--which", "1x", "--seeds", "0", "--workers", "2", "--out", str(out)])
+    tiny = ["--budget", "600", "--which", "1x", "--seeds", "0", "--workers", "2", "--demo-episodes", "2"]
+    baselines.main([*tiny, "--out", str(out)])
     fields = list(ExploitationTrial.__dataclass_fields__)
-    for method in ("dqn", "ppo", "a2c"):
+    for method in ("dqn", "ppo", "a2c", "dqn-demos"):
         with (out / f"{method}-1x-s0.csv").open(newline="") as handle:
             reader = csv.DictReader(handle)
             rows = list(reader)
@@ -140,8 +141,33 @@ def test_baselines_smoke_writes_csvs(tmp_path: Path) -> None:
         # 600 steps are at least 3 learning episodes of at most 200 steps; PPO's rollout is 1024 steps
         assert all(int(r["learning_timesteps"]) <= 1024 for r in rows)
     with (out / "baselines.csv").open(newline="") as handle:
-        assert {r["method"] for r in csv.DictReader(handle)} <= {"dqn", "ppo", "a2c"}
+        assert {r["method"] for r in csv.DictReader(handle)} <= {"dqn", "ppo", "a2c", "dqn-demos"}
     table = (out / "baselines.md").read_text()
-    for method in ("DQN", "PPO", "A2C"):
+    for method in ("DQN", "PPO", "A2C", "DQN-DEMOS"):
         assert f"| {method} | 1x (600) |" in table
     assert (out / "baselines.png").stat().st_size > 0
+
+
+def test_demonstrations_enter_dqn_replay_buffer_as_dqn_sees_them() -> None:
+    """Each recorded step lands in the buffer once: observation rescaled, action flattened, ends kept."""
+    from stable_baselines3 import DQN
+
+    from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations
+
+    baselines = load_baselines()
+    demos = record_demonstrations(TwoPhaseConfig(env_id="OmniRobotGoToBall-v0", seed=1, demo_episodes=2))
+    env = baselines.make_env("dqn-demos", "OmniRobotGoToBall-v0")
+    model = DQN("MlpPolicy", env, buffer_size=1000, learning_starts=0, seed=0, device="cpu")
+    baselines.seed_replay_buffer(model, env, demos)
+    buffer, n = model.replay_buffer, len(demos)
+    assert buffer.pos == n
+    low, high = env.unwrapped.observation_space.low, env.unwrapped.observation_space.high
+    expected = 2 * (demos.observations - low) / (high - low) - 1
+    np.testing.assert_allclose(buffer.observations[:n, 0], expected, rtol=1e-5, atol=1e-6)
+    assert np.all(np.abs(buffer.next_observations[:n, 0]) <= 1 + 1e-6)
+    flat = buffer.actions[:n, 0, 0].astype(int)
+    np.testing.assert_array_equal(np.stack(np.unravel_index(flat, NVEC), axis=1), demos.actions)
+    np.testing.assert_array_equal(buffer.rewards[:n, 0], demos.rewards)
+    np.testing.assert_array_equal(buffer.dones[:n, 0].astype(bool), demos.terminated | demos.truncated)
+    np.testing.assert_array_equal(buffer.timeouts[:n, 0].astype(bool), demos.truncated & ~demos.terminated)
+    env.close()
