@@ -13,9 +13,10 @@ episodes, exactly as the tabular runs do.
   budget, as they do for the tabular runs.
 
 Budgets: ``1x`` = the tabular run's total env steps (mean ``total_env_steps`` of ``--tabular-results``, else
-37,000, a PWCQLB run's measured total), ``10x`` = ``--budget-multiplier`` times that. ``learn(total_timesteps=
-budget)`` counts learning steps only: the exploitation trials come on top, as they do for the tabular runs'
-``learning_timesteps`` (but the tabular budget counts its trials, so the baselines get slightly more steps).
+37,000, a PWCQLB run's measured total), ``10x`` = ``--budget-multiplier`` times that. A run learns for the
+budget minus its recording's steps (``dqn-demos``; none for the others): the exploitation trials come on top,
+as they do for the tabular runs' ``learning_timesteps`` (but the tabular budget counts its trials, so the
+baselines get slightly more steps).
 
     python benchmarks/baselines.py                       # 4 methods x 2 budgets x 5 seeds, 2 workers
     python benchmarks/baselines.py --which 1x --methods dqn-demos --seeds 0 1 2
@@ -36,14 +37,13 @@ import json
 import os
 import re
 import time
-from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.wrappers import RescaleObservation
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import LinearSchedule
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)
@@ -57,7 +57,7 @@ from sb3_pwcq.experiment import (
 )
 from sb3_pwcq.plots import draw_references
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
-from sb3_pwcq.scaleout import process_pool
+from sb3_pwcq.scaleout import Grid
 from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, scale_observation
 
 DEFAULT_ENV = "OmniRobotGoToBall-v0"
@@ -110,8 +110,8 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
 #: DQN with the tabular runs' recording in its replay buffer (the same 60 sub-optimal episodes, the same seed):
 #: the learners compared on the same data, not only the whole recipes. The recording's steps count in the
 #: budget, as they do for the tabular runs; the buffer (50k) holds them for the whole 1x run.
-WITH_DEMONSTRATIONS = {"dqn-demos": "dqn"}
-METHODS = (*HYPERPARAMETERS, *WITH_DEMONSTRATIONS)
+DEMO_VARIANTS = {"dqn-demos": "dqn"}  #: method -> the method it is, with demonstrations
+METHODS = (*HYPERPARAMETERS, *DEMO_VARIANTS)
 DEMO_EPISODES = 60  # as the Figure 2 runs
 
 
@@ -119,18 +119,16 @@ DEMO_EPISODES = 60  # as the Figure 2 runs
 def make_env(method: str, env_id: str) -> gym.Env:
     """The robot env as ``method`` sees it: observations in [-1, 1], flattened actions for DQN."""
     env = scale_observation(gym.make(env_id))
-    return FlattenMultiDiscreteAction(env) if method.startswith("dqn") else env
+    return FlattenMultiDiscreteAction(env) if DEMO_VARIANTS.get(method, method) == "dqn" else env
 
 
-def seed_replay_buffer(model: Any, env: gym.Env, demos: Demonstrations) -> None:
+def seed_replay_buffer(model: OffPolicyAlgorithm, env: gym.Env, demos: Demonstrations) -> None:
     """Every recorded transition into ``model``'s replay buffer, as ``env`` (``make_env``'s) shows them to it:
     observations rescaled, actions flattened; a time-limit end is stored as a timeout, as SB3 does."""
-    rescale = env
-    while not isinstance(rescale, RescaleObservation):
-        rescale = rescale.env
-    observations = np.array([rescale.observation(o) for o in demos.observations])
-    next_observations = np.array([rescale.observation(o) for o in demos.next_observations])
-    actions = np.ravel_multi_index(tuple(demos.actions.T), env.unwrapped.action_space.nvec)
+    rescale, flatten = env.get_wrapper_attr("observation"), env.get_wrapper_attr("to_flat")
+    observations = np.array([rescale(o) for o in demos.observations])
+    next_observations = np.array([rescale(o) for o in demos.next_observations])
+    actions = np.array([flatten(a) for a in demos.actions])
     dones = demos.terminated | demos.truncated
     for i in range(len(demos)):
         model.replay_buffer.add(
@@ -156,7 +154,7 @@ def run_baseline(
 
     :param out_dir: if given, the trials are written to ``out_dir / f"{method}-{budget_name}-s{seed}.csv"``
     :param budget_name: the file name's budget label (default: the budget itself)
-    :param demo_episodes: episodes of the recording a ``WITH_DEMONSTRATIONS`` method starts from
+    :param demo_episodes: episodes of the recording a ``DEMO_VARIANTS`` method starts from
     :return: the exploitation trials, in order (``learning_timesteps`` = env steps learned before each), and
         the recording's steps (0 without one; they count in the budget)
     """
@@ -165,13 +163,13 @@ def run_baseline(
     from stable_baselines3 import A2C, DQN, PPO
 
     torch.set_num_threads(1)  # the machine is shared: one core per worker
-    base = WITH_DEMONSTRATIONS.get(method, method)
+    base = DEMO_VARIANTS.get(method, method)
     algorithm = {"dqn": DQN, "ppo": PPO, "a2c": A2C}[base]
     env = make_env(method, env_id)
     env.reset(seed=seed)  # seeds the env's random stream, as run_two_phase does for the tabular runs
     model = algorithm("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **HYPERPARAMETERS[base])
     demo_steps = 0
-    if method in WITH_DEMONSTRATIONS:
+    if method in DEMO_VARIANTS:
         demos = record_demonstrations(TwoPhaseConfig(env_id=env_id, seed=seed, demo_episodes=demo_episodes))
         if demos is not None:
             seed_replay_buffer(model, env, demos)
@@ -196,7 +194,7 @@ class RunSpec:
     seed: int
     budget: int
     budget_name: str  #: "1x" or "10x" (or whatever multiplier)
-    demo_episodes: int = DEMO_EPISODES  #: for a WITH_DEMONSTRATIONS method
+    demo_episodes: int = DEMO_EPISODES  #: for a DEMO_VARIANTS method
 
     @property
     def name(self) -> str:
@@ -225,22 +223,28 @@ def run_file(spec: RunSpec, out_dir: Path) -> dict[str, Any]:
     }
 
 
+def run_job(job: dict[str, Any]) -> dict[str, Any]:
+    """A :class:`~sb3_pwcq.scaleout.Grid` job: ``{"spec": RunSpec, "out_dir": Path}``."""
+    return run_file(job["spec"], job["out_dir"])
+
+
 def run_grid(specs: list[RunSpec], out_dir: Path, workers: int) -> None:
-    """Run every spec in a process pool, merging each finished run into ``runs.json`` as it completes."""
+    """Run every spec on a local process pool, merging each finished run into ``runs.json`` as it completes."""
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with process_pool(workers) as pool:
-        futures = {pool.submit(run_file, spec, out_dir): spec for spec in specs}
-        for future in as_completed(futures):
-            meta = future.result()
-            runs = load_runs(out_dir)
-            runs[meta["name"]] = meta
-            (out_dir / "runs.json").write_text(json.dumps(runs, indent=1, sort_keys=True))
-            print(
-                f"[{time.perf_counter() - start:7.0f} s] {meta['name']}: {meta['trials']} trials, "
-                f"{meta['wall_seconds']:.0f} s",
-                flush=True,
-            )
+
+    def save(_: int, meta: dict[str, Any]) -> None:
+        runs = load_runs(out_dir)
+        runs[meta["name"]] = meta
+        (out_dir / "runs.json").write_text(json.dumps(runs, indent=1, sort_keys=True))
+        print(
+            f"[{time.perf_counter() - start:7.0f} s] {meta['name']}: {meta['trials']} trials, "
+            f"{meta['wall_seconds']:.0f} s",
+            flush=True,
+        )
+
+    with Grid("local", workers, show_progress=False) as grid:
+        grid.map(run_job, [{"spec": spec, "out_dir": out_dir} for spec in specs], on_result=save)
     print(f"grid of {len(specs)} runs: {time.perf_counter() - start:.0f} s wall with {workers} workers")
 
 
@@ -381,7 +385,7 @@ def plot(
         draw_references(ax, references, TIME_LIMIT)
         ax.set_xlim(0, x_right)
         ax.set_ylim(0, TIME_LIMIT * 1.05)
-        ax.set_xlabel("env steps (learning; tabular: demonstrations + learning)")
+        ax.set_xlabel("env steps (demonstrations, if any, + learning)")
         ax.set_ylabel("exploitation trial steps")
         ax.set_title(f"{env_id}, budget {budget_name} = {x_max:,} steps")
         ax.legend(fontsize=7, loc="best")
@@ -476,12 +480,18 @@ def main(argv: list[str] | None = None) -> None:
         budget = round(float(np.mean(tabular.total_env_steps))) if measured else DEFAULT_BUDGET
     budgets = {"1x": budget, f"{args.budget_multiplier}x": budget * args.budget_multiplier}
     chosen = {"both": list(budgets), "1x": ["1x"], "multiplied": [f"{args.budget_multiplier}x"]}[args.which]
+    longest_recording = args.demo_episodes * TIME_LIMIT
+    if set(args.methods) & set(DEMO_VARIANTS) and min(budgets[name] for name in chosen) <= longest_recording:
+        raise SystemExit(
+            f"A budget of {min(budgets[n] for n in chosen)} steps may not outlast {args.demo_episodes} recorded "
+            f"episodes (up to {longest_recording} steps): raise --budget or lower --demo-episodes."
+        )
     if not args.report_only:
         # longest runs first, so the pool does not end on one long run with the other worker idle
         specs = [
             RunSpec(method, args.env_id, seed, budgets[name], name, args.demo_episodes)
             for name in reversed(chosen)
-            for method in sorted(args.methods, key=lambda m: not m.startswith("dqn"))
+            for method in sorted(args.methods, key=lambda m: DEMO_VARIANTS.get(m, m) != "dqn")
             for seed in args.seeds
         ]
         print(f"{len(specs)} runs, budgets {budgets}, {args.workers} workers, os.nice={os.nice(0)}", flush=True)

@@ -56,64 +56,96 @@ class Grid:
             disable=not show_progress,
         )
         self._pool: ProcessPoolExecutor | None = None
-        self._ray: Any = None
+        self._ray: Any = None  # the ray module, once a session is up
         self._ray_started_here = False
+        self._entered = False
 
     def __enter__(self) -> Grid:
-        self._progress.start()
         if self.backend == "local":
             self._pool = process_pool(self.workers)
         elif self.backend == "ray":
             self._start_ray()
+        self._progress.start()  # last: nothing above can leave a live display behind
+        self._entered = True
         return self
 
-    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, tb: TracebackType | None) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(cancel_futures=error is not None)
-        if self._ray_started_here:
-            self._ray.shutdown()
-        self._progress.stop()
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        pool, ray, started_here = self._pool, self._ray, self._ray_started_here
+        self._pool, self._ray, self._ray_started_here, self._entered = None, None, False, False
+        try:
+            if pool is not None:
+                pool.shutdown(cancel_futures=exc is not None)
+        finally:
+            try:
+                if started_here:
+                    ray.shutdown()
+            finally:
+                self._progress.stop()
 
-    def map(self, function: Callable[[Job], Any], jobs: Sequence[Job], description: str = "runs") -> list[Any]:
+    def map(
+        self,
+        function: Callable[[Job], Any],
+        jobs: Sequence[Job],
+        description: str = "runs",
+        on_result: Callable[[int, Any], None] | None = None,
+    ) -> list[Any]:
         """``[function(job) for job in jobs]``, in parallel, in job order.
 
         :param function: a module-level function (it is sent to other processes)
         :param jobs: one dict of arguments per run
         :param description: label of this stage's progress bar
+        :param on_result: called in this process with ``(job index, result)`` as each job finishes (in
+            completion order), e.g. to save results as they come
         """
+        if not self._entered:
+            raise RuntimeError("Use a Grid as a context manager: `with Grid(...) as grid: grid.map(...)`.")
         task = self._progress.add_task(description, total=len(jobs))
         results: list[Any] = [None] * len(jobs)
-        if self._pool is not None:
+
+        def finished(index: int, result: Any) -> None:
+            results[index] = result
+            if on_result is not None:
+                on_result(index, result)
+            self._progress.advance(task)
+
+        if self.backend == "local":
             futures = {self._pool.submit(function, job): index for index, job in enumerate(jobs)}
             for future in as_completed(futures):
-                results[futures[future]] = future.result()
-                self._progress.advance(task)
-        elif self._ray is not None:
-            remote = self._ray.remote(function)
-            pending = {remote.remote(job): index for index, job in enumerate(jobs)}
+                finished(futures[future], future.result())
+        elif self.backend == "ray":
+            self._map_on_ray(function, jobs, finished)
+        else:
+            for index, job in enumerate(jobs):
+                finished(index, function(job))
+        return results
+
+    def _map_on_ray(self, function: Callable[[Job], Any], jobs: Sequence[Job], finished: Callable) -> None:
+        remote = self._ray.remote(function)
+        pending = {remote.remote(job): index for index, job in enumerate(jobs)}
+        try:
             while pending:
                 done, _ = self._ray.wait(list(pending), num_returns=1)
                 for ref in done:
-                    results[pending.pop(ref)] = self._ray.get(ref)
-                    self._progress.advance(task)
-        else:
-            for index, job in enumerate(jobs):
-                results[index] = function(job)
-                self._progress.advance(task)
-        return results
+                    finished(pending.pop(ref), self._ray.get(ref))
+        except BaseException:
+            for ref in pending:  # on a cluster that outlives us, do not leave the rest running
+                self._ray.cancel(ref)
+            raise
 
     def _start_ray(self) -> None:
         try:
             import ray
         except ImportError as error:
             raise ImportError("The Ray backend needs Ray: pip install 'sb3-pwcq[ray]'.") from error
-        self._ray = ray
         if not ray.is_initialized():
             options: dict[str, Any] = {"address": self.address, "include_dashboard": False, "log_to_driver": False}
             if self.address is None:
                 options["num_cpus"] = self.workers
             ray.init(**options)
             self._ray_started_here = True
+        self._ray = ray
 
 
 def run_grid(
