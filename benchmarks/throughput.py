@@ -4,7 +4,9 @@ All on FrozenLake-v1 8x8 (slippery, n_envs=1), measured side by side and repeate
 medians and ratios, because single timings on a shared 2-core machine are noisy.
 
 - bare env loop: a hand-written numpy Q-learning loop stepping the gymnasium env directly;
-- bare SB3-stack loop: the same loop stepping ``DummyVecEnv([Monitor(env)])``, exactly as learn() must.
+- bare SB3-stack loop: the same loop stepping SB3's ``DummyVecEnv([Monitor(env)])`` (the bar's reference);
+- bare ArrayCopy-stack loop: the same loop stepping ``ArrayCopyDummyVecEnv([Monitor(env)])``, the VecEnv our
+  algorithms wrap a plain env in (``sb3_pwcq.vec_env``), so the learner's own overhead shows against it.
 
 Bars (issue #2): every algorithm ≥ 0.75× the bare SB3-stack loop and ≥ 20× DQN.
 
@@ -26,6 +28,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pwcq import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.vec_env import ArrayCopyDummyVecEnv
 
 ENV_ID, ENV_KWARGS = "FrozenLake-v1", {"map_name": "8x8"}
 GAMMA, ALPHA, EPSILON = 0.99, 0.1, 0.1
@@ -50,9 +53,9 @@ def bare_env_loop(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def bare_sb3_stack_loop(steps: int) -> float:
-    """The same loop through DummyVecEnv(Monitor(env)), SB3's stack; returns steps/s."""
-    venv, rng = DummyVecEnv([lambda: Monitor(make_env())]), np.random.default_rng(0)
+def bare_stack_loop(steps: int, vec_env_class: type[DummyVecEnv] = DummyVecEnv) -> float:
+    """The same loop through ``vec_env_class([Monitor(env)])``; returns steps/s."""
+    venv, rng = vec_env_class([lambda: Monitor(make_env())]), np.random.default_rng(0)
     table = np.zeros((venv.observation_space.n, venv.action_space.n))
     venv.seed(0)
     state = int(venv.reset()[0])
@@ -97,7 +100,8 @@ def main() -> None:
 
     contenders: dict[str, Callable[[], float]] = {
         "bare env loop": lambda: bare_env_loop(args.steps),
-        "bare SB3-stack loop": lambda: bare_sb3_stack_loop(args.steps),
+        "bare SB3-stack loop": lambda: bare_stack_loop(args.steps),
+        "bare ArrayCopy-stack loop": lambda: bare_stack_loop(args.steps, ArrayCopyDummyVecEnv),
         **{cls.__name__: (lambda cls=cls: algorithm_learn(cls, args.steps)) for cls in (QLearning, QHat, QLB)},
         **{cls.__name__: (lambda cls=cls: algorithm_learn(cls, args.steps)) for cls in (PWCQ, PWCQLB)},
         "DQN": lambda: dqn_learn(args.dqn_steps),

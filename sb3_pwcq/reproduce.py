@@ -46,7 +46,7 @@ LATE_EPISODE = 50  # "hit 200 steps after trial 50": after learning episode 50
 
 
 # ----------------------------------------------------------------------------- the jobs (run in workers)
-def prepare_job(job: dict[str, Any]) -> Any:
+def prepare_job(job: dict[str, Any]) -> dict[str, float] | str:
     """The first stage: one env's reference controllers' mean steps, or one env × seed's recording."""
     if job["kind"] == "references":
         return reference_steps(job["env"], n_episodes=job["episodes"])
@@ -70,13 +70,20 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def expected_cost(job: dict[str, Any]) -> tuple[bool, ...]:
-    """A sort key, larger for longer runs (as measured): without demonstrations a run never reaches the ball
-    (200 steps every episode); Q̂, then Q-learning, take the most steps; the non-stationary env's runs are
-    longer. Longest first, the pool does not end on one long run while the other workers idle."""
+#: seconds per run, measured (the Figure 2 grid on the stationary env, 2 workers); the non-stationary env's
+#: runs take ~1.1x, a run without demonstrations ~1.1x (31.5 s against 28.6 s). Only the order in which runs
+#: are submitted depends on these.
+RUN_SECONDS = {"q": 12.6, "qhat": 15.1, "qlb": 11.5, "pwcq": 10.9, "pwcqlb": 10.2}
+
+
+def expected_seconds(job: dict[str, Any]) -> float:
+    """A run's expected length, to submit the longest first: then the pool does not end on one long run
+    while the other workers idle."""
     config = job["config"]
-    algo = config["algo"]
-    return (config["demo_episodes"] == 0, algo == "qhat", "NonStationary" in config["env_id"], algo == "q")
+    seconds = RUN_SECONDS.get(config["algo"], max(RUN_SECONDS.values()))
+    if "NonStationary" in config["env_id"]:
+        seconds *= 1.1
+    return seconds * 1.1 if config["demo_episodes"] == 0 else seconds
 
 
 def build_jobs(args: argparse.Namespace, demo_paths: dict[tuple[str, int], str], references: dict) -> list[dict]:
@@ -245,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     start = time.perf_counter()
     (args.out / "runs").mkdir(parents=True, exist_ok=True)
     (args.out / "demos").mkdir(exist_ok=True)
-    grid = {
+    grid_options = {
         "backend": args.backend,
         "workers": args.workers,
         "address": args.address,
@@ -256,22 +263,28 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     demo_paths = {
         (env, seed): str(args.out / "demos" / f"{env}-s{seed}.npz") for env in args.envs for seed in args.seeds
     }
-    prepare = [{"kind": "references", "env": env, "episodes": args.reference_episodes} for env in args.envs]
+    prepare: dict[tuple, dict[str, Any]] = {
+        ("references", env): {"kind": "references", "env": env, "episodes": args.reference_episodes}
+        for env in args.envs
+    }
     if args.demo_episodes:
-        prepare += [
-            {"kind": "demos", "env": e, "seed": s, "demo_episodes": args.demo_episodes, "path": p}
-            for (e, s), p in demo_paths.items()
-        ]
-    with Grid(**grid) as workers:
-        prepared = workers.map(prepare_job, prepare, "references, demonstrations")
-        references = dict(zip(args.envs, prepared[: len(args.envs)], strict=True))
+        for (env, seed), path in demo_paths.items():
+            prepare[("demos", env, seed)] = {
+                "kind": "demos",
+                "env": env,
+                "seed": seed,
+                "demo_episodes": args.demo_episodes,
+                "path": path,
+            }
+    with Grid(**grid_options) as grid:
+        prepared = dict(zip(prepare, grid.map(prepare_job, list(prepare.values()), "references, demos"), strict=True))
+        references = {env: prepared[("references", env)] for env in args.envs}
 
-        # 2. every run of the grid, longest first (results come back in job order all the same)
+        # 2. every run of the grid, longest first (and then put back in job order)
         jobs = build_jobs(args, demo_paths, references)
-        order = sorted(range(len(jobs)), key=lambda i: expected_cost(jobs[i]), reverse=True)
-        runs: list[dict[str, Any]] = [{}] * len(jobs)
-        for index, run in zip(order, workers.map(run_job, [jobs[i] for i in order], "runs"), strict=True):
-            runs[index] = run
+        order = sorted(range(len(jobs)), key=lambda i: expected_seconds(jobs[i]), reverse=True)
+        finished = dict(zip(order, grid.map(run_job, [jobs[i] for i in order], "runs"), strict=True))
+    runs = [finished[i] for i in range(len(jobs))]
     wall = time.perf_counter() - start
 
     # 3. outputs

@@ -218,7 +218,7 @@ class TabularAlgorithm(BaseAlgorithm):
     def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
         """SB3's wrapping, with :class:`~sb3_pwcq.vec_env.ArrayCopyDummyVecEnv` for a plain env (that
         module says why)."""
-        return BaseAlgorithm._wrap_env(vectorize(env, monitor_wrapper), verbose, monitor_wrapper)
+        return BaseAlgorithm._wrap_env(vectorize(env, verbose, monitor_wrapper), verbose, monitor_wrapper)
 
     def _setup_model(self) -> None:
         self._setup_lr_schedule()

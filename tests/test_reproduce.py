@@ -55,6 +55,15 @@ def test_a_grid_keeps_its_workers_for_every_stage() -> None:
     assert len(set(first + second)) == 1 and first[0] != os.getpid()
 
 
+def test_a_grid_must_be_entered_and_a_failed_start_leaves_no_live_display() -> None:
+    with pytest.raises(RuntimeError, match="context manager"):
+        Grid("serial", show_progress=False).map(square, [{"x": 1}])
+    grid = Grid("local", workers=0)
+    with pytest.raises(ValueError), grid:
+        pass
+    assert not grid._progress.live.is_started
+
+
 def test_local_and_ray_backends_give_identical_runs(tmp_path) -> None:
     pytest.importorskip("ray")
     main([*TINY, "--backend", "local", "--out", str(tmp_path / "local")])

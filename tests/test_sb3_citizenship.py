@@ -170,7 +170,7 @@ def test_plain_env_is_wrapped_like_sb3_and_learns_the_same_table() -> None:
     for model in (plain, sb3):
         model.learn(total_timesteps=800)
     assert plain.q_table.tobytes() == sb3.q_table.tobytes()
-    # the observations handed out are copies: changing one does not change the buffer or the next one
+    # the observations handed out are copies: changing one does not change the buffer
     vec_env = plain.get_env()
     first = vec_env.reset()
     first[:] = -99.0
@@ -303,3 +303,32 @@ def test_env_hook_defaults_and_explicit_arguments_win() -> None:
     explicit = PWCQLB(Hooked(), policy_kwargs=dict(bins=[2]), circular_actions=[True, True])
     assert explicit.policy.grid.n_states == 2 and explicit.explorer.circular == [True, True]
     PWCQLB(gym.wrappers.TimeLimit(Hooked(), 5)).learn(total_timesteps=50)  # found through wrappers too
+
+
+class DictObservations(gym.Env):
+    """Dict observations (a counter and its parity), to compare both VecEnvs' copies."""
+
+    observation_space = spaces.Dict({"count": spaces.Box(0.0, 9.0, (2,)), "odd": spaces.Discrete(2)})
+    action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        self.count = 0
+        return self._observation(), {}
+
+    def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
+        self.count += 1 + int(action)
+        return self._observation(), 1.0, self.count >= 5, False, {}
+
+    def _observation(self) -> dict:
+        return {"count": np.full(2, self.count, dtype=np.float32), "odd": self.count % 2}
+
+
+def test_array_copy_vec_env_hands_out_what_dummy_vec_env_does() -> None:
+    ours, sb3 = ArrayCopyDummyVecEnv([DictObservations]), DummyVecEnv([DictObservations])
+    outputs = [[venv.reset()] + [venv.step(np.array([a]))[0] for a in (1, 0, 1, 1, 0)] for venv in (ours, sb3)]
+    for mine, theirs in zip(*outputs, strict=True):
+        assert type(mine) is type(theirs) and list(mine) == list(theirs)
+        for key in theirs:
+            assert mine[key].dtype == theirs[key].dtype
+            np.testing.assert_array_equal(mine[key], theirs[key])
