@@ -1,0 +1,83 @@
+"""Why do demonstrations in DQN's replay buffer not help it, when they carry the tabular learners?
+
+Hypothesis: the recording shows only a few of the 1296 actions in each state. DQN's outputs for the others
+keep whatever the network says, and nothing pushes them below the recorded ones, so the greedy action (an
+argmax over 1296 outputs) is one nobody tried, and acting on it is a random walk away from the ball. The
+tabular preset starts every entry at q_init = -100 = -1 / (1 - gamma), the value of never reaching the ball,
+so an untried entry never rises above a tried one: after pretraining the greedy action is a recorded one.
+
+Measured on the recorded states of one 60-episode recording (the Figure 2 runs' recording for the seed):
+- DQN (``benchmarks/baselines.py``'s hyperparameters) trained on the recording alone, one gradient step per
+  recorded step (the zoo's replay ratio), the target network copied every 250 steps as in learning;
+- PWC-Q_LB from the robot preset after ``pretrain`` on the same recording.
+For each: the share of recorded states whose greedy action is the one recorded there, the share whose
+greedy action was recorded anywhere in the recording, and the mean of ``max_a Q(s, a) - Q(s, a_recorded)``.
+
+    python benchmarks/diagnose_baselines.py [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import gymnasium as gym
+import numpy as np
+import torch
+from baselines import HYPERPARAMETERS, make_env, seed_replay_buffer
+from stable_baselines3 import DQN
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import polyak_update
+
+from sb3_pwcq.experiment import ALGORITHMS, TwoPhaseConfig, record_demonstrations
+from sb3_pwcq.presets import load_preset
+
+ENV = "OmniRobotGoToBall-v0"
+TARGET_UPDATE = HYPERPARAMETERS["dqn"]["target_update_interval"]
+
+parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+parser.add_argument("--seed", type=int, default=0)
+args = parser.parse_args()
+torch.set_num_threads(1)
+
+demos = record_demonstrations(TwoPhaseConfig(env_id=ENV, seed=args.seed, demo_episodes=60))
+print(f"recording: {len(demos)} steps, {demos.n_episodes} episodes, seed {args.seed}")
+
+# DQN on the recording alone
+env = make_env("dqn-demos", ENV)
+dqn = DQN("MlpPolicy", env, seed=args.seed, device="cpu", **HYPERPARAMETERS["dqn"])
+dqn.set_logger(configure(folder=None, format_strings=[]))
+seed_replay_buffer(dqn, env, demos)
+for _ in range(len(demos) // TARGET_UPDATE):
+    dqn.train(gradient_steps=TARGET_UPDATE, batch_size=HYPERPARAMETERS["dqn"]["batch_size"])
+    polyak_update(dqn.q_net.parameters(), dqn.q_net_target.parameters(), 1.0)
+rescale, flatten = env.get_wrapper_attr("observation"), env.get_wrapper_attr("to_flat")
+observations = torch.as_tensor(np.array([rescale(o) for o in demos.observations]))
+recorded = np.array([flatten(a) for a in demos.actions])
+with torch.no_grad():
+    dqn_q = dqn.q_net(observations).numpy()
+
+# PWC-Q_LB after its pretraining on the same recording
+preset = load_preset(ENV).hyperparameters_for("pwcqlb")
+pwcqlb = ALGORITHMS["pwcqlb"](gym.make(ENV), seed=args.seed, **preset).pretrain(demos)
+cells = pwcqlb.policy.grid.cells(demos.observations)
+tabular_q = pwcqlb.q_table[cells]
+recorded_tabular = pwcqlb.policy.codec.to_index(demos.actions)
+
+
+def describe(name: str, q: np.ndarray, actions: np.ndarray) -> None:
+    greedy = q.argmax(axis=1)
+    rows = np.arange(len(q))
+    print(
+        f"| {name} | {np.mean(greedy == actions):.0%} | {np.mean(np.isin(greedy, actions)):.0%} "
+        f"| {np.mean(q.max(axis=1) - q[rows, actions]):.1f} | {np.mean(q[rows, actions]):.1f} |"
+    )
+
+
+print(
+    "\n| learner, after the recording only | greedy = recorded action | greedy action recorded anywhere "
+    "| mean max Q − Q(recorded) | mean Q(recorded) |"
+)
+print("|---|---:|---:|---:|---:|")
+describe("DQN (replay buffer = recording)", dqn_q, recorded)
+describe("PWC-Q_LB (pretrain, q_init −100)", tabular_q, recorded_tabular)
+env.close()
