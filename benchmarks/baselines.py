@@ -122,13 +122,19 @@ def make_env(method: str, env_id: str) -> gym.Env:
     return FlattenMultiDiscreteAction(env) if DEMO_VARIANTS.get(method, method) == "dqn" else env
 
 
-def seed_replay_buffer(model: OffPolicyAlgorithm, env: gym.Env, demos: Demonstrations) -> None:
-    """Every recorded transition into ``model``'s replay buffer, as ``env`` (``make_env``'s) shows them to it:
-    observations rescaled, actions flattened; a time-limit end is stored as a timeout, as SB3 does."""
+def as_dqn_sees(env: gym.Env, demos: Demonstrations) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The recording's observations, next observations and actions as ``env`` (``make_env``'s for DQN)
+    shows them: observations rescaled, actions flattened."""
     rescale, flatten = env.get_wrapper_attr("observation"), env.get_wrapper_attr("to_flat")
     observations = np.array([rescale(o) for o in demos.observations])
     next_observations = np.array([rescale(o) for o in demos.next_observations])
-    actions = np.array([flatten(a) for a in demos.actions])
+    return observations, next_observations, np.array([flatten(a) for a in demos.actions])
+
+
+def seed_replay_buffer(model: OffPolicyAlgorithm, env: gym.Env, demos: Demonstrations) -> None:
+    """Every recorded transition into ``model``'s replay buffer, as ``env`` shows them to it (``as_dqn_sees``);
+    a time-limit end is stored as a timeout, as SB3 does."""
+    observations, next_observations, actions = as_dqn_sees(env, demos)
     dones = demos.terminated | demos.truncated
     for i in range(len(demos)):
         model.replay_buffer.add(

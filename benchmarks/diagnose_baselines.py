@@ -23,7 +23,7 @@ import argparse
 import gymnasium as gym
 import numpy as np
 import torch
-from baselines import HYPERPARAMETERS, make_env, seed_replay_buffer
+from baselines import HYPERPARAMETERS, as_dqn_sees, make_env, seed_replay_buffer
 from stable_baselines3 import DQN
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import polyak_update
@@ -50,11 +50,9 @@ seed_replay_buffer(dqn, env, demos)
 for _ in range(len(demos) // TARGET_UPDATE):
     dqn.train(gradient_steps=TARGET_UPDATE, batch_size=HYPERPARAMETERS["dqn"]["batch_size"])
     polyak_update(dqn.q_net.parameters(), dqn.q_net_target.parameters(), 1.0)
-rescale, flatten = env.get_wrapper_attr("observation"), env.get_wrapper_attr("to_flat")
-observations = torch.as_tensor(np.array([rescale(o) for o in demos.observations]))
-recorded = np.array([flatten(a) for a in demos.actions])
+observations, _, recorded = as_dqn_sees(env, demos)
 with torch.no_grad():
-    dqn_q = dqn.q_net(observations).numpy()
+    dqn_q = dqn.q_net(torch.as_tensor(observations)).numpy()
 
 # PWC-Q_LB after its pretraining on the same recording
 preset = load_preset(ENV).hyperparameters_for("pwcqlb")
