@@ -8,6 +8,11 @@ drawn uniformly from its window ``[a* − δ, a* + δ]``:
   no bias toward the ends, as clipping would give);
 - a circular actuator (a heading) wraps around;
 - when ``2δ + 1 ≥ n`` the window spans the actuator and the draw is uniform over all its ``n`` values.
+
+With several actuators the paper draws every one of them (``actuators="all"``), so a change of one actuator
+alone — one speed step up, same heading and rotation — is drawn with probability ``Π 1/(2δ_k + 1)``
+(1/27 on the robot with δ = 1). ``actuators="one"`` (a departure from the paper) changes one actuator,
+chosen uniformly among those that can move, to another index of its window, and keeps the others greedy.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ class EpsilonGreedy:
     :param delta: ``None`` for ordinary ε-greedy, else the half-width of the local window (an int for
         every actuator, or one int per actuator)
     :param circular: which actuators wrap around (one bool per actuator, or one bool for all)
+    :param actuators: ``"all"`` (every actuator drawn in its window, the paper) or ``"one"`` (one actuator
+        moves to another index of its window, the others stay greedy)
     """
 
     def __init__(
@@ -41,7 +48,11 @@ class EpsilonGreedy:
         nvec: np.ndarray,
         delta: int | Sequence[int] | None,
         circular: bool | Sequence[bool],
+        actuators: str = "all",
     ) -> None:
+        if actuators not in ("all", "one"):
+            raise ValueError(f"exploration_actuators={actuators!r}: choose 'all' (the paper's) or 'one'.")
+        self.actuators = actuators
         self.nvec = [int(n) for n in nvec]
         self.n_actions = int(np.prod(self.nvec))
         self.actuator_table = actuator_table
@@ -60,10 +71,24 @@ class EpsilonGreedy:
         """An explorative table index around ``greedy`` (the coin has already been flipped)."""
         if self.delta is None:
             return int(rng.integers(self.n_actions))
+        centers = self.actuator_table[greedy].tolist()
+        if self.actuators == "one":
+            return self._move_one(greedy, centers, rng)
         index = 0
-        for actuator, center in enumerate(self.actuator_table[greedy].tolist()):
+        for actuator, center in enumerate(centers):
             index += self._strides[actuator] * self._draw(actuator, center, rng)
         return index
+
+    def _move_one(self, greedy: int, centers: list[int], rng: np.random.Generator) -> int:
+        """``greedy`` with one movable actuator, chosen uniformly, at another index of its window."""
+        movable = [k for k in range(len(centers)) if self.delta[k] > 0 and self.nvec[k] > 1]
+        if not movable:
+            return greedy
+        actuator = movable[int(rng.integers(len(movable)))]
+        center = centers[actuator]
+        while (value := self._draw(actuator, center, rng)) == center:  # rejection: uniform over the others
+            pass
+        return greedy + self._strides[actuator] * (value - center)
 
     def _draw(self, actuator: int, center: int, rng: np.random.Generator) -> int:
         n, delta = self.nvec[actuator], self.delta[actuator]

@@ -68,6 +68,14 @@ class TabularAlgorithm(BaseAlgorithm):
         drawn uniformly within ``±δ`` of the greedy one (see :mod:`sb3_pwcq.exploration`)
     :param circular_actions: one bool per actuator: a circular actuator (a heading) wraps around in local
         exploration; the others stay within their range. Default: the env hook's, else none circular.
+    :param exploration_actuators: which actuators an explorative action changes, in local ε-greedy:
+        ``"all"`` (the paper: every actuator is drawn in its window, so a change of one actuator alone is
+        rare) or ``"one"`` (a departure from the paper: one actuator, chosen uniformly, moves to another
+        index in its window; the others keep the greedy index)
+    :param demo_epochs: passes over the demonstrations in :meth:`pretrain` (the paper: one)
+    :param demo_replay_order: order in which :meth:`pretrain` applies the demonstrations' segments:
+        ``"chronological"`` (the paper) or ``"reverse"`` (a departure: latest first, so the goal's value
+        reaches back along a whole demonstration in one pass)
     :param stats_window_size: window size for the rollout logging (episodes)
     :param tensorboard_log: folder for tensorboard logs (None: no logging)
     :param policy_kwargs: keyword arguments of the policy, e.g. ``bins`` for a Box observation space
@@ -97,6 +105,9 @@ class TabularAlgorithm(BaseAlgorithm):
         exploration_fraction: float = 0.1,
         exploration_delta: int | list[int] | None = None,
         circular_actions: bool | list[bool] | None = None,
+        exploration_actuators: str = "all",
+        demo_epochs: int = 1,
+        demo_replay_order: str = "chronological",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -127,6 +138,9 @@ class TabularAlgorithm(BaseAlgorithm):
         self.exploration_fraction = exploration_fraction
         self.exploration_delta = exploration_delta
         self.circular_actions = circular_actions
+        self.exploration_actuators = exploration_actuators
+        self.demo_epochs = demo_epochs
+        self.demo_replay_order = demo_replay_order
         self.exploration_rate = exploration_initial_eps
         #: saved with the model, so :func:`sb3_pwcq.load_model` and the CLI can rebuild it without being told
         self.algorithm_name = type(self).__name__
@@ -187,6 +201,7 @@ class TabularAlgorithm(BaseAlgorithm):
         for name in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction"):
             value = getattr(self, name)
             require(0.0 <= value <= 1.0, f"{name}={value} must lie in [0, 1].")
+        _check_replay(self.demo_epochs, self.demo_replay_order, "demo_epochs", "demo_replay_order")
         if self.q_init is not None:
             require(bool(np.isfinite(self.q_init)), f"q_init={self.q_init} must be finite.")
         if self.max_reward is not None:
@@ -212,7 +227,9 @@ class TabularAlgorithm(BaseAlgorithm):
 
     def _make_explorer(self, codec: ActionCodec) -> EpsilonGreedy:
         circular = False if self.circular_actions is None else self.circular_actions
-        return EpsilonGreedy(codec.actuator_table, codec.nvec, self.exploration_delta, circular)
+        return EpsilonGreedy(
+            codec.actuator_table, codec.nvec, self.exploration_delta, circular, self.exploration_actuators
+        )
 
     @staticmethod
     def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
@@ -286,25 +303,18 @@ class TabularAlgorithm(BaseAlgorithm):
         self._log_td_sum += abs(target - q)
         self._log_lower += target < q
 
-    def _close_segment(
-        self,
-        next_cell: int,
-        terminated: bool,
-        collector: Collector | None = None,
-        env_index: int = 0,
-        bootstrap: float | None = None,
-    ) -> None:
-        """Pop a segment (of the on-line collector by default) and update it with its (SMDP) target.
+    def _close_segment(self, next_cell: int, terminated: bool, env_index: int = 0) -> None:
+        """Pop the on-line collector's segment and update it toward ``return + γ^N max Q(next_cell, ·)``
+        (no bootstrap on termination)."""
+        cell, action, ret, discount, steps = self.collector.pop(env_index)
+        self._apply_segment(cell, action, ret, discount, steps, None if terminated else self.policy.row_max[next_cell])
 
-        The target bootstraps from ``max Q(next_cell, ·)``, or from ``bootstrap`` when given (the replay of
-        a demonstrator that switched actions inside a cell), and not at all on termination.
-        """
-        cell, action, ret, discount, steps = (collector or self.collector).pop(env_index)
-        if terminated:
-            target = ret
-        else:
-            target = ret + discount * (self.policy.row_max[next_cell] if bootstrap is None else bootstrap)
-        self._update(cell, action, target)
+    def _apply_segment(
+        self, cell: int, action: int, ret: float, discount: float, steps: int, bootstrap: float | None
+    ) -> None:
+        """One (SMDP) update of ``Q(cell, action)`` toward ``ret + discount · bootstrap`` (``ret`` when
+        ``bootstrap`` is None: the segment ended the episode)."""
+        self._update(cell, action, ret if bootstrap is None else ret + discount * bootstrap)
         self._log_segments += 1
         self._log_hold_steps += steps
 
@@ -411,7 +421,12 @@ class TabularAlgorithm(BaseAlgorithm):
             self._close_segment(next_cell, terminated, env_index=env_index)
 
     # ------------------------------------------------------------------ the supervised phase
-    def pretrain(self: SelfTabularAlgorithm, demonstrations: Demonstrations, n_epochs: int = 1) -> SelfTabularAlgorithm:
+    def pretrain(
+        self: SelfTabularAlgorithm,
+        demonstrations: Demonstrations,
+        n_epochs: int | None = None,
+        replay_order: str | None = None,
+    ) -> SelfTabularAlgorithm:
         """Replay recorded transitions through this algorithm's own rule and collector (the paper's first phase).
 
         Per-step algorithms update every transition. Piecewise-constant ones replay the recording as held
@@ -420,41 +435,64 @@ class TabularAlgorithm(BaseAlgorithm):
         action ``a`` is closed with the target ``Σ γ^(i−1) r_i + γ^N Q(s, a_next)``: it bootstraps from the
         action the demonstrator switched to, never from ``Q(s, a)`` itself (which would be a self-update).
 
+        The segments are cut once, in time order; each target is computed from the table as it stands when
+        that segment is applied. In ``"reverse"`` order the segments are applied latest first (last episode
+        first, and each episode from its end), so the value of reaching the goal travels back along a whole
+        demonstration in one pass instead of one segment per pass.
+
         Logs ``pretrain/...`` keys to the model's logger (configuring it as ``learn()`` would, if needed)
         and does not advance ``num_timesteps``.
 
         :param demonstrations: the recording (its spaces must be this model's)
-        :param n_epochs: number of passes over the recording
+        :param n_epochs: number of passes over the recording (default: the model's ``demo_epochs``)
+        :param replay_order: ``"chronological"`` or ``"reverse"`` (default: the model's ``demo_replay_order``)
         """
+        n_epochs = self.demo_epochs if n_epochs is None else n_epochs
+        replay_order = self.demo_replay_order if replay_order is None else replay_order
         self._check_demonstration_spaces(demonstrations)
-        if n_epochs < 1:
-            raise ValueError(f"n_epochs={n_epochs} must be at least 1.")
-        cells = self.policy.grid.cell_list(demonstrations.observations)
-        next_cells = self.policy.grid.cell_list(demonstrations.next_observations)
-        actions = self.policy.codec.to_index(demonstrations.actions).tolist()
-        ends = (demonstrations.terminated | demonstrations.truncated).tolist()
-        terminated, rewards = demonstrations.terminated.tolist(), demonstrations.rewards.tolist()
+        _check_replay(n_epochs, replay_order, "n_epochs", "replay_order")
+        segments = self._demonstration_segments(demonstrations)
+        if replay_order == "reverse":
+            segments.reverse()
         if not self._custom_logger and not self._logger_from_pretrain:  # the next learn() continues this run
             self._logger = configure_logger(self.verbose, self.tensorboard_log, type(self).__name__)
             self._logger_from_pretrain = True
-        replay, table = self.collector_class(1, self.gamma), self.policy.q_values
         self._reset_log_accumulators()
+        row_max, table = self.policy.row_max, self.policy.q_values
         for _ in range(n_epochs):
-            replay.reset()
-            for t, action in enumerate(actions):
-                held, start = replay.held[0], replay.start[0]
-                if held >= 0 and action != held:  # switched inside the cell: bootstrap from Q(s, a_next)
-                    self._close_segment(start, False, replay, bootstrap=table.item(start, action))
-                if replay.held[0] < 0:
-                    replay.begin(0, cells[t], action)
-                replay.accumulate(0, rewards[t])
-                if replay.segment_ends(0, next_cells[t], ends[t]):
-                    self._close_segment(next_cells[t], terminated[t], replay)
+            for cell, action, ret, discount, steps, next_cell, terminated, next_action in segments:
+                # bootstrap from the cell reached, or from the action switched to inside the cell
+                bootstrap = row_max[next_cell] if next_action < 0 else table.item(cell, next_action)
+                self._apply_segment(cell, action, ret, discount, steps, None if terminated else bootstrap)
         self.logger.record("pretrain/transitions", len(demonstrations) * n_epochs)
         self.logger.record("pretrain/episodes", demonstrations.n_episodes * n_epochs)
         self._record_update_stats("pretrain")
         self.logger.dump(step=self.num_timesteps)
         return self
+
+    def _demonstration_segments(self, demonstrations: Demonstrations) -> list[tuple]:
+        """Cut the recording into this algorithm's segments, in time order, with the collector that learns.
+
+        Each segment is ``(cell, action, return, discount, steps, next cell, terminated, next action)``;
+        ``next action`` is the action the demonstrator switched to inside ``cell`` (the segment bootstraps
+        from ``Q(cell, next action)``), or −1 when the segment bootstraps from ``max Q(next cell, ·)``.
+        """
+        cells = self.policy.grid.cell_list(demonstrations.observations)
+        next_cells = self.policy.grid.cell_list(demonstrations.next_observations)
+        actions = self.policy.codec.to_index(demonstrations.actions).tolist()
+        ends = (demonstrations.terminated | demonstrations.truncated).tolist()
+        terminated, rewards = demonstrations.terminated.tolist(), demonstrations.rewards.tolist()
+        replay, segments = self.collector_class(1, self.gamma), []
+        for t, action in enumerate(actions):
+            held, start = replay.held[0], replay.start[0]
+            if held >= 0 and action != held:  # switched inside the cell: bootstrap from Q(s, a_next)
+                segments.append((*replay.pop(0), start, False, action))
+            if replay.held[0] < 0:
+                replay.begin(0, cells[t], action)
+            replay.accumulate(0, rewards[t])
+            if replay.segment_ends(0, next_cells[t], ends[t]):
+                segments.append((*replay.pop(0), next_cells[t], terminated[t], -1))
+        return segments
 
     def _check_demonstration_spaces(self, demonstrations: Demonstrations) -> None:
         for kind, ours, theirs in (
@@ -516,6 +554,17 @@ class TabularAlgorithm(BaseAlgorithm):
         if self.collector.logs_hold_steps and self._log_segments:
             log(f"{prefix}/hold_steps_mean", self._log_hold_steps / self._log_segments)
         self._reset_log_accumulators()
+
+
+REPLAY_ORDERS = ("chronological", "reverse")
+
+
+def _check_replay(n_epochs: Any, order: Any, epochs_name: str, order_name: str) -> None:
+    """Validate a number of passes over the demonstrations and their replay order."""
+    if not isinstance(n_epochs, int | np.integer) or isinstance(n_epochs, bool) or n_epochs < 1:
+        raise ValueError(f"{epochs_name}={n_epochs!r} must be an int ≥ 1.")
+    if order not in REPLAY_ORDERS:
+        raise ValueError(f"{order_name}={order!r}: choose one of {REPLAY_ORDERS}.")
 
 
 def _accept_sb3_argument_order(

@@ -25,9 +25,9 @@ def record_updates(model) -> list[tuple[int, int, bool]]:
     seen: list[tuple[int, int, bool]] = []
     close = model._close_segment
 
-    def recording(next_cell: int, terminated: bool, collector=None, env_index: int = 0) -> None:
-        seen.append(((collector or model.collector).start[env_index], next_cell, terminated))
-        close(next_cell, terminated, collector, env_index)
+    def recording(next_cell: int, terminated: bool, env_index: int = 0) -> None:
+        seen.append((model.collector.start[env_index], next_cell, terminated))
+        close(next_cell, terminated, env_index)
 
     model._close_segment = recording
     return seen

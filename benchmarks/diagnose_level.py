@@ -1,0 +1,176 @@
+"""Why does PWC-Q_LB stall near its teacher? One measurement per hypothesis, for each setting.
+
+For each setting (overrides of the robot preset; ``paper`` is the preset itself) and seed: record the 60
+sub-optimal demonstrations, pretrain, measure; learn 150 episodes under the protocol, measure again.
+
+- (0) the flat floor: the share of tried pairs at the −100 start (≤ −99.5), the cells whose *best* tried
+  action is there, and what the greedy policy of the pretrained table alone does (20 trials);
+- (a) how the failures fail: 20 greedy trials of the final table; each 200-step trial whose last 50 steps
+  stay in two cells of one distance ring is a *two-cell cycle*;
+- (b) step sizes: in the cells the final greedy trials visit, the visits of the greedy action and the α
+  its next update would get (``learning_rate / (1 + n)^ω``);
+- (c) local moves: how often one explorative draw changes exactly one actuator by one index from a
+  demonstrated action (speed up one step; rotation one step faster toward the ball), by sampling the
+  explorer (no training needed);
+- (d) the values along each cycle: the greedy action's value and visits in its two cells.
+
+    python benchmarks/diagnose_level.py [--seeds 100 101 102] [--setting NAME=JSON ...] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import statistics
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_pwcq.experiment import ALGORITHMS, TwoPhaseConfig, record_demonstrations
+from sb3_pwcq.presets import load_preset
+from sb3_pwcq.protocol import ExploitationTrials
+from sb3_pwcq.scaleout import process_pool
+
+ENV = "OmniRobotGoToBall-v0"
+FLOOR = -99.5
+TRIALS = 20
+TRIAL_SEED = 1000  # the greedy trials' env seeds: 1000, 1001, ...
+
+
+def parse_setting(text: str) -> tuple[str, dict]:
+    name, _, overrides = text.partition("=")
+    return name, json.loads(overrides or "{}")
+
+
+def floor_stats(model: Any) -> dict[str, float]:
+    """(0) How much of what was tried sits at the −100 start."""
+    q, visits = np.asarray(model.q_table), model.policy.visits
+    tried = visits > 0
+    best_tried = np.where(tried, q, -np.inf).max(axis=1)
+    visited = tried.any(axis=1)
+    return {
+        "tried pairs at floor": float((q[tried] <= FLOOR).mean()),
+        "cells with best tried at floor": int(((best_tried <= FLOOR) & visited).sum()),
+        "visited cells": int(visited.sum()),
+    }
+
+
+def greedy_trials(model: Any) -> list[tuple[int, list[tuple[int, int]]]]:
+    """Greedy trials from the paper's start: (steps, [(cell, action) per step])."""
+    env = gym.make(ENV)
+    trials = []
+    for trial in range(TRIALS):
+        observation, _ = env.reset(seed=TRIAL_SEED + trial)
+        path, done = [], False
+        while not done:
+            action, _ = model.predict(observation, deterministic=True)
+            path.append((model.policy.grid.cell(observation), int(model.policy.codec.to_index(action[None])[0])))
+            observation, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+        trials.append((len(path), path))
+    env.close()
+    return trials
+
+
+def cycle_cells(path: list[tuple[int, int]], n_angles: int) -> tuple[int, int] | None:
+    """(a) The two cells of one distance ring a timed-out trial's last 50 steps stay in, if it does."""
+    tail = collections.Counter(cell for cell, _ in path[-50:])
+    if len(tail) > 2:
+        return None
+    cells = sorted(tail)
+    rings = {cell // n_angles for cell in cells}
+    return (cells[0], cells[-1]) if len(rings) == 1 else None
+
+
+def step_size_stats(model: Any, trials: list) -> dict[str, float]:
+    """(b) Visits and next α of the greedy action in the cells the greedy trials visit."""
+    cells = sorted({cell for _, path in trials for cell, _ in path})
+    visits = [int(model.policy.visits[c, model.policy.row_greedy[c]]) for c in cells]
+    alphas = [model.learning_rate / (1 + n) ** model.visit_decay for n in visits]
+    return {
+        "greedy visits (median)": statistics.median(visits),
+        "greedy α (median)": statistics.median(alphas),
+        "greedy actions tried ≤ 2 times": sum(n <= 2 for n in visits) / len(visits),
+    }
+
+
+def local_move_rates(model: Any, demos: Any, draws: int = 20_000) -> dict[str, float]:
+    """(c) Share of explorative draws that are one speed step up (or one rotation step toward the ball),
+    everything else unchanged, from the recording's most frequent action."""
+    codec, rng = model.policy.codec, np.random.default_rng(0)
+    demonstrated = collections.Counter(codec.to_index(demos.actions).tolist()).most_common(1)[0][0]
+    speed, heading, rotation = codec.actuator_table[demonstrated].tolist()
+    faster_turn = rotation + (1 if rotation > codec.nvec[2] // 2 else -1)
+    moves = collections.Counter()
+    for _ in range(draws):
+        drawn = tuple(codec.actuator_table[model.explorer.explore(demonstrated, rng)].tolist())
+        moves["speed +1 only"] += drawn == (speed + 1, heading, rotation)
+        moves["rotation +1 toward ball only"] += drawn == (speed, heading, faster_turn)
+    return {name: count / draws for name, count in moves.items()}
+
+
+def diagnose(name: str, overrides: dict, seed: int) -> dict[str, Any]:
+    config = TwoPhaseConfig(seed=seed)
+    demos = record_demonstrations(config)
+    env = gym.make(ENV)
+    env.reset(seed=seed)
+    model = ALGORITHMS["pwcqlb"](env, seed=seed, **{**load_preset(ENV).hyperparameters_for("pwcqlb"), **overrides})
+    model.pretrain(demos)
+    after_pretrain = {
+        **floor_stats(model),
+        "pretrained greedy steps": statistics.mean(s for s, _ in greedy_trials(model)),
+    }
+    protocol = ExploitationTrials(5, 150)
+    model.learn(total_timesteps=150 * 200, callback=protocol, log_interval=0)
+    trials = greedy_trials(model)
+    n_angles = len(env.unwrapped.pwcq_defaults["bins"][1]) - 1
+    timeouts = [path for steps, path in trials if steps >= 200]
+    cycles = [c for c in (cycle_cells(path, n_angles) for path in timeouts) if c is not None]
+    cycle_values = [
+        [(round(model.policy.row_max[c], 2), int(model.policy.visits[c, model.policy.row_greedy[c]])) for c in pair]
+        for pair in cycles
+    ]
+    return {
+        "setting": name,
+        "seed": seed,
+        "after pretraining": after_pretrain,
+        "after learning": floor_stats(model),
+        "final greedy steps": statistics.mean(s for s, _ in trials),
+        "timeouts": len(timeouts),
+        "two-cell cycles": len(cycles),
+        "cycle cells (value, visits of greedy)": cycle_values,
+        "step sizes": step_size_stats(model, trials),
+        "local moves per explorative draw": local_move_rates(model, demos),
+        "protocol last-10": statistics.mean(t.steps for t in protocol.trials[-10:]),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102])
+    parser.add_argument("--setting", type=parse_setting, action="append", metavar="NAME=JSON")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    settings = args.setting or [("paper", {})]
+    jobs = [(name, overrides, seed) for name, overrides in settings for seed in args.seeds]
+    with process_pool(args.workers) as pool:
+        reports = list(pool.map(diagnose, *zip(*jobs, strict=True)))
+    for report in reports:
+        print(json.dumps(report, ensure_ascii=False))
+    print()
+    for name, _ in settings:
+        mine = [r for r in reports if r["setting"] == name]
+        timeouts, cycles = sum(r["timeouts"] for r in mine), sum(r["two-cell cycles"] for r in mine)
+        floor = statistics.mean(r["after pretraining"]["tried pairs at floor"] for r in mine)
+        print(
+            f"{name}: tried pairs at −100 after pretraining {floor:.0%}; "
+            f"pretrained greedy {statistics.mean(r['after pretraining']['pretrained greedy steps'] for r in mine):.1f}"
+            f" steps; final greedy {statistics.mean(r['final greedy steps'] for r in mine):.1f} steps; "
+            f"timeouts {timeouts}/{TRIALS * len(mine)}, of them two-cell cycles {cycles}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,82 @@
+"""What does each learning option buy? The two-phase protocol, once per setting and seed, side by side.
+
+Each setting is a name and a JSON object of overrides on top of the env's preset (the paper-exact
+algorithm is the empty object). Every run is the unchanged protocol: 60 sub-optimal demonstrations (one
+recording per seed, shared by every setting), 150 learning episodes, a greedy exploitation trial every 5.
+The table reports per setting: the last-10 mean steps pooled over seeds (± std), each seed's last-10 mean,
+the exploitation trials after trial 10 that hit 200 steps, and the gap closed between the sub-optimal and
+the expert controllers.
+
+Tune on seeds the README does not report (the default 100–104); report on 0–4.
+
+    python benchmarks/option_sweep.py --setting paper='{}' \\
+        --setting reverse10='{"demo_replay_order": "reverse", "demo_epochs": 10}' [--algo pwcqlb] \\
+        [--env OmniRobotGoToBall-v0] [--seeds 100 101 102 103 104] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+
+from sb3_pwcq.demonstrations import Demonstrations
+from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, reference_steps, run_two_phase
+from sb3_pwcq.scaleout import process_pool
+
+TIME_LIMIT = 200
+EARLY_TRIALS = 10  # 200-step trials are counted after this many exploitation trials
+
+
+def parse_setting(text: str) -> tuple[str, dict]:
+    name, _, overrides = text.partition("=")
+    return name, json.loads(overrides or "{}")
+
+
+def record(env_id: str, seed: int) -> Demonstrations:
+    return record_demonstrations(TwoPhaseConfig(env_id=env_id, seed=seed))
+
+
+def one_run(algo: str, env_id: str, seed: int, overrides: dict, demos: Demonstrations, references: dict) -> list:
+    config = TwoPhaseConfig(algo=algo, env_id=env_id, seed=seed, hyperparameters=overrides)
+    return [t.steps for t in run_two_phase(config, demos, references).trials]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--setting", type=parse_setting, action="append", required=True, metavar="NAME=JSON")
+    parser.add_argument("--algo", default="pwcqlb")
+    parser.add_argument("--env", default="OmniRobotGoToBall-v0")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102, 103, 104])
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+
+    with process_pool(args.workers) as pool:
+        references = pool.submit(reference_steps, args.env)
+        demos = dict(zip(args.seeds, pool.map(record, [args.env] * len(args.seeds), args.seeds), strict=True))
+        references = references.result()
+        jobs = [(name, seed) for name, _ in args.setting for seed in args.seeds]
+        settings = dict(args.setting)
+        curves = pool.map(
+            one_run,
+            *zip(*[(args.algo, args.env, s, settings[n], demos[s], references) for n, s in jobs], strict=True),
+        )
+        results = dict(zip(jobs, curves, strict=True))
+
+    sub, expert = references["sub_optimal"], references["expert"]
+    print(f"# {args.algo} on {args.env}, seeds {args.seeds}; sub-optimal {sub:.1f}, expert {expert:.1f}\n")
+    print("| setting | last-10 mean ± std | per seed | 200-step trials after trial 10 | gap closed |")
+    print("|---|---:|---|---:|---:|")
+    for name in settings:
+        mine = [results[(name, seed)] for seed in args.seeds]
+        last = [steps for curve in mine for steps in curve[-10:]]
+        per_seed = " ".join(f"{statistics.mean(curve[-10:]):.0f}" for curve in mine)
+        timeouts = sum(steps >= TIME_LIMIT for curve in mine for steps in curve[EARLY_TRIALS:])
+        mean = statistics.mean(last)
+        gap = (sub - mean) / (sub - expert)
+        print(f"| {name} | {mean:.1f} ± {statistics.pstdev(last):.1f} | {per_seed} | {timeouts} | {gap:.2f} |")
+    print("\nsettings: " + json.dumps(settings))
+
+
+if __name__ == "__main__":  # the process pool spawns workers that import this file
+    main()
