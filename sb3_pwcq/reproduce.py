@@ -2,7 +2,16 @@
 
 Reads top to bottom: the grid; one demonstration recording per env and seed (60 sub-optimal trials,
 reused by every algorithm, as the paper did); every run (150 learning trials, an exploitation trial every
-5) on a process pool or Ray; then the per-run CSVs, the aggregate CSV, the tables and the figures.
+5) on a process pool or Ray; then the aggregate CSV, the tables and the figures.
+
+Nothing finished is lost (see :class:`~sb3_pwcq.scaleout.ResultStore`): each run's CSV
+(``OUT/runs/<name>-<env>-s<seed>.csv``) and its record (``OUT/records/runs/``: the run's config, demo
+steps, env steps, wall seconds) are written as soon as the run finishes, as are each recording
+(``OUT/demos/``) and each env's reference measurements (``OUT/records/prepare/``). Rerun with the same
+``--out`` and what finished with the same parameters is read back instead of run: an interrupted grid
+loses only its runs in flight. A run that raises does not stop the others; the tables are written for the
+runs that finished, then :class:`~sb3_pwcq.scaleout.JobsFailed` lists the failed ones (name, env, seed);
+rerun to retry them.
 
 Table columns, per algorithm and env (pooled over seeds):
 - last 10: mean ± std steps of the last 10 exploitation trials;
@@ -29,9 +38,24 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_pwcq.demonstrations import Demonstrations
-from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, reference_steps, run_two_phase
+from sb3_pwcq.experiment import (
+    TwoPhaseConfig,
+    read_trials_csv,
+    record_demonstrations,
+    reference_steps,
+    run_two_phase,
+)
 from sb3_pwcq.protocol import ExploitationTrial
-from sb3_pwcq.scaleout import BACKENDS, Grid
+from sb3_pwcq.scaleout import (
+    BACKENDS,
+    Grid,
+    Job,
+    JobFailure,
+    JobsFailed,
+    ResultStore,
+    replacing,
+    write_text_atomically,
+)
 
 ENVS = ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0")
 ALGOS = ("q", "qhat", "qlb", "pwcq", "pwcqlb")
@@ -46,13 +70,16 @@ LATE_EPISODE = 50  # "hit 200 steps after trial 50": after learning episode 50
 
 
 # ----------------------------------------------------------------------------- the jobs (run in workers)
-def prepare_job(job: dict[str, Any]) -> dict[str, float] | str:
-    """The first stage: one env's reference controllers' mean steps, or one env × seed's recording."""
+def prepare_job(job: dict[str, Any]) -> dict[str, float] | int:
+    """The first stage: one env's reference controllers' mean steps, or one env × seed's recording (saved to
+    ``job["path"]``; returns its steps)."""
     if job["kind"] == "references":
         return reference_steps(job["env"], n_episodes=job["episodes"])
     config = TwoPhaseConfig(env_id=job["env"], seed=job["seed"], demo_episodes=job["demo_episodes"])
     demos = record_demonstrations(config)
-    return str(demos.save(job["path"])) if demos is not None else ""
+    with replacing(Path(job["path"]), ".partial.npz") as temporary:  # .npz: savez would append it
+        demos.save(temporary)
+    return len(demos)
 
 
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
@@ -100,27 +127,85 @@ def build_jobs(args: argparse.Namespace, demo_paths: dict[tuple[str, int], str],
     return jobs
 
 
+# ----------------------------------------------------------------------------- what finished, on disk
+TRIAL_FIELDS = list(ExploitationTrial.__dataclass_fields__)
+
+
+def run_key(job: Job) -> str:
+    """A run's name in ``OUT``: ``<name>-<env>-s<seed>``."""
+    return f"{job['name']}-{job['config']['env_id']}-s{job['config']['seed']}"
+
+
+class RunStore(ResultStore):
+    """Finished runs: the trials in ``OUT/runs/<key>.csv``, the rest of the run's dict in its record.
+
+    A run is reused only if its whole :class:`TwoPhaseConfig` (algorithm, env, seed, demo episodes,
+    episodes, exploitation period, hyperparameters) is the same; the recording it learned from is
+    determined by the same config. The reference measurements are not part of it: they do not change a run.
+    """
+
+    def __init__(self, out: Path) -> None:
+        super().__init__(out / "records" / "runs", key=run_key, config=lambda job: job["config"])
+        self.runs = out / "runs"
+
+    def write(self, job: Job, run: dict[str, Any]) -> tuple[dict[str, Any], list[Path]]:
+        path = self.runs / f"{run_key(job)}.csv"
+        with replacing(path) as temporary, temporary.open("w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=TRIAL_FIELDS)
+            writer.writeheader()
+            writer.writerows(run["trials"])
+        return {name: value for name, value in run.items() if name != "trials"}, [path]
+
+    def read(self, job: Job, stored: dict[str, Any]) -> dict[str, Any]:
+        trials = read_trials_csv(self.runs / f"{run_key(job)}.csv")
+        return {**stored, "trials": [trial.as_row() for trial in trials]}
+
+    def describe(self, job: Job) -> str:
+        return f"{job['name']} on {job['config']['env_id']}, seed {job['config']['seed']}"
+
+
+class PrepareStore(ResultStore):
+    """Finished recordings (the ``.npz`` in ``OUT/demos/``) and reference measurements (in the record).
+
+    A recording is reused only for the same env, seed and number of demonstration episodes, the
+    references only for the same env and number of episodes per controller.
+    """
+
+    def __init__(self, out: Path) -> None:
+        super().__init__(out / "records" / "prepare", key=prepare_key, config=prepare_config)
+
+    def write(self, job: Job, result: Any) -> tuple[Any, list[Path]]:
+        return result, [Path(job["path"])] if job["kind"] == "demos" else []
+
+    def describe(self, job: Job) -> str:
+        what = "the reference controllers" if job["kind"] == "references" else f"the recording, seed {job['seed']}"
+        return f"{what} on {job['env']}"
+
+
+def prepare_key(job: Job) -> str:
+    return f"references-{job['env']}" if job["kind"] == "references" else f"demos-{job['env']}-s{job['seed']}"
+
+
+def prepare_config(job: Job) -> dict[str, Any]:
+    # the path is where the recording goes, not what it is: a moved OUT keeps its recordings
+    return {name: value for name, value in job.items() if name != "path"}
+
+
 # ----------------------------------------------------------------------------- outputs
-def run_file_name(run: dict[str, Any]) -> str:
-    return f"{run['name']}-{run['env']}-s{run['seed']}.csv"
-
-
-def write_run_csvs(runs: Sequence[dict[str, Any]], out: Path) -> None:
-    fields = list(ExploitationTrial.__dataclass_fields__)
-    with (out / "aggregate.csv").open("w", newline="") as aggregate:
-        all_rows = csv.DictWriter(aggregate, fieldnames=["name", "env", "seed", "demo_steps", *fields])
+def write_aggregate(runs: Sequence[dict[str, Any]], path: Path) -> None:
+    """Every run's trials in one CSV, with the run's name, env, seed and demo steps on each row."""
+    with replacing(path) as temporary, temporary.open("w", newline="") as handle:
+        all_rows = csv.DictWriter(handle, fieldnames=["name", "env", "seed", "demo_steps", *TRIAL_FIELDS])
         all_rows.writeheader()
         for run in runs:
-            with (out / "runs" / run_file_name(run)).open("w", newline="") as handle:
-                one = csv.DictWriter(handle, fieldnames=fields)
-                one.writeheader()
-                one.writerows(run["trials"])
             ids = {"name": run["name"], "env": run["env"], "seed": run["seed"], "demo_steps": run["demo_steps"]}
             all_rows.writerows({**ids, **row} for row in run["trials"])
 
 
 def summarize(runs: Sequence[dict[str, Any]], references: dict[str, float]) -> dict[str, str]:
-    """One table row (formatted cells) for the runs of one algorithm on one env."""
+    """One table row (formatted cells) for the runs of one algorithm on one env; none if no run finished."""
+    if not runs:
+        return {}
     last = [row["steps"] for run in runs for row in run["trials"][-10:]]
     late_hits = sum(
         row["steps"] >= TIME_LIMIT for run in runs for row in run["trials"] if row["learning_episodes"] > LATE_EPISODE
@@ -152,6 +237,9 @@ def markdown_table(runs: Sequence[dict[str, Any]], names: Sequence[str], envs: S
         seeds = sorted({r["seed"] for r in runs if r["env"] == env})
         refs = ", ".join(f"{k} {v:.1f}" for k, v in references[env].items())
         lines += [f"**{env}** — seeds {seeds}; reference controllers: {refs}", ""]
+        if not rows:
+            lines += ["No run finished.", ""]
+            continue
         header = list(rows[0][1])
         lines += ["| algorithm | " + " | ".join(header) + " |", "|---|" + "---:|" * len(header)]
         lines += [f"| {LABELS.get(n, n)} | " + " | ".join(cells.values()) + " |" for n, cells in rows]
@@ -247,7 +335,67 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def prepare(grid: Grid, args: argparse.Namespace, demo_paths: dict[tuple[str, int], str]) -> dict[str, dict]:
+    """The first stage: the reference controllers' mean steps per env, and one recording per env and seed
+    (into ``demo_paths``); returns the references. A failure here stops the grid before its runs (which
+    need both); what finished is kept."""
+    jobs: dict[tuple, dict[str, Any]] = {
+        ("references", env): {"kind": "references", "env": env, "episodes": args.reference_episodes}
+        for env in args.envs
+    }
+    if args.demo_episodes:
+        for (env, seed), path in demo_paths.items():
+            jobs[("demos", env, seed)] = {
+                "kind": "demos",
+                "env": env,
+                "seed": seed,
+                "demo_episodes": args.demo_episodes,
+                "path": path,
+            }
+    results = PrepareStore(args.out).map(grid, prepare_job, list(jobs.values()), "references, demos")
+    failures = [result for result in results if isinstance(result, JobFailure)]
+    if failures:
+        hint = f"No run started; what finished is saved: rerun with --out {args.out} after the fix."
+        raise JobsFailed(failures, len(results), "recordings and reference measurements", hint)
+    prepared = dict(zip(jobs, results, strict=True))
+    return {env: prepared[("references", env)] for env in args.envs}
+
+
+def run_all(grid: Grid, jobs: Sequence[Job], out: Path) -> tuple[list[dict[str, Any]], list[JobFailure], int]:
+    """Every run not finished before, longest first; returns the finished runs (in job order), the
+    failures and how many runs were read back from ``out``."""
+    store = RunStore(out)
+    order = sorted(range(len(jobs)), key=lambda i: expected_seconds(jobs[i]), reverse=True)
+    by_index = dict(zip(order, store.map(grid, run_job, [jobs[i] for i in order], "runs"), strict=True))
+    results = [by_index[i] for i in range(len(jobs))]
+    runs = [result for result in results if not isinstance(result, JobFailure)]
+    return runs, [result for result in results if isinstance(result, JobFailure)], store.skipped
+
+
+def write_outputs(args: argparse.Namespace, runs: list[dict], references: dict, summary: str) -> bool:
+    """``aggregate.csv``, ``table.md`` (also printed), ``figure2.png`` and, with two envs,
+    ``wheel_fault.png``; returns whether the wheel-fault figure was drawn."""
+    write_aggregate(runs, args.out / "aggregate.csv")
+    table = markdown_table(runs, list(args.algos), args.envs, references)
+    ablation_names = [n for n in ("pwcqlb", *ABLATIONS, "pwcq", "qhat") if any(r["name"] == n for r in runs)]
+    ablations = markdown_table(runs, ablation_names, args.envs[:1], references) if args.ablations else ""
+    plot_figure2(runs, args.algos, args.envs, references, args.out / "figure2.png")
+    fault_plotted = len(args.envs) > 1 and plot_fault(
+        runs, args.envs[1], args.exploit_every, args.out / "wheel_fault.png", references[args.envs[1]]
+    )
+    text = f"# Figure 2 reproduction\n\n{summary}\n\n{table}\n"
+    if ablations:
+        text += f"\n## Ablations\n\n{ablations}\n"
+    write_text_atomically(args.out / "table.md", text)
+    print(text)
+    return fault_plotted
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the grid (skipping what finished before in ``--out``) and write its outputs.
+
+    :raises JobsFailed: after writing the outputs of the finished runs, if some runs raised
+    """
     args = build_parser().parse_args(argv)
     start = time.perf_counter()
     (args.out / "runs").mkdir(parents=True, exist_ok=True)
@@ -258,54 +406,33 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "address": args.address,
         "show_progress": not args.no_progress,
     }
-
-    # 1. the reference controllers' mean steps, and one recording per env and seed
     demo_paths = {
         (env, seed): str(args.out / "demos" / f"{env}-s{seed}.npz") for env in args.envs for seed in args.seeds
     }
-    prepare: dict[tuple, dict[str, Any]] = {
-        ("references", env): {"kind": "references", "env": env, "episodes": args.reference_episodes}
-        for env in args.envs
-    }
-    if args.demo_episodes:
-        for (env, seed), path in demo_paths.items():
-            prepare[("demos", env, seed)] = {
-                "kind": "demos",
-                "env": env,
-                "seed": seed,
-                "demo_episodes": args.demo_episodes,
-                "path": path,
-            }
     with Grid(**grid_options) as grid:
-        prepared = dict(zip(prepare, grid.map(prepare_job, list(prepare.values()), "references, demos"), strict=True))
-        references = {env: prepared[("references", env)] for env in args.envs}
-
-        # 2. every run of the grid, longest first (and then put back in job order)
+        references = prepare(grid, args, demo_paths)
         jobs = build_jobs(args, demo_paths, references)
-        order = sorted(range(len(jobs)), key=lambda i: expected_seconds(jobs[i]), reverse=True)
-        finished = dict(zip(order, grid.map(run_job, [jobs[i] for i in order], "runs"), strict=True))
-    runs = [finished[i] for i in range(len(jobs))]
+        runs, failures, reused = run_all(grid, jobs, args.out)
     wall = time.perf_counter() - start
 
-    # 3. outputs
-    write_run_csvs(runs, args.out)
-    names = list(args.algos)
-    table = markdown_table(runs, names, args.envs, references)
-    ablation_names = [n for n in ("pwcqlb", *ABLATIONS, "pwcq", "qhat") if any(r["name"] == n for r in runs)]
-    ablations = markdown_table(runs, ablation_names, args.envs[:1], references) if args.ablations else ""
-    plot_figure2(runs, args.algos, args.envs, references, args.out / "figure2.png")
-    fault_plotted = len(args.envs) > 1 and plot_fault(
-        runs, args.envs[1], args.exploit_every, args.out / "wheel_fault.png", references[args.envs[1]]
-    )
     summary = f"{len(runs)} runs, {sum(r['total_env_steps'] for r in runs)} env steps, wall {wall:.0f} s " + (
         f"({args.backend} backend, {args.workers or 'all'} workers)"
     )
-    text = f"# Figure 2 reproduction\n\n{summary}\n\n{table}\n"
-    if ablations:
-        text += f"\n## Ablations\n\n{ablations}\n"
-    (args.out / "table.md").write_text(text)
-    print(text)
-    return {"runs": runs, "wall_seconds": wall, "fault_plot": fault_plotted, "references": references}
+    if reused:
+        summary += f"; {reused} of them read back from an earlier invocation, not rerun"
+    if failures:
+        summary += "\n\n**Failed** (not in the tables): " + "; ".join(failure.job for failure in failures)
+    fault_plotted = write_outputs(args, runs, references, summary)
+    if failures:
+        hint = f"The other runs are saved; rerun with --out {args.out} to run only what did not finish."
+        raise JobsFailed(failures, len(jobs), "runs", hint)
+    return {
+        "runs": runs,
+        "wall_seconds": wall,
+        "fault_plot": fault_plotted,
+        "references": references,
+        "reused_runs": reused,
+    }
 
 
 if __name__ == "__main__":

@@ -1,13 +1,17 @@
-"""The Figure 2 grid: both backends give the same per-run CSVs; the files are written."""
+"""The Figure 2 grid: both backends give the same per-run CSVs; the files are written; an interrupted or
+failed grid resumes to the same CSVs, skipping what finished and rerunning what changed."""
 
 from __future__ import annotations
 
 import os
+from collections import Counter
+from pathlib import Path
 
 import pytest
 
+from sb3_pwcq import reproduce
 from sb3_pwcq.reproduce import fault_learning_episode, main
-from sb3_pwcq.scaleout import Grid, run_grid
+from sb3_pwcq.scaleout import Grid, JobFailure, JobsFailed, ResultStore, replacing, run_grid
 
 TINY = [
     "--algos",
@@ -83,3 +87,136 @@ def test_fault_episode_counts_resets_and_trials() -> None:
     assert fault_learning_episode(2, 5) == 2  # learning episode 1 runs in the env's 2nd episode
     # from the 101st env episode: 2 + (L − 1) + ⌊(L − 1) / 5⌋ ≥ 101 first holds at L = 84
     assert fault_learning_episode(100, 5) == 84
+
+
+# ----------------------------------------------------------------------------- grids that lose nothing
+def fails_on_two(job: dict) -> int:
+    if job["x"] == 2:
+        raise ValueError("no twos")
+    return job["x"] ** 2
+
+
+def x_key(job: dict) -> str:
+    return f"x{job['x']}"
+
+
+def test_a_store_skips_jobs_finished_with_the_same_config(tmp_path) -> None:
+    store, seen = ResultStore(tmp_path, key=x_key), []
+
+    def square_seen(job: dict) -> int:  # the serial backend runs in this process: a closure can count
+        seen.append(job["x"])
+        return job["x"] ** 2
+
+    jobs = [{"x": x} for x in range(4)]
+    with Grid("serial", show_progress=False) as grid:
+        assert store.map(grid, square_seen, jobs) == [0, 1, 4, 9] and seen == [0, 1, 2, 3]
+        seen.clear()
+        assert store.map(grid, square_seen, jobs) == [0, 1, 4, 9] and seen == [] and store.skipped == 4
+        (tmp_path / "x1.json").write_text('{"config": {"x"')  # a record cut short (not by the store)
+        jobs[2] = {"x": 2, "power": 3}  # the same key with another config
+        assert store.map(grid, square_seen, jobs) == [0, 1, 4, 9] and seen == [1, 2] and store.skipped == 2
+
+
+def test_a_failing_job_is_reported_and_does_not_cancel_the_others(tmp_path, capsys) -> None:
+    store = ResultStore(tmp_path, key=x_key)
+    with Grid("local", workers=2, show_progress=False) as grid:  # in worker processes, as a grid runs
+        results = store.map(grid, fails_on_two, [{"x": x} for x in range(5)], "squares")
+    failure = results.pop(2)
+    assert results == [0, 1, 9, 16] and sorted(p.stem for p in tmp_path.glob("*.json")) == ["x0", "x1", "x3", "x4"]
+    assert isinstance(failure, JobFailure) and failure.job == "x2" and failure.error == "ValueError: no twos"
+    assert "fails_on_two" in failure.traceback and "squares: x2 failed" in capsys.readouterr().err
+    assert str(JobsFailed([failure], 5, "squares")) == "1 of 5 squares failed:\n  x2: ValueError: no twos"
+
+
+def test_replacing_never_leaves_a_half_written_file(tmp_path) -> None:
+    path = tmp_path / "run.csv"
+    path.write_text("old")
+    with pytest.raises(KeyboardInterrupt), replacing(path) as temporary:
+        temporary.write_text("half")
+        raise KeyboardInterrupt
+    assert path.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["run.csv"]
+    with replacing(path) as temporary:
+        temporary.write_text("new")
+    assert path.read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["run.csv"]
+
+
+#: 2 algorithms x 2 seeds in this process (the serial backend), so that the tests can count and break runs
+IN_PROCESS = [*TINY[: TINY.index("--workers")], "--no-ablations", "--backend", "serial", "--no-progress"]
+
+
+class Counted:
+    """Counts what the grid computes (runs, recordings, reference measurements); makes chosen runs raise."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.calls: Counter = Counter()
+        self.failing: set[tuple] = set()  # e.g. ("run_two_phase", "pwcqlb", 1), ("reference_steps",)
+        for name in ("run_two_phase", "record_demonstrations", "reference_steps"):
+            monkeypatch.setattr(reproduce, name, self.counting(name, getattr(reproduce, name)))
+
+    def counting(self, name: str, function):
+        def counted(first, *args, **kwargs):
+            what = (name, first.algo, first.seed) if name == "run_two_phase" else (name,)
+            self.calls[what] += 1
+            if what in self.failing:
+                raise RuntimeError("the robot fell over")
+            return function(first, *args, **kwargs)
+
+        return counted
+
+
+def csv_bytes(out: Path) -> dict[str, bytes]:
+    return {path.name: path.read_bytes() for path in sorted((out / "runs").glob("*.csv"))}
+
+
+def mtimes(out: Path) -> dict[str, int]:
+    """Of the files in OUT's folders (the top level's tables and figures are rewritten every time)."""
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.parent != out}
+
+
+def test_an_interrupted_grid_resumes_to_the_same_csvs(tmp_path, monkeypatch) -> None:
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    main([*IN_PROCESS, "--out", str(whole)])
+    counted = Counted(monkeypatch)
+    counted.failing = {("run_two_phase", "pwcqlb", 1)}
+    with pytest.raises(JobsFailed, match="pwcqlb on OmniRobotGoToBall-v0, seed 1: RuntimeError: the robot fell over"):
+        main([*IN_PROCESS, "--out", str(resumed)])
+    assert len(csv_bytes(resumed)) == 3 and "**Failed**" in (resumed / "table.md").read_text()
+
+    # the rerun runs the failed run only: the other runs, the recordings and the references are read back
+    counted.failing, counted.calls = set(), Counter()
+    assert main([*IN_PROCESS, "--out", str(resumed)])["reused_runs"] == 3
+    assert counted.calls == {("run_two_phase", "pwcqlb", 1): 1}
+    assert csv_bytes(resumed) == csv_bytes(whole)
+    assert (resumed / "aggregate.csv").read_bytes() == (whole / "aggregate.csv").read_bytes()
+
+    # a cut-short CSV does not count as finished: that run runs again, to the same bytes; nothing else does
+    cut = resumed / "runs" / "q-OmniRobotGoToBall-v0-s0.csv"
+    cut.write_bytes(cut.read_bytes()[:40])
+    before, counted.calls = mtimes(resumed), Counter()
+    main([*IN_PROCESS, "--out", str(resumed)])
+    assert counted.calls == {("run_two_phase", "q", 0): 1} and csv_bytes(resumed) == csv_bytes(whole)
+    changed = {name for name, mtime in mtimes(resumed).items() if before.get(name) != mtime}
+    assert changed == {"runs/q-OmniRobotGoToBall-v0-s0.csv", "records/runs/q-OmniRobotGoToBall-v0-s0.json"}
+
+
+def test_a_run_whose_config_changed_runs_again(tmp_path, monkeypatch) -> None:
+    out = tmp_path / "out"
+    one = [*IN_PROCESS, "--algos", "q", "--seeds", "0", "--out", str(out)]  # later options win in argparse
+    main(one)
+    counted = Counted(monkeypatch)
+    main([*one, "--episodes", "6"])
+    assert counted.calls == {("run_two_phase", "q", 0): 1}  # the recording and the references still fit
+    assert len((out / "runs" / "q-OmniRobotGoToBall-v0-s0.csv").read_text().splitlines()) == 1 + 3
+    counted.calls = Counter()
+    main([*one, "--episodes", "6", "--demo-episodes", "3"])  # another recording, so another run
+    assert counted.calls == {("run_two_phase", "q", 0): 1, ("record_demonstrations",): 1}
+
+
+def test_a_failed_reference_measurement_stops_the_grid_before_its_runs(tmp_path, monkeypatch) -> None:
+    counted = Counted(monkeypatch)
+    counted.failing = {("reference_steps",)}
+    with pytest.raises(JobsFailed, match="the reference controllers on OmniRobotGoToBall-v0: RuntimeError"):
+        main([*IN_PROCESS, "--out", str(tmp_path)])
+    assert not any(what[0] == "run_two_phase" for what in counted.calls)
+    recordings = sorted(p.name for p in (tmp_path / "records" / "prepare").glob("*.json"))
+    assert recordings == ["demos-OmniRobotGoToBall-v0-s0.json", "demos-OmniRobotGoToBall-v0-s1.json"]
