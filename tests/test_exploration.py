@@ -15,9 +15,11 @@ from sb3_pwcq.grid import ActionCodec
 NVEC = [6, 24, 9]  # the robot's speed × direction × rotation
 
 
-def explorer(delta, circular=(False, True, False), nvec=NVEC) -> tuple[EpsilonGreedy, ActionCodec]:
+def explorer(
+    delta, circular=(False, True, False), nvec=NVEC, actuators: str = "all"
+) -> tuple[EpsilonGreedy, ActionCodec]:
     codec = ActionCodec(spaces.MultiDiscrete(nvec))
-    return EpsilonGreedy(codec.actuator_table, codec.nvec, delta, list(circular)), codec
+    return EpsilonGreedy(codec.actuator_table, codec.nvec, delta, list(circular), actuators), codec
 
 
 def draws(delta, greedy_actuators, n=30_000, **kwargs) -> np.ndarray:
@@ -81,3 +83,32 @@ def test_coin_probability() -> None:
 def test_bad_delta(delta) -> None:
     with pytest.raises(ValueError, match="exploration_delta"):
         explorer(delta)
+
+
+def test_one_actuator_moves_one_index_of_its_window_the_others_stay_greedy() -> None:
+    greedy = np.array([2, 5, 4])
+    sample = draws([1, 1, 1], tuple(greedy), actuators="one")
+    changed = sample != greedy
+    assert (changed.sum(axis=1) == 1).all(), "exactly one actuator changes"
+    assert (np.abs(sample - greedy).sum(axis=1) == 1).all(), "by one index (δ = 1)"
+    assert chisquare(changed.sum(axis=0)).pvalue > 0.001  # the actuator is uniform over the three
+    # one speed step up alone: 1/3 (speed chosen) × 1/2 (up, not down), against 1/27 for the paper's draw
+    speed_up = (sample == [3, 5, 4]).all(axis=1).mean()
+    assert abs(speed_up - 1 / 6) < 0.01
+    paper = draws([1, 1, 1], tuple(greedy))
+    assert abs((paper == [3, 5, 4]).all(axis=1).mean() - 1 / 27) < 0.005
+
+
+def test_one_actuator_respects_edges_wrapping_and_zero_windows() -> None:
+    sample = draws([1, 2, 0], (0, 23, 4), actuators="one")
+    assert (sample[:, 2] == 4).all(), "δ = 0: rotation never moves"
+    speed_moved, heading_moved = sample[:, 0] != 0, sample[:, 1] != 23
+    assert (speed_moved ^ heading_moved).all()
+    assert set(sample[speed_moved, 0].tolist()) == {1}  # speed 0 can only go up
+    assert_uniform(sample[heading_moved, 1], [21, 22, 0, 1])  # wraps, never stays at 23
+
+
+def test_unknown_actuators_mode_is_refused() -> None:
+    codec = ActionCodec(spaces.MultiDiscrete(NVEC))
+    with pytest.raises(ValueError, match="exploration_actuators='some'"):
+        EpsilonGreedy(codec.actuator_table, codec.nvec, 1, False, "some")

@@ -179,6 +179,45 @@ def test_per_step_replay_by_hand() -> None:
     assert recorder.dumps[-1]["pretrain/transitions"] == 3 and "pretrain/td_error" in recorder.dumps[-1]
 
 
+def test_reverse_replay_by_hand() -> None:
+    # Latest segment first: (s1, a1) terminal: U = 10 → Q(1,1) = 5
+    # (s0, a1) → s1: U = −1 + .5·max Q(s1,·) = 1.5 → Q(0,1) = 4 + .5(1.5 − 4) = 2.75   (chronological: 1.5)
+    # (s0, a0), switched to a1 inside s0: U = −1 + .5·Q(s0, a1) = 0.375 → Q(0,0) = 6 + .5(0.375 − 6) = 3.1875
+    model = PWCQ(Chain(), seed=0, demo_replay_order="reverse", **HAND)
+    model.q_table = START
+    model.pretrain(hand_recording())
+    np.testing.assert_array_equal(model.q_table, [[3.1875, 2.75], [0.0, 5.0], [0.0, 0.0]])
+
+
+def test_demo_epochs_is_the_default_number_of_passes() -> None:
+    # Pass 1 as in test_per_step_replay_by_hand: [[4, 1.5], [0, 5]]. Pass 2: t0 (s0 → s0): U = −1 + .5·4 = 1
+    #   → Q(0,0) = 2.5 ; t1: U = −1 + .5·5 = 1.5 → Q(0,1) = 1.5 ; t2: U = 10 → Q(1,1) = 7.5
+    model = QLearning(Chain(), seed=0, demo_epochs=2, **HAND)
+    model.q_table = START
+    recorder = Recorder()
+    model.set_logger(Logger(folder=None, output_formats=[recorder]))
+    model.pretrain(hand_recording())
+    np.testing.assert_array_equal(model.q_table, [[2.5, 1.5], [0.0, 7.5], [0.0, 0.0]])
+    assert recorder.dumps[-1]["pretrain/transitions"] == 6
+    model.q_table = START
+    model.pretrain(hand_recording(), n_epochs=1)  # an explicit argument wins
+    np.testing.assert_array_equal(model.q_table, [[4.0, 1.5], [0.0, 5.0], [0.0, 0.0]])
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        (dict(demo_epochs=0), "demo_epochs=0 must be an int ≥ 1"),
+        (dict(demo_epochs=1.5), "demo_epochs=1.5 must be an int ≥ 1"),
+        (dict(demo_replay_order="backwards"), "demo_replay_order='backwards': choose one of"),
+        (dict(exploration_actuators="some"), "exploration_actuators='some'"),
+    ],
+)
+def test_bad_learning_options_are_refused_at_construction(options: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        PWCQLB(Chain(), **options)
+
+
 @pytest.mark.parametrize("algo_class", [QLearning, PWCQLB])
 def test_pretraining_alone_reaches_the_ball(algo_class: type, robot_demos: Demonstrations) -> None:
     # Measured: 20/20 (QLearning) and 16/20 (PWCQLB) from the paper's start. The floor of 12/20 leaves room
