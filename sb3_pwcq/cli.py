@@ -5,47 +5,154 @@
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
     sb3-pwcq reproduce [--backend ray] [--seeds 0 1 2 3 4] ...
+
+Every command first checks what the user typed, then works. A mistake (an unknown env id, a ``--set`` key
+that is not a hyperparameter of the algorithm, a value of the wrong type or range, a count out of range,
+a model that does not exist, an ``--out`` that cannot be written, ...) is answered before any work starts
+with one line on stderr, ``sb3-pwcq train: error: ...``, naming the bad value and the fix, and exit
+status 2. A bug in sb3-pwcq itself still shows its traceback. If writing the outputs fails after training,
+the model and the trials are saved to a fresh temporary folder, which the message names.
+
+Success is the env's word for it (``info["is_success"]``, see :func:`sb3_pwcq.protocol.episode_success`);
+where the env does not say, the success column says "unknown".
 """
 
 from __future__ import annotations
 
 import argparse
+import collections.abc
+import contextlib
+import difflib
+import importlib
+import importlib.util
+import inspect
 import json
+import math
+import os
+import re
 import statistics
-from collections.abc import Sequence
+import sys
+import tempfile
+import types
+import typing
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from sb3_pwcq.demonstrations import Demonstrations
+    from sb3_pwcq.experiment import TwoPhaseConfig, TwoPhaseResult
+    from sb3_pwcq.tabular import TabularAlgorithm
+
 console = Console()
 
+MAX_SEED = 2**32 - 1  #: SB3 seeds numpy's legacy generator, which takes seeds in [0, 2**32)
+#: constructor parameters that ``--set`` does not take, and what sets them instead (None: nothing)
+NOT_HYPERPARAMETERS: dict[str, str | None] = {
+    "self": None,
+    "env": "--env",
+    "policy": None,
+    "seed": "--seed",
+    "tensorboard_log": "--out (OUT/tensorboard)",
+    "device": None,
+    "_init_setup_model": None,
+}
+#: what making an env or a model raises on the user's choices (gymnasium checks some with ``assert``, and an
+#: env may look a bad keyword value up in a table); gymnasium's own ``Error`` is added when imported
+ENV_CHECK_ERRORS: tuple[type[Exception], ...] = (ValueError, TypeError, LookupError, AssertionError)
 
+
+class UsageError(Exception):
+    """A mistake in what the user typed: :func:`main` prints it as one ``<prog>: error: ...`` line, exit 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line on stderr (no usage block), with exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
+
+
+def one_line(text: object) -> str:
+    """``text`` with its line breaks (and the blanks around them) turned into single spaces."""
+    return re.sub(r"\s*\n\s*", " ", str(text)).strip()
+
+
+def shown(value: Any) -> str:
+    """A ``--set`` value as the user typed it: a string bare, anything else as JSON."""
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+# ----------------------------------------------------------------------------- argument types
 def parse_override(text: str) -> tuple[str, Any]:
     """``key=value`` with a JSON value (``0.2``, ``[1, 2, 1]``, ``null``); a bare word stays a string."""
     key, separator, value = text.partition("=")
     if not separator or not key:
-        raise argparse.ArgumentTypeError(f"--set expects key=value, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expects KEY=VALUE, e.g. learning_rate=0.2, got {text!r}")
     try:
         return key, json.loads(value)
     except json.JSONDecodeError:
         return key, value
 
 
+def parse_json_object(text: str) -> dict[str, Any]:
+    """A JSON object (the keyword arguments of ``gym.make``)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(
+            f"expects a JSON object, e.g. '{{\"is_slippery\": false}}', got {text!r} ({error.msg})"
+        ) from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expects a JSON object, e.g. '{{\"is_slippery\": false}}', got {text!r}")
+    return value
+
+
+def integer_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer ``>= minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expects an integer ≥ {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{value} is out of range: use an integer ≥ {minimum}")
+        return value
+
+    return parse
+
+
+def parse_seed(text: str) -> int:
+    """An argparse type: a seed in ``[0, 2**32 - 1]``."""
+    value = integer_at_least(0)(text)
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"{value} is out of range: use an integer in [0, {MAX_SEED}]")
+    return value
+
+
+# ----------------------------------------------------------------------------- the parser
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sb3-pwcq", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="sb3-pwcq", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
 
     train = commands.add_parser("train", help="demonstrations, supervised phase, on-line learning with trials")
     train.add_argument("--algo", default="pwcqlb", choices=["q", "qhat", "qlb", "pwcq", "pwcqlb"])
     train.add_argument("--env", default="OmniRobotGoToBall-v0", help="registered gymnasium id")
-    train.add_argument("--demo-episodes", type=int, default=60, help="demonstration episodes (0: none)")
+    train.add_argument("--demo-episodes", type=integer_at_least(0), default=60, help="demonstration episodes (0: none)")
     train.add_argument("--demos", type=Path, help="reuse a recording (.npz) instead of recording one")
-    train.add_argument("--episodes", type=int, default=150, help="on-line learning episodes")
-    train.add_argument("--exploit-every", type=int, default=5, help="learning episodes between exploitation trials")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--episodes", type=integer_at_least(1), default=150, help="on-line learning episodes")
+    train.add_argument(
+        "--exploit-every", type=integer_at_least(1), default=5, help="learning episodes between exploitation trials"
+    )
+    train.add_argument("--seed", type=parse_seed, default=0)
     train.add_argument("--out", type=Path, required=True, help="output folder")
     train.add_argument(
         "--set",
@@ -56,15 +163,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a preset hyperparameter (JSON value), e.g. --set learning_rate=0.2; repeatable",
     )
-    train.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON, e.g. '{\"is_slippery\": false}'")
+    train.add_argument("--env-kwargs", type=parse_json_object, default={}, help="JSON, e.g. '{\"is_slippery\": false}'")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     evaluate = commands.add_parser("evaluate", help="greedy episodes of a saved model")
     evaluate.add_argument("model", type=Path)
-    evaluate.add_argument("--episodes", type=int, default=20)
+    evaluate.add_argument("--episodes", type=integer_at_least(1), default=20)
     evaluate.add_argument("--env", help="env id (default: the one the model was trained on)")
-    evaluate.add_argument("--seed", type=int, default=0)
-    evaluate.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON, as given to train")
+    evaluate.add_argument("--seed", type=parse_seed, default=0)
+    evaluate.add_argument("--env-kwargs", type=parse_json_object, default={}, help="JSON, as given to train")
 
     show = commands.add_parser("show", help="policy map and Q-value pictures of a saved model")
     show.add_argument("model", type=Path)
@@ -75,25 +182,396 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce", add_help=False, help="the Figure 2 grid (sb3-pwcq reproduce --help for its options)"
     )
     reproduce.add_argument("arguments", nargs=argparse.REMAINDER)
+    for name, subparser in commands.choices.items():
+        subparser.set_defaults(parser=subparser, command=name)
     return parser
 
 
-def train(args: argparse.Namespace) -> None:
-    from sb3_pwcq.demonstrations import Demonstrations
-    from sb3_pwcq.experiment import TwoPhaseConfig, run_two_phase, write_outputs
+# ----------------------------------------------------------------------------- checks shared by the commands
+def close_env_ids(name: str) -> list[str]:
+    """Up to three registered ids closest to ``name`` (case-insensitive)."""
+    import gymnasium as gym
 
+    by_lower = {env_id.lower(): env_id for env_id in gym.registry}
+    return [by_lower[match] for match in difflib.get_close_matches(name.lower(), list(by_lower), n=3, cutoff=0.6)]
+
+
+def check_env_id(env_id: str, option: str) -> str:
+    """``env_id`` if gymnasium knows it; ``module:Id`` imports ``module`` first, as ``gym.make`` does."""
+    import gymnasium as gym
+
+    import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
+
+    module, _, name = env_id.rpartition(":")
+    if module:
+        try:
+            importlib.import_module(module)
+        except (ImportError, ValueError, TypeError) as error:
+            raise UsageError(f"{option} {env_id}: cannot import {module!r} ({error}).") from None
+    if name in gym.registry:
+        return env_id
+    close = close_env_ids(name)
+    hint = (
+        f"the closest registered ids: {', '.join(close)}"
+        if close
+        else "`python -c 'import gymnasium, sb3_pwcq; gymnasium.pprint_registry()'` lists the registered ids"
+    )
+    raise UsageError(f"{option} {env_id!r} is not a registered gymnasium env id; {hint}.")
+
+
+def env_check_errors() -> tuple[type[Exception], ...]:
+    """:data:`ENV_CHECK_ERRORS` and gymnasium's ``Error``."""
+    import gymnasium as gym
+
+    return (*ENV_CHECK_ERRORS, gym.error.Error)
+
+
+def error_text(error: Exception) -> str:
+    """An exception's message, with its kind where the message alone says little (``KeyError: '5x5'``)."""
+    if isinstance(error, ValueError | TypeError) and str(error):
+        return str(error)
+    return f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+
+
+def env_creator(env_id: str) -> Any:
+    """The class (or function) a registered id makes."""
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
+
+    entry_point = gym.spec(env_id.rpartition(":")[2]).entry_point
+    if not isinstance(entry_point, str):
+        return entry_point
+    with native_output_silenced():  # importing the robot's module imports pybullet, which prints a banner
+        return load_env_creator(entry_point)
+
+
+def keyword_parameters(function: Any) -> tuple[list[str], bool]:
+    """The names ``function`` takes by keyword, and whether it also takes ``**kwargs``."""
+    try:
+        parameters = inspect.signature(function).parameters.values()
+    except (TypeError, ValueError):
+        return [], True
+    names = [p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"]
+    return names, any(p.kind is p.VAR_KEYWORD for p in parameters)
+
+
+def type_hints(function: Any) -> dict[str, Any]:
+    """``function``'s evaluated annotations, or none if they cannot be evaluated."""
+    try:
+        return typing.get_type_hints(function)
+    except Exception:  # an annotation naming what its module does not import: nothing to check against
+        return {}
+
+
+def unknown_key_message(key: str, valid: Sequence[str]) -> str:
+    close = difflib.get_close_matches(key, valid, n=1)
+    return (f"did you mean {close[0]}? " if close else "") + f"valid keys: {', '.join(valid)}"
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """``--env-kwargs``: keys the env (or ``gym.make``) takes; for the robot, values of its annotated types.
+
+    Other envs' annotations are not always exact (FrozenLake takes ``map_name=None``), so their values are
+    left to their constructor, which :func:`check_run` runs; only ``gym.make``'s own keywords and gymnasium's
+    ``render_mode`` (a string or None) are checked for every env.
+    """
+    import gymnasium as gym
+
+    if not env_kwargs:
+        return
+    creator = env_creator(env_id)
+    target = creator.__init__ if isinstance(creator, type) else creator
+    names, takes_any = keyword_parameters(target)
+    valid = [*names, *(n for n in keyword_parameters(gym.make)[0] if n != "id")]
+    hints = {**type_hints(target)} if creator.__module__.startswith("sb3_pwcq_envs") else {}
+    hints.update({**type_hints(gym.make), "render_mode": str | None})
+    for key, value in env_kwargs.items():
+        if not takes_any and key not in valid:
+            raise UsageError(f"--env-kwargs: {env_id} takes no {key!r}; {unknown_key_message(key, valid)}.")
+        problem = value_problem(value, hints[key]) if key in hints else None
+        if problem:
+            raise UsageError(f"--env-kwargs {key}={shown(value)}: {problem}.")
+
+
+def check_out_dir(path: Path, option: str = "--out") -> None:
+    """Refuse an output folder that cannot be created or written, before any work: create it (as the run
+    will) and write a probe file into it; on failure, remove the folders this created."""
+    created: list[Path] = []
+    try:
+        created = [p for p in (path, *path.parents) if not p.exists()]
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path, prefix=".sb3-pwcq-probe-"):
+            pass
+    except (OSError, ValueError) as error:
+        for folder in created:
+            with contextlib.suppress(OSError, ValueError):
+                folder.rmdir()
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else error
+        if isinstance(error, OSError) and error.filename is not None:
+            reason = f"{reason}: {error.filename}"
+        raise UsageError(f"{option} {path} cannot be written ({reason}); choose a folder you can write to.") from None
+
+
+def check_model_path(path: Path) -> Path:
+    """The saved model's file: ``path``, or ``path.zip`` as SB3 would try; never a ``.zip.zip``."""
+    try:
+        if path.is_file():
+            return path
+        with_zip = path.with_name(path.name + ".zip") if path.name else path
+        if path.suffix != ".zip" and with_zip.is_file():
+            return with_zip
+        inside, is_dir = path / "model.zip", path.is_dir()
+        if is_dir and inside.is_file():
+            raise UsageError(f"model {path} is a folder, not a saved model; did you mean {inside}?")
+    except (OSError, ValueError) as error:
+        raise UsageError(f"model {path} cannot be read ({error}).") from None
+    what = "is a folder, not a saved model" if is_dir else "does not exist"
+    raise UsageError(f"model {path} {what}; give the model.zip that train wrote.")
+
+
+def load_checked_model(path: Path) -> TabularAlgorithm:
+    """The model saved at ``path`` (a file :func:`check_model_path` found)."""
+    from sb3_pwcq.algorithms import load_model
+
+    try:
+        return load_model(path, device="cpu")
+    except (ValueError, OSError, KeyError) as error:
+        raise UsageError(f"model {path} cannot be loaded: {error}") from None
+
+
+@contextlib.contextmanager
+def native_output_silenced() -> Iterator[None]:
+    """Silence what C extensions print on file descriptors 1 and 2 (pybullet's banner on import), so that an
+    error found while checking is the only line on stderr."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [os.dup(1), os.dup(2)]
+    except (OSError, ValueError):  # no such descriptors (a daemon) or closed streams: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        for fd, copy in zip((1, 2), saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+def check_run(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> None:
+    """The env's and the constructor's own validation of a run (:func:`sb3_pwcq.experiment.check_config`).
+
+    :raises UsageError: what making the env or the model raised on the user's choices
+    """
+    from sb3_pwcq.experiment import ALGORITHMS, check_config
+
+    try:
+        with native_output_silenced():
+            check_config(config, demonstrations)
+    except env_check_errors() as error:
+        name = ALGORITHMS[config.algo].__name__
+        text = error_text(error).removeprefix(f"{name}: ")  # the constructor's messages may start so
+        with_kwargs = f" with --env-kwargs {json.dumps(config.env_kwargs)}" if config.env_kwargs else ""
+        raise UsageError(f"{name} on {config.env_id}{with_kwargs}: {text}") from None
+
+
+def make_checked_vec_env(env_id: str, env_kwargs: dict[str, Any], seed: int, model: TabularAlgorithm) -> VecEnv:
+    """A one-env VecEnv of ``env_id`` whose spaces are the model's.
+
+    :raises UsageError: if the env cannot be made so, or its spaces are not the model's
+    """
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+
+    try:
+        with native_output_silenced():
+            venv = make_vec_env(lambda: gym.make(env_id, **env_kwargs), n_envs=1, seed=seed)
+    except env_check_errors() as error:
+        with_kwargs = f" with --env-kwargs {json.dumps(env_kwargs)}" if env_kwargs else ""
+        raise UsageError(f"{env_id}{with_kwargs}: {error_text(error)}") from None
+    for kind in ("observation_space", "action_space"):
+        ours, theirs = getattr(model, kind), getattr(venv, kind)
+        if ours != theirs:
+            venv.close()
+            raise UsageError(f"the model's {kind} is {ours}, {env_id}'s is {theirs}: pass the --env it was trained on.")
+    return venv
+
+
+# ----------------------------------------------------------------------------- --set values
+def value_problem(value: Any, hint: Any) -> str | None:
+    """What is wrong with a JSON ``value`` for a parameter annotated ``hint``, or None."""
+    if not conforms(value, hint):
+        return f"expected {describe(hint)}"
+    if any(not math.isfinite(number) for number in numbers_in(value)):
+        return "expected a finite number"
+    return None
+
+
+def numbers_in(value: Any) -> Iterator[float]:
+    if isinstance(value, float):
+        yield value
+    elif isinstance(value, list | dict):
+        for item in value.values() if isinstance(value, dict) else value:
+            yield from numbers_in(item)
+
+
+def conforms(value: Any, hint: Any) -> bool:
+    """Whether a JSON value is of the annotated type (an annotation this cannot read lets it through)."""
+    origin, arguments = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any:
+        return True
+    if hint is None or hint is type(None):
+        return value is None
+    if origin in (typing.Union, types.UnionType):
+        return any(conforms(value, argument) for argument in arguments)
+    if origin is typing.Literal:
+        return value in arguments
+    if hint in (int, float):
+        return isinstance(value, int | float if hint is float else int) and not isinstance(value, bool)
+    if origin in (list, tuple, collections.abc.Sequence) or hint in (list, tuple):
+        items = [a for a in arguments if a is not Ellipsis]
+        return isinstance(value, list) and all(conforms(v, items[0] if len(items) == 1 else Any) for v in value)
+    if origin is dict or hint is dict:
+        return isinstance(value, dict) and all(conforms(v, arguments[1] if arguments else Any) for v in value.values())
+    if origin is collections.abc.Callable:
+        return False  # a function cannot be typed on the command line
+    return isinstance(value, hint) if isinstance(hint, type) else True
+
+
+PLURALS = {int: "integers", float: "numbers", bool: "true/false values", str: "strings"}
+
+
+def describe(hint: Any) -> str:
+    """A readable name of an annotation, as JSON calls its values: ``a number or null``."""
+    origin, arguments = typing.get_origin(hint), typing.get_args(hint)
+    names = {int: "an integer", float: "a number", bool: "true or false", str: "a string", type(None): "null"}
+    if hint in names:
+        return names[hint]
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(filter(None, (describe(argument) for argument in arguments)))
+    if origin is typing.Literal:
+        return "one of " + ", ".join(json.dumps(argument) for argument in arguments)
+    if origin in (list, tuple, collections.abc.Sequence):
+        return f"a list of {PLURALS.get(arguments[0], 'values')}" if arguments else "a list"
+    if origin is dict or hint is dict:
+        return "a JSON object"
+    if origin is collections.abc.Callable:
+        return ""  # accepted from Python (a schedule), never from the command line
+    return getattr(hint, "__name__", str(hint))
+
+
+def hyperparameters_of(algo: str) -> dict[str, Any]:
+    """The hyperparameters ``--set`` takes for ``algo``: the constructor's parameters and their annotations."""
+    from sb3_pwcq.experiment import ALGORITHMS
+
+    init = ALGORITHMS[algo].__init__
+    names, _ = keyword_parameters(init)
+    hints = type_hints(init)
+    return {name: hints.get(name, Any) for name in names if name not in NOT_HYPERPARAMETERS}
+
+
+def check_overrides(algo: str, overrides: dict[str, Any]) -> None:
+    """``--set``: keys that are hyperparameters of ``algo``, values of their types (ranges: the constructor)."""
+    from sb3_pwcq.experiment import ALGORITHMS
+
+    valid = hyperparameters_of(algo)
+    for key, value in overrides.items():
+        if key in NOT_HYPERPARAMETERS:
+            instead = NOT_HYPERPARAMETERS[key]
+            raise UsageError(f"--set {key}: not a hyperparameter" + (f"; use {instead}." if instead else "."))
+        if key not in valid:
+            name, hint = ALGORITHMS[algo].__name__, unknown_key_message(key, [*valid])
+            raise UsageError(f"--set {key}: {name} has no hyperparameter {key!r}; {hint}.")
+        problem = value_problem(value, valid[key])
+        if problem:
+            raise UsageError(f"--set {key}={shown(value)}: {problem}.")
+
+
+def envs_with_demonstrator() -> list[str]:
+    """The registered ids whose preset names a demonstration controller."""
+    import gymnasium as gym
+
+    from sb3_pwcq.presets import load_preset
+
+    return [env_id for env_id in sorted(gym.registry) if load_preset(env_id).demonstration_controller]
+
+
+def check_demonstrator(env_id: str, demo_episodes: int) -> None:
+    from sb3_pwcq.presets import load_preset
+
+    if demo_episodes and load_preset(env_id).demonstration_controller is None:
+        raise UsageError(
+            f"--demo-episodes {demo_episodes}: {env_id} has no demonstrator in its preset; use --demo-episodes 0 "
+            f"(no supervised phase) or an env that has one: {', '.join(envs_with_demonstrator())}."
+        )
+
+
+def check_exploit_every(exploit_every: int, episodes: int) -> None:
+    if exploit_every > episodes:
+        raise UsageError(
+            f"--exploit-every {exploit_every} is more than --episodes {episodes}: no exploitation trial would run; "
+            f"use --exploit-every {episodes} or less."
+        )
+
+
+def load_checked_demonstrations(path: Path) -> Demonstrations:
+    """``--demos``: a recording that :meth:`~sb3_pwcq.demonstrations.Demonstrations.load` reads."""
+    from sb3_pwcq.demonstrations import DemonstrationFormatError, Demonstrations
+
+    try:
+        if not path.is_file():
+            raise UsageError(f"--demos {path} does not exist; give a recording (.npz) that train wrote.")
+        return Demonstrations.load(path)
+    except (DemonstrationFormatError, OSError, ValueError) as error:
+        raise UsageError(f"--demos {path}: {error}") from None
+
+
+# ----------------------------------------------------------------------------- train
+@dataclass
+class TrainPlan:
+    """What ``train`` checked: the run and the recording to reuse (None: record one)."""
+
+    config: TwoPhaseConfig
+    demonstrations: Demonstrations | None
+
+
+def check_train(args: argparse.Namespace) -> TrainPlan:
+    """Everything ``train`` was told, cheapest first; ``--out`` last, so a refused command creates nothing.
+
+    :raises UsageError: on the first mistake
+    """
+    from sb3_pwcq.experiment import TwoPhaseConfig
+
+    env_id = check_env_id(args.env, "--env")
+    check_exploit_every(args.exploit_every, args.episodes)
+    overrides = dict(args.overrides)
+    check_overrides(args.algo, overrides)
+    check_env_kwargs(env_id, args.env_kwargs)
+    demonstrations = load_checked_demonstrations(args.demos) if args.demos else None
+    if demonstrations is None:
+        check_demonstrator(env_id, args.demo_episodes)
     config = TwoPhaseConfig(
         algo=args.algo,
-        env_id=args.env,
+        env_id=env_id,
         seed=args.seed,
         demo_episodes=args.demo_episodes,
         episodes=args.episodes,
         exploit_every=args.exploit_every,
-        hyperparameters=dict(args.overrides),
+        hyperparameters=overrides,
         env_kwargs=args.env_kwargs,
         tensorboard_log=str(args.out / "tensorboard"),
     )
-    demonstrations = Demonstrations.load(args.demos) if args.demos else None
+    check_run(config, demonstrations)
+    check_out_dir(args.out)
+    return TrainPlan(config, demonstrations)
+
+
+def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
+    from sb3_pwcq.experiment import run_two_phase
+
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -104,90 +582,267 @@ def train(args: argparse.Namespace) -> None:
     ) as progress:
         task = progress.add_task(f"{args.algo} learning episodes", total=args.episodes)
         result = run_two_phase(
-            config, demonstrations, on_episode=lambda episodes: progress.update(task, completed=episodes)
+            plan.config, plan.demonstrations, on_episode=lambda episodes: progress.update(task, completed=episodes)
         )
-    paths = write_outputs(result, args.out)
     console.print(summary_table(result))
+    paths = write_outputs_or_rescue(result, args.out, args.parser)
     console.print(f"wrote {', '.join(str(p) for p in paths.values())} and {args.out / 'tensorboard'}")
 
 
-def summary_table(result: Any) -> Table:
-    """First, middle and last ten exploitation trials, with the reference controllers."""
-    steps = [t.steps for t in result.trials]
-    middle = max(0, len(steps) // 2 - 5)
+def write_outputs_or_rescue(result: TwoPhaseResult, out: Path, parser: argparse.ArgumentParser) -> dict[str, Path]:
+    """:func:`~sb3_pwcq.experiment.write_outputs`; if that fails, the model, the trials and the recording go
+    to a fresh temporary folder first: an I/O error is then one line naming it (exit 1), a bug re-raised."""
+    from sb3_pwcq.experiment import write_outputs
+
+    try:
+        return write_outputs(result, out)
+    except Exception as error:
+        rescue = rescue_outputs(result)
+        where = f"the model, the trials and the recording were saved to {rescue} instead"
+        if isinstance(error, OSError):
+            parser.exit(1, f"{parser.prog}: error: writing the results to {out} failed ({one_line(error)}); {where}.\n")
+        print(f"{parser.prog}: writing the results to {out} failed; {where}.", file=sys.stderr)
+        raise
+
+
+def rescue_outputs(result: TwoPhaseResult) -> Path:
+    """Save what a run cannot do again cheaply (``model.zip``, ``exploit.csv``, ``demonstrations.npz``)."""
+    from sb3_pwcq.experiment import write_trials_csv
+
+    folder = Path(tempfile.mkdtemp(prefix="sb3-pwcq-rescue-"))
+    result.model.save(folder / "model.zip")
+    write_trials_csv(result.trials, folder / "exploit.csv")
+    if result.demonstrations is not None:
+        result.demonstrations.save(folder / "demonstrations.npz")
+    return folder
+
+
+def split_trials(trials: Sequence[Any]) -> list[tuple[str, Sequence[Any]]]:
+    """First, middle and last ten trials (thirds when there are fewer than 30); no trial in two rows."""
+    n = len(trials)
+    if n >= 30:
+        first, last, middle_start = 10, 10, (n - 10) // 2
+        middle = trials[middle_start : middle_start + 10]
+    else:
+        first = math.ceil(n / 3)
+        last = math.ceil((n - first) / 2)
+        middle = trials[first : n - last]
+    parts = [("first", trials[:first]), ("middle", middle), ("last", trials[n - last :] if last else [])]
+    return [(f"{word} {len(part)}", part) for word, part in parts if part]
+
+
+def success_cell(successes: Sequence[bool | None]) -> str:
+    """The success rate of the episodes whose env said, or "unknown" if none did."""
+    known = [s for s in successes if s is not None]
+    if not known:
+        return "unknown"
+    rate = f"{sum(known) / len(known):.0%}"
+    return rate if len(known) == len(successes) else f"{rate} of {len(known)}"
+
+
+def summary_table(result: TwoPhaseResult) -> Table:
+    """First, middle and last ten exploitation trials (thirds under 30), with the reference controllers."""
+    trials = result.trials
     table = Table(title=f"{type(result.model).__name__} on {result.config.env_id}, seed {result.config.seed}")
     for column in ("", "trials", "mean steps", "success"):
         table.add_column(column, justify="right")
-    for label, part in (
-        ("first 10", slice(0, 10)),
-        ("middle 10", slice(middle, middle + 10)),
-        ("last 10", slice(-10, None)),
-    ):
-        chosen = result.trials[part]
-        if chosen:
-            rate = sum(t.success for t in chosen) / len(chosen)
-            table.add_row(label, str(len(chosen)), f"{statistics.mean(t.steps for t in chosen):.1f}", f"{rate:.0%}")
+    for label, chosen in split_trials(trials):
+        mean_steps = statistics.mean(t.steps for t in chosen)
+        table.add_row(label, str(len(chosen)), f"{mean_steps:.1f}", success_cell([t.success for t in chosen]))
     for name, mean in result.reference_steps.items():
         table.add_row(f"{name} controller", "", f"{mean:.1f}", "")
     table.caption = (
-        f"{len(steps)} trials · {result.total_env_steps} env steps "
+        f"{len(trials)} trials · {result.total_env_steps} env steps "
         f"(demonstrations + learning + trials) · {result.wall_seconds:.1f} s"
     )
+    if any(t.success is None for t in trials):
+        table.caption += f" · success unknown: {result.config.env_id} gives no info['is_success']"
     return table
 
 
-def evaluate(args: argparse.Namespace) -> None:
-    import gymnasium as gym
-    from stable_baselines3.common.env_util import make_vec_env
+# ----------------------------------------------------------------------------- evaluate
+@dataclass
+class EvaluatePlan:
+    """What ``evaluate`` checked: the model, and the env it runs on (made, with the model's spaces)."""
 
-    from sb3_pwcq.algorithms import load_model
+    model: TabularAlgorithm
+    env_id: str
+    venv: VecEnv
+
+
+def check_evaluate(args: argparse.Namespace) -> EvaluatePlan:
+    """:raises UsageError: on a missing or unreadable model, an unknown env, or an env of other spaces"""
+    model = load_checked_model(check_model_path(args.model))
+    env_id = model_env_id(model, args.env, args.model)
+    check_env_kwargs(env_id, args.env_kwargs)
+    return EvaluatePlan(model, env_id, make_checked_vec_env(env_id, args.env_kwargs, args.seed, model))
+
+
+def model_env_id(model: TabularAlgorithm, env_id: str | None, path: Path) -> str:
+    """``--env`` if given, else the env the model was trained on (both checked)."""
+    if env_id is not None:
+        return check_env_id(env_id, "--env")
+    if model.env_id is None:
+        raise UsageError(f"model {path} does not know its env; pass --env ID.")
+    return check_env_id(model.env_id, "the model's env")
+
+
+def run_evaluate(args: argparse.Namespace, plan: EvaluatePlan) -> None:
     from sb3_pwcq.protocol import greedy_episode
 
-    model = load_model(args.model)
-    env_id = args.env or model.env_id
-    if env_id is None:
-        raise SystemExit("The model does not know its env; pass --env.")
-    venv = make_vec_env(lambda: gym.make(env_id, **args.env_kwargs), n_envs=1, seed=args.seed)
-    observation, lengths, returns, successes = venv.reset(), [], [], 0
+    observation, lengths, returns, successes = plan.venv.reset(), [], [], []
     for _ in range(args.episodes):
-        steps, episode_return, success, observation = greedy_episode(model, venv, observation)
+        steps, episode_return, success, observation = greedy_episode(plan.model, plan.venv, observation)
         lengths.append(steps)
         returns.append(episode_return)
-        successes += success
-    table = Table(title=f"{model.algorithm_name} on {env_id}: {args.episodes} greedy episodes")
+        successes.append(success)
+    plan.venv.close()
+    table = Table(title=f"{plan.model.algorithm_name} on {plan.env_id}: {args.episodes} greedy episodes")
     for column in ("mean steps", "std", "mean return", "success"):
         table.add_column(column, justify="right")
-    spread = statistics.pstdev(lengths)
     table.add_row(
         f"{statistics.mean(lengths):.1f}",
-        f"{spread:.1f}",
+        f"{statistics.pstdev(lengths):.1f}",
         f"{statistics.mean(returns):.1f}",
-        f"{successes / args.episodes:.0%}",
+        success_cell(successes),
     )
+    if None in successes:
+        table.caption = f"success unknown: {plan.env_id} gives no info['is_success']"
     console.print(table)
 
 
-def show(args: argparse.Namespace) -> None:
+# ----------------------------------------------------------------------------- show
+@dataclass
+class ShowPlan:
+    """What ``show`` checked: the model's file, a writable output folder, the rollout's env (``--video``)."""
+
+    model_path: Path
+    out: Path
+    env_id: str | None
+
+
+def check_show(args: argparse.Namespace) -> ShowPlan:
+    """:raises UsageError: on a missing model, an unwritable output folder, or an env that cannot be filmed"""
+    path = check_model_path(args.model)
+    model = load_checked_model(path)
+    env_id = model_env_id(model, args.env, args.model) if args.video or args.env else None
+    if args.video:
+        check_renders_frames(env_id, model)
+    out = args.out if args.out is not None else path.resolve().parent
+    check_out_dir(out, "--out" if args.out is not None else "the model's folder (the default --out)")
+    return ShowPlan(path, out, env_id)
+
+
+def check_renders_frames(env_id: str, model: TabularAlgorithm) -> None:
+    """``--video``: the env renders ``rgb_array`` frames and has the model's spaces."""
+    modes = getattr(env_creator(env_id), "metadata", {}).get("render_modes", [])
+    if "rgb_array" not in modes:
+        raise UsageError(f"--video needs an env that renders rgb_array frames; {env_id} renders {modes or 'none'}.")
+    make_checked_vec_env(env_id, {}, 0, model).close()
+
+
+def run_show(args: argparse.Namespace, plan: ShowPlan) -> None:
     from sb3_pwcq.pictures import show as write_pictures
 
-    paths = write_pictures(str(args.model), out_dir=args.out and str(args.out), video=args.video, env_id=args.env)
+    paths = write_pictures(str(plan.model_path), out_dir=str(plan.out), video=args.video, env_id=plan.env_id)
     console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
-def reproduce(args: argparse.Namespace) -> None:
+# ----------------------------------------------------------------------------- reproduce
+def reproduce_parser() -> argparse.ArgumentParser:
+    """``sb3_pwcq.reproduce``'s own parser, with one-line errors."""
+    from sb3_pwcq import reproduce as module
+
+    theirs = module.build_parser()
+    return OneLineParser(prog=theirs.prog, description=theirs.description, parents=[theirs], add_help=False)
+
+
+def check_reproduce(args: argparse.Namespace) -> None:
+    """The grid's env ids, seeds, counts, backend, every run's construction, and ``--out`` (last).
+
+    :raises UsageError: on the first mistake
+    """
+    envs = check_grid_values(args)
+    check_backend(args)
+    check_grid_runs(args, envs)
+    check_out_dir(args.out)
+
+
+def check_grid_values(args: argparse.Namespace) -> list[str]:
+    """Env ids and seeds (each once, seeds in range) and counts in range; returns the env ids."""
+    for option, values in (("--envs", args.envs), ("--seeds", args.seeds)):
+        repeated = sorted({str(v) for v in values if values.count(v) > 1})
+        if repeated:
+            raise UsageError(f"{option} lists {', '.join(repeated)} more than once; give each once.")
+    envs = [check_env_id(env_id, "--envs") for env_id in args.envs]
+    for seed in args.seeds:
+        if not 0 <= seed <= MAX_SEED:
+            raise UsageError(f"--seeds {seed} is out of range: use integers in [0, {MAX_SEED}].")
+    for option, minimum in (("demo_episodes", 0), ("episodes", 1), ("exploit_every", 1), ("reference_episodes", 1)):
+        value = getattr(args, option, minimum)
+        if value < minimum:
+            flag = "--" + option.replace("_", "-")
+            raise UsageError(f"{flag} {value} is out of range: use an integer ≥ {minimum}.")
+    check_exploit_every(args.exploit_every, args.episodes)
+    return envs
+
+
+def check_grid_runs(args: argparse.Namespace, envs: list[str]) -> None:
+    """Every env's demonstrator, and every run's model built once (the ablations' on the first env)."""
+    from sb3_pwcq.experiment import TwoPhaseConfig
+    from sb3_pwcq.reproduce import ABLATIONS
+
+    common = {"demo_episodes": args.demo_episodes, "episodes": args.episodes, "exploit_every": args.exploit_every}
+    for env_id in envs:
+        check_demonstrator(env_id, args.demo_episodes)
+        for algo in args.algos:
+            check_run(TwoPhaseConfig(algo=algo, env_id=env_id, seed=args.seeds[0], **common))
+    for algo, extra in ABLATIONS.values() if getattr(args, "ablations", False) else ():
+        check_run(TwoPhaseConfig(algo=algo, env_id=envs[0], seed=args.seeds[0], **{**common, **extra}))
+
+
+def check_backend(args: argparse.Namespace) -> None:
+    """``--workers`` at least 1, Ray installed for ``--backend ray``, ``--address`` only with it."""
+    workers, address = getattr(args, "workers", None), getattr(args, "address", None)
+    if workers is not None and workers < 1:
+        raise UsageError(f"--workers {workers} is out of range: use an integer ≥ 1 (default: all cores).")
+    if args.backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise UsageError("--backend ray needs Ray: pip install 'sb3-pwcq[ray]' (or use --backend local).")
+    if address is not None and args.backend != "ray":
+        raise UsageError(f"--address {address} is for --backend ray (the backend is {args.backend}).")
+
+
+def reproduce(arguments: Sequence[str]) -> None:
+    """Check ``sb3-pwcq reproduce``'s arguments as its own parser reads them, then run it."""
     from sb3_pwcq.reproduce import main as reproduce_main
 
-    reproduce_main(args.arguments)
+    parser = reproduce_parser()
+    args = parser.parse_args(arguments)
+    try:
+        check_reproduce(args)
+    except UsageError as error:
+        parser.error(str(error))
+    reproduce_main(list(arguments))
 
 
+# ----------------------------------------------------------------------------- main
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = build_parser()
-    args, unknown = parser.parse_known_args(argv)
-    if args.command == "reproduce":  # its options belong to sb3_pwcq.reproduce's own parser
-        args.arguments = [*unknown, *args.arguments]
-    elif unknown:
-        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
-    {"train": train, "evaluate": evaluate, "show": show, "reproduce": reproduce}[args.command](args)
+    """``sb3-pwcq``: check what was typed (one line on stderr and exit status 2 if wrong), then work."""
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    if arguments[:1] == ["reproduce"]:  # its options belong to sb3_pwcq.reproduce's own parser
+        reproduce(arguments[1:])
+        return
+    args = build_parser().parse_args(arguments)
+    if args.command == "reproduce":
+        reproduce(args.arguments)
+        return
+    checks = {"train": check_train, "evaluate": check_evaluate, "show": check_show}
+    runs = {"train": run_train, "evaluate": run_evaluate, "show": run_show}
+    try:
+        plan = checks[args.command](args)
+    except UsageError as error:
+        args.parser.error(str(error))
+    runs[args.command](args, plan)
 
 
 if __name__ == "__main__":

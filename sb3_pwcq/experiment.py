@@ -168,7 +168,8 @@ def run_two_phase(
 
 
 def write_trials_csv(trials: list[ExploitationTrial], path: Path) -> Path:
-    """One row per exploitation trial: index, learning episodes so far, steps, return, success, timesteps."""
+    """One row per exploitation trial: index, learning episodes so far, steps, return, success (empty when
+    the env does not say), timesteps."""
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(ExploitationTrial.__dataclass_fields__))
         writer.writeheader()
@@ -184,7 +185,7 @@ def read_trials_csv(path: Path) -> list[ExploitationTrial]:
                 int(row["learning_episodes"]),
                 int(row["steps"]),
                 float(row["episode_return"]),
-                row["success"] == "True",
+                {"True": True, "False": False}.get(row["success"]),  # an empty cell: unknown (None)
                 int(row["learning_timesteps"]),
             )
             for row in csv.DictReader(handle)
@@ -212,3 +213,24 @@ def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
         paths[picture.stem] = picture
     log_pictures(result.model)  # the same pictures as tensorboard images
     return paths
+
+
+def check_config(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> None:
+    """Build the run's model as :func:`run_two_phase` would, on a fresh env, then close it: the env's and the
+    constructor's own validation of the spaces and hyperparameters, in milliseconds, before any recording.
+
+    :param config: the run
+    :param demonstrations: a recording to be reused: its spaces must be the env's
+    :raises ValueError, TypeError: what ``gym.make`` or the constructor raise (and a recording of other spaces)
+    """
+    env = gym.make(config.env_id, **config.env_kwargs)
+    try:
+        hyperparameters = {**load_preset(config.env_id).hyperparameters_for(config.algo), **config.hyperparameters}
+        ALGORITHMS[config.algo](env, seed=config.seed, **hyperparameters)
+        if demonstrations is not None:
+            for kind in ("observation_space", "action_space"):
+                theirs, ours = getattr(demonstrations, kind), getattr(env, kind)
+                if theirs != ours:
+                    raise ValueError(f"the recording's {kind} {theirs} is not {config.env_id}'s {ours}.")
+    finally:
+        env.close()

@@ -8,6 +8,11 @@ then learning resumes. The trials do not touch the table and do not count as tra
     model.learn(total_timesteps=150 * 200, callback=protocol)
     protocol.trials  # 30 ExploitationTrial rows
 
+A trial's success is the env's word for it: ``info["is_success"]`` at the episode's last step (the
+gymnasium/SB3 convention, from which SB3's algorithms and ``EvalCallback`` log success rates). For an env that
+gives no such key it is ``None``, unknown (termination is not success: a FrozenLake agent terminates in
+a hole), except for the envs of :data:`GOAL_TESTS`, whose own map says whether the last state is the goal.
+
 A trial starts from the observation the env shows right after the learning episode ended (the VecEnv
 has just reset it, with the env's default reset); after the trial the env resets again and learning
 resumes from there. The callback works with SB3's own algorithms too (DQN, PPO, A2C), so deep baselines
@@ -16,7 +21,7 @@ run under the same protocol.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -33,10 +38,10 @@ class ExploitationTrial:
     learning_episodes: int  #: learning episodes completed before this trial
     steps: int
     episode_return: float
-    success: bool  #: the episode terminated (reached its goal) rather than hitting the time limit
+    success: bool | None  #: the env's ``info["is_success"]`` (see :func:`episode_success`); None: unknown
     learning_timesteps: int = 0  #: the learner's ``num_timesteps`` when the trial ran (trials excluded)
 
-    def as_row(self) -> dict[str, int | float | bool]:
+    def as_row(self) -> dict[str, int | float | bool | None]:
         return asdict(self)
 
 
@@ -94,7 +99,8 @@ class ExploitationTrials(BaseCallback):
         self._resume_learning_from(observation)
         self.logger.record("exploit/ep_len", steps)
         self.logger.record("exploit/ep_rew", episode_return)
-        self.logger.record("exploit/success", float(success))
+        if success is not None:  # an env that does not say gets no success curve rather than a made-up one
+            self.logger.record("exploit/success", float(success))
         self.logger.record("exploit/trial", trial.index, exclude="tensorboard")
         self.logger.dump(step=self.num_timesteps)
         if self.verbose:
@@ -110,11 +116,40 @@ class ExploitationTrials(BaseCallback):
             self.locals["new_obs"][...] = observation
 
 
-def greedy_episode(model: Any, env: VecEnv, observation: np.ndarray) -> tuple[int, float, bool, np.ndarray]:
+#: ``attribute(name)`` reads an attribute of the (unwrapped) env, ``final`` is the episode's last observation
+GoalTest = Callable[[Callable[[str], Any], Any], bool]
+
+
+def _frozen_lake_goal(attribute: Callable[[str], Any], final: Any) -> bool:
+    """FrozenLake ends on a hole ``H`` or on the goal ``G`` of its map ``desc``: only ``G`` is a success."""
+    return bool(np.asarray(attribute("desc")).flat[int(np.asarray(final).reshape(-1)[0])] == b"G")
+
+
+#: envs that do not set ``info["is_success"]`` but whose own state says whether the goal was reached,
+#: keyed by their registered entry point (whatever the map or reward schedule)
+GOAL_TESTS: dict[str, GoalTest] = {"gymnasium.envs.toy_text.frozen_lake:FrozenLakeEnv": _frozen_lake_goal}
+
+
+def episode_success(info: Mapping[str, Any], attribute: Callable[[str], Any], final: Any) -> bool | None:
+    """Whether an episode reached its goal, as the env says: ``info["is_success"]`` of its last step.
+
+    :param info: the info dict of the episode's last step
+    :param attribute: reads an attribute of the env (``env.get_wrapper_attr`` or a VecEnv's ``get_attr``)
+    :param final: the episode's last observation (a VecEnv's ``terminal_observation``)
+    :return: True or False; None (unknown) for an env that does not say and has no :data:`GOAL_TESTS` entry
+    """
+    if info.get("is_success") is not None:
+        return bool(info["is_success"])
+    spec = attribute("spec")
+    test = GOAL_TESTS.get(getattr(spec, "entry_point", None)) if spec is not None else None
+    return None if test is None else test(attribute, final)
+
+
+def greedy_episode(model: Any, env: VecEnv, observation: np.ndarray) -> tuple[int, float, bool | None, np.ndarray]:
     """Run one greedy episode on a one-env VecEnv from ``observation``.
 
-    :return: steps, return, success (terminated rather than truncated), and the observation after the
-        VecEnv's automatic reset
+    :return: steps, return, success (:func:`episode_success`: the env's ``info["is_success"]``, None if
+        it does not say), and the observation after the VecEnv's automatic reset
     """
     steps, episode_return = 0, 0.0
     while True:
@@ -123,20 +158,22 @@ def greedy_episode(model: Any, env: VecEnv, observation: np.ndarray) -> tuple[in
         steps += 1
         episode_return += float(rewards[0])
         if dones[0]:
-            return steps, episode_return, not infos[0].get("TimeLimit.truncated", False), observation
+            final = infos[0].get("terminal_observation", observation[0])
+            success = episode_success(infos[0], lambda name: env.get_attr(name, indices=[0])[0], final)
+            return steps, episode_return, success, observation
 
 
 def run_episode(
     policy: Any, env: Any, seed: int | None = None, options: dict[str, Any] | None = None
-) -> tuple[int, float, bool]:
+) -> tuple[int, float, bool | None]:
     """One greedy episode of ``policy`` (anything with SB3's ``predict``) on a plain gymnasium env.
 
-    :return: steps, return, and whether it terminated (reached its goal) rather than being truncated
+    :return: steps, return, and its success (:func:`episode_success`; None if the env does not say)
     """
-    observation, _ = env.reset(seed=seed, options=options)
-    steps, episode_return, done, terminated = 0, 0.0, False, False
+    observation, info = env.reset(seed=seed, options=options)
+    steps, episode_return, done = 0, 0.0, False
     while not done:
         action, _ = policy.predict(observation, deterministic=True)
-        observation, reward, terminated, truncated, _ = env.step(action)
+        observation, reward, terminated, truncated, info = env.step(action)
         steps, episode_return, done = steps + 1, episode_return + float(reward), terminated or truncated
-    return steps, episode_return, bool(terminated)
+    return steps, episode_return, episode_success(info, env.get_wrapper_attr, observation)

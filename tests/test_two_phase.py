@@ -245,9 +245,10 @@ def test_protocol_thirty_trials_that_do_not_update_the_table() -> None:
     assert [t.learning_episodes for t in protocol.trials] == list(range(5, 151, 5))
     assert model.num_timesteps == 300  # 150 learning episodes of 2 steps; the trials' steps are not counted
     assert model.policy.visits.sum() == 300  # ... and did not update the table
-    assert all(t.steps == 2 and t.success and t.episode_return == 9.0 for t in protocol.trials)
+    # Chain gives no info["is_success"]: its success is unknown (None), not its termination, and unlogged
+    assert all(t.steps == 2 and t.success is None and t.episode_return == 9.0 for t in protocol.trials)
     exploit = [d for d in recorder.dumps if "exploit/ep_len" in d]
-    assert len(exploit) == 30 and exploit[0]["exploit/success"] == 1.0
+    assert len(exploit) == 30 and all("exploit/success" not in d for d in exploit)
 
 
 def test_protocol_needs_one_env() -> None:

@@ -31,7 +31,8 @@ class OmniRobotGoToBallEnv(gym.Env):
     continuous commands.
 
     **Reward** -1 per step; +10 and ``terminated`` when the perceived distance is < 50 cm and the
-    perceived angle is in [-15, 15). Registered ids add a 200-step ``TimeLimit``.
+    perceived angle is in [-15, 15). Registered ids add a 200-step ``TimeLimit``. Every step's info
+    has ``is_success`` (the gymnasium/SB3 convention): True on that terminating step, else False.
 
     **Reset** robot at the centre facing +x, at rest. ``options``: ``ball_position=(x_cm, y_cm)``
     places the ball (field coordinates, centre = origin); ``ball_within_cm=R`` draws it uniformly
@@ -156,6 +157,7 @@ class OmniRobotGoToBallEnv(gym.Env):
             yaw += w * dt
         obs, info = self._observe(n3, n4)
         reward, terminated = self.task.reward(obs)
+        info["is_success"] = terminated  # the episode ends only by reaching the ball (or the time limit)
         return obs, reward, terminated, False, info
 
     def _observe(self, n_distance: float, n_angle: float) -> tuple[np.ndarray, dict[str, Any]]:
