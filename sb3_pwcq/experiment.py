@@ -134,6 +134,7 @@ def run_two_phase(
     demonstrations: Demonstrations | None = None,
     references: dict[str, float] | None = None,
     on_episode: Callable[[int], None] | None = None,
+    protocol_class: Callable[..., ExploitationTrials] = ExploitationTrials,
 ) -> TwoPhaseResult:
     """Run the experiment: record (unless ``demonstrations`` are given), pretrain, learn with trials.
 
@@ -141,6 +142,8 @@ def run_two_phase(
     :param demonstrations: a recording to reuse instead of recording one
     :param references: reference controllers' mean steps to reuse instead of measuring them
     :param on_episode: called after each learning episode with their count (a progress bar)
+    :param protocol_class: the exploitation protocol's class (a subclass of
+        :class:`~sb3_pwcq.protocol.ExploitationTrials` that also records something, for a benchmark)
     """
     start = time.perf_counter()
     if demonstrations is None:
@@ -151,7 +154,7 @@ def run_two_phase(
     model = ALGORITHMS[config.algo](env, seed=config.seed, tensorboard_log=config.tensorboard_log, **hyperparameters)
     if demonstrations is not None:
         model.pretrain(demonstrations)
-    protocol = ExploitationTrials(config.exploit_every, config.episodes, on_episode=on_episode)
+    protocol = protocol_class(config.exploit_every, config.episodes, on_episode=on_episode)
     time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
     model.learn(total_timesteps=config.episodes * time_limit, callback=protocol, log_interval=config.exploit_every)
     if references is None:

@@ -12,7 +12,9 @@ writes go through ``write`` or ``set_q_values``; that is why ``model.q_table`` i
 Ties: while learning, a greedy choice among equal maxima is drawn uniformly from them (with the
 algorithm's seeded generator): with a flat start and sparse rewards, always taking the first index would
 walk into one corner forever. ``predict(deterministic=True)`` takes the first maximal index, so the same
-observation always gives the same action.
+observation always gives the same action; with ``tie_break="most_visited"`` it takes, among the maximal
+actions, the one updated most often (the first of those if several): in a cell where nothing has risen above
+the start value, that is the demonstrated action rather than action 0.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_pwcq.grid import ActionCodec, BinsSpec, StateGrid
 
+TIE_BREAKS = ("first", "most_visited")
 #: rows up to this many actions are scanned in Python when drawing among tied maxima
 SMALL_ROW = 32
 
@@ -41,6 +44,8 @@ class TabularPolicy(BasePolicy):
     :param action_space: the env's action space
     :param bins: grid of a ``Box`` observation space, one entry per dimension: an int (uniform cells over
         the finite bounds) or a strictly increasing list of edges; see :mod:`sb3_pwcq.grid`
+    :param tie_break: which of several maximal actions the greedy policy takes: ``"first"`` (the lowest
+        index, as ``argmax``) or ``"most_visited"`` (the one updated most often)
     """
 
     q_table: th.Tensor
@@ -51,10 +56,14 @@ class TabularPolicy(BasePolicy):
         observation_space: spaces.Space,
         action_space: spaces.Space,
         bins: BinsSpec | None = None,
+        tie_break: str = "first",
         **kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space, **kwargs)
+        if tie_break not in TIE_BREAKS:
+            raise ValueError(f"tie_break={tie_break!r}: choose one of {TIE_BREAKS}.")
         self.bins = bins
+        self.tie_break = tie_break
         self.grid = StateGrid(observation_space, bins)
         self.codec = ActionCodec(action_space)
         shape = (self.grid.n_states, self.codec.n_actions)
@@ -129,7 +138,7 @@ class TabularPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(bins=self.bins)
+        data.update(bins=self.bins, tie_break=self.tie_break)
         return data
 
     def to(self, *args: Any, **kwargs: Any) -> TabularPolicy:
@@ -143,8 +152,17 @@ class TabularPolicy(BasePolicy):
         return self.grid.cells(obs if vectorized else obs[None]), vectorized
 
     def greedy_indices(self, cells: np.ndarray) -> np.ndarray:
-        """Greedy table action index of each cell."""
-        return np.array([self.row_greedy[c] for c in cells.tolist()], dtype=np.int64)
+        """Greedy table action index of each cell (ties broken by ``tie_break``)."""
+        if self.tie_break == "first":
+            return np.array([self.row_greedy[c] for c in cells.tolist()], dtype=np.int64)
+        return np.array([self.most_visited_greedy(c) for c in cells.tolist()], dtype=np.int64)
+
+    def most_visited_greedy(self, cell: int) -> int:
+        """Among the maximal actions of ``cell``, the one updated most often (the first of those)."""
+        if self.row_ties[cell] == 1:
+            return self.row_greedy[cell]
+        tied = np.flatnonzero(self.q_values[cell] == self.row_max[cell])
+        return int(tied[np.argmax(self.visits[cell, tied])])
 
     def env_actions(self, indices: np.ndarray, vectorized: bool) -> np.ndarray:
         """Table indices → the env's action format (batched if the observation was)."""

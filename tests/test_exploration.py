@@ -112,3 +112,21 @@ def test_unknown_actuators_mode_is_refused() -> None:
     codec = ActionCodec(spaces.MultiDiscrete(NVEC))
     with pytest.raises(ValueError, match="exploration_actuators='some'"):
         EpsilonGreedy(codec.actuator_table, codec.nvec, 1, False, "some")
+
+
+def test_most_visited_tie_break_takes_the_most_updated_of_the_maximal_actions() -> None:
+    from sb3_pwcq import PWCQLB
+    from tests.toy_envs import Chain
+
+    first = PWCQLB(Chain(), q_init=-100.0)
+    visited = PWCQLB(Chain(), q_init=-100.0, policy_kwargs=dict(tie_break="most_visited"))
+    for model in (first, visited):
+        model.policy.visits[0] = [2, 7]  # both actions at −100: a tie; action 1 was updated more often
+        model.policy.visits[1] = [5, 1]
+    assert first.predict(0, deterministic=True)[0] == 0
+    assert visited.predict(0, deterministic=True)[0] == 1
+    assert visited.predict(1, deterministic=True)[0] == 0
+    visited.q_table = np.array([[-100.0, -100.5], [-100.0, -100.0], [-100.0, -100.0]])
+    assert visited.predict(0, deterministic=True)[0] == 0  # no tie: the maximum wins whatever the visits
+    with pytest.raises(ValueError, match="tie_break='random'"):
+        PWCQLB(Chain(), policy_kwargs=dict(tie_break="random"))
