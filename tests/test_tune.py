@@ -1,0 +1,244 @@
+"""``sb3-pwcq tune``: a tiny study on the robot resumes from its storage and prints a preset; list-valued
+choices round-trip; a bad configuration is pruned; a killed study resumes; bad input is one line.
+
+Most tests replace the two-phase run (:func:`sb3_pwcq.tune.run_seed`) by a cheap deterministic fake; the
+robot runs for real in the end-to-end tests (2 learning episodes, seconds)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from sb3_pwcq import tune
+from sb3_pwcq.tune import Dimension, Protocol, hyperparameter_names, main, parse_dimension
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROBOT = "OmniRobotGoToBall-v0"
+TINY_ROBOT = ["--seeds", "100", "--episodes", "2", "--demo-episodes", "2", "--exploit-every", "1", "--last", "2"]
+#: the fake runs: no demonstrations to record, 10 exploitation trials per run
+FAKE = ["--seeds", "100", "101", "102", "--episodes", "10", "--demo-episodes", "0", "--exploit-every", "1"]
+STUDY = f"pwcqlb-{ROBOT}"
+
+
+def fake_run(protocol: Protocol, hyperparameters: dict[str, Any], seed: int, demos: str) -> list[int]:
+    """Steps of each exploitation trial, from the configuration and the seed alone."""
+    steps = 20 + int(100 * hyperparameters.get("learning_rate", 0.5)) + seed % 3
+    return [min(steps, 200)] * (protocol.episodes // protocol.exploit_every)
+
+
+@pytest.fixture
+def fake(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
+    """The fake run in place of the real one; the list collects every call's configuration and seed."""
+    calls: list[dict[str, Any]] = []
+
+    def run(protocol: Protocol, hyperparameters: dict[str, Any], seed: int, demos: str) -> list[int]:
+        calls.append({**hyperparameters, "seed": seed})
+        return fake_run(protocol, hyperparameters, seed, demos)
+
+    monkeypatch.setattr(tune, "run_seed", run)
+    return calls
+
+
+def load(out: Path, storage: str | None = None) -> optuna.Study:
+    return optuna.load_study(study_name=STUDY, storage=tune.open_storage(storage or f"sqlite:///{out / 'study.db'}"))
+
+
+def snippet_of(stdout: str) -> str:
+    """The preset snippet main printed: from its first comment line to the line before "(written to"."""
+    text = stdout[stdout.index("# sb3-pwcq tune") :]
+    return text[: text.index("(written to")].strip() + "\n"
+
+
+def as_record(trial: optuna.trial.FrozenTrial) -> tuple:
+    return trial.number, trial.state, trial.value, trial.params, trial.intermediate_values, trial.user_attrs
+
+
+# ----------------------------------------------------------------------------- the robot, end to end
+def test_a_tiny_study_on_the_robot_resumes_from_its_storage_and_prints_a_preset(tmp_path, capsys) -> None:
+    first = main(["--trials", "2", *TINY_ROBOT, "--out", str(tmp_path)])
+    assert first["ran"] == 2 and (tmp_path / "demos" / f"{ROBOT}-s100.npz").is_file()
+    before = [as_record(t) for t in load(tmp_path).trials]
+    recording = (tmp_path / "demos" / f"{ROBOT}-s100.npz").stat().st_mtime_ns
+    capsys.readouterr()
+
+    second = main(["--trials", "3", *TINY_ROBOT, "--out", str(tmp_path)])
+    trials = load(tmp_path).trials
+    assert second["ran"] == 1 and len(trials) == 3
+    assert [as_record(t) for t in trials[:2]] == before  # the first two are untouched
+    assert trials[2].state == TrialState.COMPLETE and trials[2].params != trials[0].params  # not a redraw
+    assert (tmp_path / "demos" / f"{ROBOT}-s100.npz").stat().st_mtime_ns == recording  # recorded once
+
+    printed = snippet_of(capsys.readouterr().out)
+    assert printed == (tmp_path / "best_preset.toml").read_text() == second["preset"]
+    hyperparameters = tomllib.loads(printed)["hyperparameters"]
+    assert set(hyperparameters) <= set(hyperparameter_names("pwcqlb"))
+    assert hyperparameters == load(tmp_path).best_trial.user_attrs["hyperparameters"]
+    assert isinstance(hyperparameters["exploration_delta"], list)  # decoded, not Optuna's JSON text
+
+
+def test_two_workers_share_one_study(tmp_path) -> None:
+    result = main(["--trials", "3", *TINY_ROBOT, "--workers", "2", "--out", str(tmp_path)])
+    trials = load(tmp_path).trials
+    assert result["ran"] == len(trials) >= 3  # two workers reading the count at once may run one more
+    assert all(t.state == TrialState.COMPLETE for t in trials)
+    assert all(t.user_attrs["worker"]["pid"] != os.getpid() for t in trials)  # in the spawned workers
+
+
+# ----------------------------------------------------------------------------- with the fake run
+def test_the_same_command_continues_rather_than_adds_and_is_deterministic(tmp_path, fake) -> None:
+    main(["--trials", "2", *FAKE, "--out", str(tmp_path / "a")])
+    assert main(["--trials", "2", *FAKE, "--out", str(tmp_path / "a")])["ran"] == 0
+    main(["--trials", "2", *FAKE, "--out", str(tmp_path / "b")])
+    assert [t.params for t in load(tmp_path / "a").trials] == [t.params for t in load(tmp_path / "b").trials]
+    trial = load(tmp_path / "a").trials[0]
+    assert list(trial.user_attrs["seed_last_means"]) == ["100", "101", "102"]
+    assert trial.value == pytest.approx(sum(trial.user_attrs["seed_last_means"].values()) / 3)
+    assert trial.user_attrs["timeouts_after_trial_10"] == {"100": 0, "101": 0, "102": 0}
+
+
+def test_a_journal_file_storage_resumes_too(tmp_path, fake) -> None:
+    journal = tmp_path / "study.log"
+    main(["--trials", "2", *FAKE, "--out", str(tmp_path), "--storage", str(journal)])
+    main(["--trials", "3", *FAKE, "--out", str(tmp_path), "--storage", str(journal)])
+    assert len(load(tmp_path, str(journal)).trials) == 3 and not (tmp_path / "study.db").exists()
+
+
+def test_list_valued_choices_round_trip(tmp_path, fake) -> None:
+    dimension = parse_dimension("exploration_delta", {"choices": [[1, 1, 1], [2, 1, 2], "[1, 1, 1]"]})
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    drawn = [dimension.suggest(study.ask()) for _ in range(30)]
+    assert {repr(value) for value in drawn} == {"[1, 1, 1]", "[2, 1, 2]", "'[1, 1, 1]'"}  # a list ≠ its text
+    assert all(isinstance(study.trials[i].params["exploration_delta"], str) for i in range(30))  # Optuna's form
+
+    main(["--trials", "3", *FAKE, "--out", str(tmp_path)])
+    deltas = {tuple(call["exploration_delta"]) for call in fake}
+    assert deltas <= {(1, 1, 1), (1, 1, 2), (2, 1, 2), (2, 2, 2)}  # the algorithm got lists of the preset's
+    best = load(tmp_path).best_trial
+    written = tomllib.loads((tmp_path / "best_preset.toml").read_text())["hyperparameters"]
+    assert written["exploration_delta"] == best.user_attrs["hyperparameters"]["exploration_delta"]
+
+
+def test_a_clearly_bad_configuration_is_pruned_after_its_first_seed(tmp_path, fake) -> None:
+    space = tmp_path / "space.toml"
+    space.write_text("[tune.space]\nlearning_rate = { choices = [0.1, 1.5] }\n")  # 0.1: 30 steps, 1.5: 170
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 'study.db'}", study_name=STUDY)
+    for learning_rate in (0.1, 1.5, 0.1, 1.5):  # a good one first, so that the bad ones have a median to lose to
+        study.enqueue_trial({"learning_rate": learning_rate})
+    main(["--trials", "4", *FAKE, "--space", str(space), "--startup-trials", "1", "--out", str(tmp_path)])
+    trials = load(tmp_path).trials
+    assert [t.state for t in trials] == [TrialState.COMPLETE, TrialState.PRUNED] * 2
+    assert [list(t.intermediate_values) for t in trials] == [[0, 1, 2], [0]] * 2  # pruned after one seed
+    assert len(fake) == 3 + 1 + 3 + 1
+    assert trials[1].user_attrs["seed_last_means"] == {"100": 171}  # what it ran is recorded
+
+
+def test_a_trial_left_running_by_a_killed_process_is_failed_and_run_again(tmp_path, fake) -> None:
+    arguments = ["--trials", "2", *FAKE, "--out", str(tmp_path)]
+    tune.open_storage(f"sqlite:///{tmp_path / 'study.db'}")  # its tables now, not while the other process makes them
+    hang = f"import time, sb3_pwcq.tune as t; t.run_seed = lambda *a: time.sleep(120); t.main({arguments!r})"
+    process = subprocess.Popen([sys.executable, "-c", hang], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not (running := running_trials(tmp_path)):
+            assert time.monotonic() < deadline and process.poll() is None, "the study never started a trial"
+            time.sleep(0.2)
+    finally:
+        process.kill()
+        process.wait()  # reaped: its pid is no longer a live process
+    killed = running[0]
+
+    result = main(arguments)
+    trials = load(tmp_path).trials
+    assert result["failed_dead"] == [killed.number] and trials[killed.number].state == TrialState.FAIL
+    retry = trials[killed.number + 1]
+    assert retry.user_attrs["retry_of"] == killed.number and retry.params == killed.params
+    assert sum(t.state == TrialState.COMPLETE for t in trials) == 2
+
+
+def running_trials(out: Path) -> list[optuna.trial.FrozenTrial]:
+    """The study's running trials that have recorded their worker (empty before the study exists)."""
+    try:
+        trials = load(out).get_trials(states=(TrialState.RUNNING,))
+    except KeyError:  # no study yet
+        return []
+    return [t for t in trials if "worker" in t.user_attrs]
+
+
+def test_the_snippet_is_toml_of_the_algorithms_hyperparameters(tmp_path, fake, capsys) -> None:
+    result = main(["--trials", "3", *FAKE, "--algo", "qlb", "--out", str(tmp_path)])
+    printed = snippet_of(capsys.readouterr().out)
+    assert printed == (tmp_path / "best_preset.toml").read_text() == result["preset"]
+    hyperparameters = tomllib.loads(printed)["hyperparameters"]
+    study = optuna.load_study(study_name=f"qlb-{ROBOT}", storage=f"sqlite:///{tmp_path / 'study.db'}")
+    assert hyperparameters == study.best_trial.user_attrs["hyperparameters"]
+    assert set(hyperparameters) <= set(hyperparameter_names("qlb"))
+
+
+@pytest.mark.parametrize(
+    ("arguments", "space", "expected"),
+    [
+        (["--algo", "dqn"], None, "--algo dqn: choose one of"),
+        (["--env", "NoSuchEnv-v0"], None, "--env NoSuchEnv-v0 is not a registered"),
+        (["--last", "20"], None, "--last 20: a run has only 10 exploitation trials"),
+        (["--seeds", "1", "1"], None, "distinct"),
+        (["--storage", "study.txt"], None, "--storage study.txt: give a database URL"),
+        (["--workers", "0"], None, "--workers 0 is out of range"),
+        ([], "[hyperparameters]\ngamma = 0.9\n", "has no [tune.space] table"),
+        ([], "[tune.space]\nlearning_rat = { low = 0.1, high = 0.5 }\n", "learning_rat is not a hyperparameter"),
+        ([], "[tune.space]\nlearning_rate = { low = 0.0, high = 0.5, log = true }\n", "log = true needs low > 0"),
+        ([], "[tune.space]\nexploration_final_eps = { low = 0.0, high = 1.5 }\n", "must lie in [0, 1]"),
+        ([], "[tune.space]\ndemo_epochs = { low = 1, high = 4 }\n", "demo_epochs=1.0"),  # forgot int = true
+        ([], "[tune.space]\nvisit_decay = { choices = [] }\n", "non-empty"),
+    ],
+)
+def test_bad_input_is_one_line_before_any_work(tmp_path, capsys, fake, arguments, space, expected) -> None:
+    if space is not None:
+        (tmp_path / "space.toml").write_text(space)
+        arguments = [*arguments, "--space", str(tmp_path / "space.toml")]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*FAKE, *arguments, "--out", str(tmp_path / "out")])
+    error = capsys.readouterr().err.strip().splitlines()
+    assert exit_info.value.code == 2 and len(error) == 1 and error[0].startswith("sb3-pwcq tune: error: ")
+    assert expected in error[0] and not fake and not (tmp_path / "out").exists()
+
+
+def test_an_env_whose_preset_has_no_search_space_names_the_fix(capsys, tmp_path) -> None:
+    with pytest.raises(SystemExit):
+        main(["--env", "CartPole-v1", "--demo-episodes", "0", "--out", str(tmp_path)])
+    assert "has no preset, so no search space; pass --space FILE.toml" in capsys.readouterr().err
+
+
+def test_resuming_with_another_protocol_is_refused(tmp_path, fake, capsys) -> None:
+    main(["--trials", "1", *FAKE, "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        main(["--trials", "2", *FAKE, "--episodes", "20", "--out", str(tmp_path)])
+    assert "was run with --episodes 10 (this command: --episodes 20)" in capsys.readouterr().err
+    assert len(load(tmp_path).trials) == 1
+
+
+def test_dimensions_check_their_ranges() -> None:
+    assert parse_dimension("demo_epochs", {"low": 1, "high": 30, "log": True, "int": True}) == Dimension(
+        "demo_epochs", low=1, high=30, log=True, integer=True
+    )
+    for entry, message in [
+        ({"low": 0.5, "high": 0.1}, "low ≤ high"),
+        ({"low": 0.1}, "give low and high"),
+        ({"low": 0.1, "high": 0.5, "spread": 2}, "give low and high"),
+        ({"low": 0.1, "high": 0.5, "int": True}, "integers"),
+        ({"choices": [1], "low": 0}, "alone"),
+        (0.3, "give a table"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            parse_dimension("x", entry)
