@@ -12,7 +12,10 @@ sub-optimal demonstrations, pretrain, measure; learn 150 episodes under the prot
 - (c) local moves: how often one explorative draw changes exactly one actuator by one index from a
   demonstrated action (speed up one step; rotation one step faster toward the ball), by sampling the
   explorer (no training needed);
-- (d) the values along each cycle: the greedy action's value and visits in its two cells.
+- (d) the values along each cycle: the greedy action's value and visits in its two cells;
+- (e) the failures *during* the run: whenever a protocol trial hits 200 steps, 10 traced greedy trials of
+  the table as it is then, each timeout classified: a two-cell cycle, a stall (one cell for the last 50
+  steps: the held action never leaves it), or other.
 
     python benchmarks/diagnose_level.py [--seeds 100 101 102] [--setting NAME=JSON ...] [--workers 2]
 """
@@ -57,11 +60,11 @@ def floor_stats(model: Any) -> dict[str, float]:
     }
 
 
-def greedy_trials(model: Any) -> list[tuple[int, list[tuple[int, int]]]]:
+def greedy_trials(model: Any, n_trials: int = TRIALS) -> list[tuple[int, list[tuple[int, int]]]]:
     """Greedy trials from the paper's start: (steps, [(cell, action) per step])."""
     env = gym.make(ENV)
     trials = []
-    for trial in range(TRIALS):
+    for trial in range(n_trials):
         observation, _ = env.reset(seed=TRIAL_SEED + trial)
         path, done = [], False
         while not done:
@@ -82,6 +85,29 @@ def cycle_cells(path: list[tuple[int, int]], n_angles: int) -> tuple[int, int] |
     cells = sorted(tail)
     rings = {cell // n_angles for cell in cells}
     return (cells[0], cells[-1]) if len(rings) == 1 else None
+
+
+def failure_kind(path: list[tuple[int, int]], n_angles: int) -> str:
+    """(a, e) How a timed-out greedy trial fails, from the cells of its last 50 steps."""
+    tail = {cell for cell, _ in path[-50:]}
+    if len(tail) == 1:
+        return "stall"
+    return "two-cell cycle" if cycle_cells(path, n_angles) else "other"
+
+
+class TracingTrials(ExploitationTrials):
+    """The protocol; when a trial hits the time limit, traced greedy trials of the table as it is then."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.failures: collections.Counter = collections.Counter()
+
+    def _run_trial(self, observation: np.ndarray) -> None:
+        super()._run_trial(observation)
+        if self.trials[-1].steps >= 200 and self.trials[-1].index > 10:
+            n_angles = len(self.model.policy.grid.edges[1]) - 1
+            for steps, path in greedy_trials(self.model, 10):
+                self.failures[failure_kind(path, n_angles) if steps >= 200 else "reached"] += 1
 
 
 def step_size_stats(model: Any, trials: list) -> dict[str, float]:
@@ -122,12 +148,13 @@ def diagnose(name: str, overrides: dict, seed: int) -> dict[str, Any]:
         **floor_stats(model),
         "pretrained greedy steps": statistics.mean(s for s, _ in greedy_trials(model)),
     }
-    protocol = ExploitationTrials(5, 150)
+    protocol = TracingTrials(5, 150)
     model.learn(total_timesteps=150 * 200, callback=protocol, log_interval=0)
     trials = greedy_trials(model)
     n_angles = len(env.unwrapped.pwcq_defaults["bins"][1]) - 1
     timeouts = [path for steps, path in trials if steps >= 200]
     cycles = [c for c in (cycle_cells(path, n_angles) for path in timeouts) if c is not None]
+    kinds = collections.Counter(failure_kind(path, n_angles) for path in timeouts)
     cycle_values = [
         [(round(model.policy.row_max[c], 2), int(model.policy.visits[c, model.policy.row_greedy[c]])) for c in pair]
         for pair in cycles
@@ -140,6 +167,9 @@ def diagnose(name: str, overrides: dict, seed: int) -> dict[str, Any]:
         "final greedy steps": statistics.mean(s for s, _ in trials),
         "timeouts": len(timeouts),
         "two-cell cycles": len(cycles),
+        "final timeouts by kind": dict(kinds),
+        "mid-run traced trials after a protocol timeout": dict(protocol.failures),
+        "protocol timeouts after trial 10": sum(t.steps >= 200 for t in protocol.trials[10:]),
         "cycle cells (value, visits of greedy)": cycle_values,
         "step sizes": step_size_stats(model, trials),
         "local moves per explorative draw": local_move_rates(model, demos),
@@ -170,6 +200,12 @@ def main() -> None:
             f" steps; final greedy {statistics.mean(r['final greedy steps'] for r in mine):.1f} steps; "
             f"timeouts {timeouts}/{TRIALS * len(mine)}, of them two-cell cycles {cycles}"
         )
+        midrun = sum(
+            (collections.Counter(r["mid-run traced trials after a protocol timeout"]) for r in mine),
+            start=collections.Counter(),
+        )
+        late = sum(r["protocol timeouts after trial 10"] for r in mine)
+        print(f"  protocol trials at 200 after trial 10: {late}; traced trials of those tables: {dict(midrun)}")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+from pathlib import Path
 
 from sb3_pwcq.demonstrations import Demonstrations
 from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, reference_steps, run_two_phase
@@ -49,6 +50,7 @@ def main() -> None:
     parser.add_argument("--env", default="OmniRobotGoToBall-v0")
     parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102, 103, 104])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--curves", help="also write every run's exploitation-trial steps to this JSON file")
     args = parser.parse_args()
 
     with process_pool(args.workers) as pool:
@@ -76,6 +78,9 @@ def main() -> None:
         gap = (sub - mean) / (sub - expert)
         print(f"| {name} | {mean:.1f} ± {statistics.pstdev(last):.1f} | {per_seed} | {timeouts} | {gap:.2f} |")
     print("\nsettings: " + json.dumps(settings))
+    if args.curves:
+        curves = {name: {seed: results[(name, seed)] for seed in args.seeds} for name in settings}
+        Path(args.curves).write_text(json.dumps({"settings": settings, "curves": curves}))
 
 
 if __name__ == "__main__":  # the process pool spawns workers that import this file

@@ -1,10 +1,11 @@
-"""``sb3-pwcq``: train (the two-phase experiment), evaluate, show and reproduce.
+"""``sb3-pwcq``: train (the two-phase experiment), evaluate, show, reproduce and tune.
 
     sb3-pwcq train --algo pwcqlb --env OmniRobotGoToBall-v0 --demo-episodes 60 --episodes 150 \\
                    --exploit-every 5 --seed 0 --out results/pwcqlb-s0
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
     sb3-pwcq reproduce [--backend ray] [--seeds 0 1 2 3 4] ...
+    sb3-pwcq tune [--algo pwcqlb] [--trials 50] [--workers 2] [--out results/tune] ...
 
 Every command first checks what the user typed, then works. A mistake (an unknown env id, a ``--set`` key
 that is not a hyperparameter of the algorithm, a value of the wrong type or range, a count out of range,
@@ -182,6 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce", add_help=False, help="the Figure 2 grid (sb3-pwcq reproduce --help for its options)"
     )
     reproduce.add_argument("arguments", nargs=argparse.REMAINDER)
+    tune = commands.add_parser(
+        "tune", add_help=False, help="search hyperparameters with Optuna (sb3-pwcq tune --help for its options)"
+    )
+    tune.add_argument("arguments", nargs=argparse.REMAINDER)
     for name, subparser in commands.choices.items():
         subparser.set_defaults(parser=subparser, command=name)
     return parser
@@ -826,15 +831,23 @@ def reproduce(arguments: Sequence[str]) -> None:
 
 
 # ----------------------------------------------------------------------------- main
+def tune(arguments: Sequence[str]) -> None:
+    """``sb3-pwcq tune``: :mod:`sb3_pwcq.tune` checks its own arguments (one line on stderr if wrong)."""
+    from sb3_pwcq.tune import main as tune_main
+
+    tune_main(list(arguments))
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """``sb3-pwcq``: check what was typed (one line on stderr and exit status 2 if wrong), then work."""
     arguments = list(sys.argv[1:] if argv is None else argv)
-    if arguments[:1] == ["reproduce"]:  # its options belong to sb3_pwcq.reproduce's own parser
-        reproduce(arguments[1:])
+    delegated = {"reproduce": reproduce, "tune": tune}  # their options belong to their modules' own parsers
+    if arguments[:1] and arguments[0] in delegated:
+        delegated[arguments[0]](arguments[1:])
         return
     args = build_parser().parse_args(arguments)
-    if args.command == "reproduce":
-        reproduce(args.arguments)
+    if args.command in delegated:
+        delegated[args.command](args.arguments)
         return
     checks = {"train": check_train, "evaluate": check_evaluate, "show": check_show}
     runs = {"train": run_train, "evaluate": run_evaluate, "show": run_show}

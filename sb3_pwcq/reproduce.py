@@ -59,9 +59,40 @@ from sb3_pwcq.scaleout import (
 
 ENVS = ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0")
 ALGOS = ("q", "qhat", "qlb", "pwcq", "pwcqlb")
-LABELS = {"q": "Q-learning", "qhat": "Q̂ (Heger)", "qlb": "Q_LB", "pwcq": "PWC-Q", "pwcqlb": "PWC-Q_LB"}
+LABELS = {
+    "q": "Q-learning",
+    "qhat": "Q̂ (Heger)",
+    "qlb": "Q_LB",
+    "pwcq": "PWC-Q",
+    "pwcqlb": "PWC-Q_LB",
+    "pwcqlb-paper-exact": "PWC-Q_LB, paper-exact (no departure; preset α, ε, δ)",
+    "pwcqlb-earlier-preset": "PWC-Q_LB, paper-exact with the earlier preset's α, ε, δ",
+    "pwcqlb-chronological": "PWC-Q_LB, chronological replay",
+    "pwcqlb-one-pass": "PWC-Q_LB, one pass over the demonstrations",
+    "pwcqlb-first-tie": "PWC-Q_LB, first-index tie break",
+    "pwcqlb-ordinary-eps": "PWC-Q_LB, ordinary ε-greedy (δ = None)",
+    "pwcqlb-no-demos": "PWC-Q_LB, no demonstration phase",
+}
 #: ablations the paper lacks, on the stationary env: name → (algo, overrides of TwoPhaseConfig)
+PAPER_EXACT = {"demo_replay_order": "chronological", "demo_epochs": 1, "policy_kwargs": {"tie_break": "first"}}
+#: the previous preset: the paper's algorithm with α, ε and δ chosen on seeds 0–2 before the learning-level work
+EARLIER_PRESET = {
+    **PAPER_EXACT,
+    "learning_rate": 0.3,
+    "visit_decay": 0.8,
+    "exploration_initial_eps": 0.3,
+    "exploration_final_eps": 0.05,
+    "exploration_fraction": 0.5,
+    "exploration_delta": [1, 1, 1],
+}
+#: ablations on the stationary env: name → (algo, overrides of TwoPhaseConfig). The recommended PWC-Q_LB
+#: (the preset) beside the paper-exact algorithm and each departure taken away on its own.
 ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
+    "pwcqlb-paper-exact": ("pwcqlb", {"hyperparameters": PAPER_EXACT}),
+    "pwcqlb-earlier-preset": ("pwcqlb", {"hyperparameters": EARLIER_PRESET}),
+    "pwcqlb-chronological": ("pwcqlb", {"hyperparameters": {"demo_replay_order": "chronological"}}),
+    "pwcqlb-one-pass": ("pwcqlb", {"hyperparameters": {"demo_epochs": 1}}),
+    "pwcqlb-first-tie": ("pwcqlb", {"hyperparameters": {"policy_kwargs": {"tie_break": "first"}}}),
     "pwcqlb-ordinary-eps": ("pwcqlb", {"hyperparameters": {"exploration_delta": None}}),
     "pwcqlb-no-demos": ("pwcqlb", {"demo_episodes": 0}),
 }

@@ -58,11 +58,6 @@ class TabularAlgorithm(BaseAlgorithm):
         where ω = 1 is exponentially slow in 1/(1 − γ) (Even-Dar & Mansour, 2003). Ignored by ``QHat``.
     :param q_init: the initial value of every table entry. ``None`` means 0, except for ``QHat``, whose
         minimax rule can only lower values and so needs an optimistic start: ``max_reward / (1 − γ)``.
-    :param q_floor: the value of never reaching the goal, ``r_min / (1 − γ)`` for rewards of at least
-        ``r_min`` (None: no floor). A target below it, or within rounding (1e-9 relative) above it, is set to
-        it exactly. That changes nothing in exact arithmetic (no return is below the floor); it removes the
-        rounding noise (1e-14) that otherwise decides the greedy action among values at the floor, so such
-        values tie (see ``policy_kwargs=dict(tie_break=...)``)
     :param max_reward: the largest one-step reward, used for ``QHat``'s optimistic start when ``q_init``
         is ``None`` (the env hook can provide it)
     :param exploration_initial_eps: ε at the start of training, in [0, 1]
@@ -104,7 +99,6 @@ class TabularAlgorithm(BaseAlgorithm):
         gamma: float = 0.99,
         visit_decay: float = 0.8,
         q_init: float | None = None,
-        q_floor: float | None = None,
         max_reward: float | None = None,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.05,
@@ -138,7 +132,6 @@ class TabularAlgorithm(BaseAlgorithm):
         self.gamma = gamma
         self.visit_decay = visit_decay
         self.q_init = q_init
-        self.q_floor = q_floor
         self.max_reward = max_reward
         self.exploration_initial_eps = exploration_initial_eps
         self.exploration_final_eps = exploration_final_eps
@@ -211,14 +204,10 @@ class TabularAlgorithm(BaseAlgorithm):
         _check_replay(self.demo_epochs, self.demo_replay_order, "demo_epochs", "demo_replay_order")
         if self.q_init is not None:
             require(bool(np.isfinite(self.q_init)), f"q_init={self.q_init} must be finite.")
-        if self.q_floor is not None:
-            require(bool(np.isfinite(self.q_floor)), f"q_floor={self.q_floor} must be finite (or None).")
         if self.max_reward is not None:
             require(bool(np.isfinite(self.max_reward)), f"max_reward={self.max_reward} must be finite.")
         if self.env is not None:
-            start = self.initial_q_value()  # raises for QHat without a start value
-            if self.q_floor is not None:
-                require(start >= self.q_floor, f"q_floor={self.q_floor} is above the table's start {start}.")
+            self.initial_q_value()  # raises for QHat without a start value
             StateGrid(self.observation_space, self.policy_kwargs.get("bins"))  # raises on a bad grid
             self._make_explorer(ActionCodec(self.action_space))  # raises on a bad δ / circular flags
 
@@ -264,10 +253,6 @@ class TabularAlgorithm(BaseAlgorithm):
             self._rng.bit_generator.state = self._rng_state
         self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
         self._lr_varies = callable(self.learning_rate)  # a constant α needs no per-step schedule call
-        self._floor = self._floor_snap = -np.inf  # no floor
-        if self.q_floor is not None:  # a target within rounding above the floor is the floor
-            self._floor = float(self.q_floor)
-            self._floor_snap = self._floor + 1e-9 * max(1.0, abs(self._floor))
 
     def set_random_seed(self, seed: int | None = None) -> None:
         """Seed everything SB3 seeds, and this algorithm's own generator (exploration, tie draws)."""
@@ -306,8 +291,6 @@ class TabularAlgorithm(BaseAlgorithm):
     def _update(self, cell: int, action: int, target: float) -> None:
         """One application of the rule to ``Q(cell, action)`` toward ``target``."""
         policy = self.policy
-        if target < self._floor_snap:
-            target = self._floor
         q = policy.q_values.item(cell, action)
         n = policy.visits.item(cell, action)
         alpha = self._current_lr

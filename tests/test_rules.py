@@ -56,23 +56,3 @@ def test_lower_bound_by_hand() -> None:
     # ep 2: Q(0,0): U = −1 + .9·5 = 3.5 ≥ −1 → −1 + .5·4.5 = 1.25 ; Q(1,0): U = 10 ≥ 5 → 7.5
     np.testing.assert_array_equal(two_episodes(QLB), [[1.25, -50.0], [7.5, -50.0], [0.0, -50.0]])
 
-
-def test_floor_sets_targets_below_or_within_rounding_of_it_to_it_exactly() -> None:
-    # QLB, γ = .99, table at −100 = −1/(1 − γ). A two-step segment into a cell at −100 has the target
-    # −1 − .99 + .99²·(−100) = −100 in exact arithmetic, −99.99999999999999 in floats.
-    model = QLB(Chain(), seed=0, q_init=-100.0, gamma=0.99, learning_rate=1.0, visit_decay=0.0)
-    rounded = -1.0 - 0.99 + 0.99**2 * -100.0
-    assert rounded != -100.0
-    model._update(0, 0, rounded)
-    assert model.q_table[0, 0] == rounded  # no floor: the rounding noise lifts the entry off its row's tie
-    floored = QLB(Chain(), seed=0, q_init=-100.0, q_floor=-100.0, gamma=0.99, learning_rate=1.0, visit_decay=0.0)
-    floored._update(0, 0, rounded)
-    floored._update(1, 0, -150.0)  # below the floor: the lower bound takes the floor, not −150
-    floored._update(2, 0, -99.0)  # a real value above the floor is untouched
-    np.testing.assert_array_equal(floored.q_table[:, 0], [-100.0, -100.0, -99.0])
-    assert floored.policy.row_ties[0] == 2  # the two actions of cell 0 tie exactly
-
-
-def test_floor_above_the_start_is_refused() -> None:
-    with pytest.raises(ValueError, match=r"q_floor=-50.0 is above the table's start -100.0"):
-        QLB(Chain(), q_init=-100.0, q_floor=-50.0)

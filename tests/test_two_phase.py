@@ -308,3 +308,18 @@ def test_minari_round_trip(robot_demos: Demonstrations, tmp_path, monkeypatch) -
     model = PWCQLB(gym.make(ROBOT), q_init=-100.0)
     model.pretrain(back)  # a Minari recording bootstraps a model
     assert model.policy.visits.sum() > 0
+
+
+def test_the_robot_preset_is_the_recommended_configuration_with_its_departures_named() -> None:
+    from sb3_pwcq.experiment import ALGORITHMS
+    from sb3_pwcq.presets import load_preset
+
+    preset = load_preset(ROBOT)
+    pwcqlb = preset.hyperparameters_for("pwcqlb")
+    assert "policy_kwargs" not in preset.per_algorithm  # a keyword table, not an algorithm's section
+    assert pwcqlb["policy_kwargs"] == {"tie_break": "most_visited"}
+    assert (pwcqlb["demo_replay_order"], pwcqlb["demo_epochs"]) == ("reverse", 10)
+    assert (pwcqlb["learning_rate"], pwcqlb["visit_decay"], pwcqlb["exploration_delta"]) == (0.1, 0.0, [2, 1, 2])
+    assert preset.hyperparameters_for("qhat")["q_init"] == 1000.0
+    model = ALGORITHMS["pwcqlb"](gym.make(ROBOT), **pwcqlb)  # the bins still come from the env's hook
+    assert model.policy.tie_break == "most_visited" and model.policy.grid.n_states == 120

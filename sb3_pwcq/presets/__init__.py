@@ -36,7 +36,9 @@ def load_preset(env_id: str) -> Preset:
         data = tomllib.loads(path.read_text())
         if env_id in data.get("env_ids", []):
             hyper = dict(data.get("hyperparameters", {}))
-            per_algorithm = {key: hyper.pop(key) for key in list(hyper) if isinstance(hyper[key], dict)}
+            # a table under [hyperparameters] is one algorithm's section, except the policy's keyword arguments
+            sections = [key for key, value in hyper.items() if isinstance(value, dict) and key != "policy_kwargs"]
+            per_algorithm = {key: hyper.pop(key) for key in sections}
             demos = data.get("demonstrations", {})
             return Preset(
                 hyperparameters=hyper,
