@@ -26,6 +26,7 @@ class QLearning(TabularAlgorithm):
 
     rule_class = StandardRule
     collector_class = PerStepCollector
+    preset_name = "q"
 
 
 class QHat(TabularAlgorithm):
@@ -37,6 +38,7 @@ class QHat(TabularAlgorithm):
 
     rule_class = MinimaxRule
     collector_class = PerStepCollector
+    preset_name = "qhat"
 
 
 class QLB(TabularAlgorithm):
@@ -44,6 +46,7 @@ class QLB(TabularAlgorithm):
 
     rule_class = LowerBoundRule
     collector_class = PerStepCollector
+    preset_name = "qlb"
 
 
 class PWCQ(TabularAlgorithm):
@@ -51,6 +54,7 @@ class PWCQ(TabularAlgorithm):
 
     rule_class = StandardRule
     collector_class = PiecewiseConstantCollector
+    preset_name = "pwcq"
 
 
 class PWCQLB(TabularAlgorithm):
@@ -58,6 +62,7 @@ class PWCQLB(TabularAlgorithm):
 
     rule_class = LowerBoundRule
     collector_class = PiecewiseConstantCollector
+    preset_name = "pwcqlb"
 
 
 def load_model(path: str | Path, env: Any = None, **kwargs: Any) -> TabularAlgorithm:

@@ -13,7 +13,7 @@ dimension, and ``meta``, a JSON string: ``{"format": "sb3-pwcq-demonstrations", 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -226,26 +226,104 @@ class Demonstrations:
 
         if isinstance(dataset, str):
             dataset = minari.load_dataset(dataset)
+        episodes = (
+            (e.observations, e.actions, e.rewards, e.terminations, e.truncations) for e in dataset.iterate_episodes()
+        )
+        env_spec = dataset.spec.env_spec
+        env_id = env_spec.id if env_spec is not None else None
+        return cls._from_episodes(episodes, dataset.observation_space, dataset.action_space, env_id)
+
+    @classmethod
+    def from_trajectories(
+        cls, trajectories: Iterable[Any], observation_space: spaces.Space, action_space: spaces.Space
+    ) -> Demonstrations:
+        """Import trajectories shaped as the ``imitation`` library's ``TrajectoryWithRew`` (duck-typed):
+        ``obs`` with T + 1 rows, ``acts`` and ``rews`` with T, and ``terminal`` (did the last step end the
+        episode in a terminal state; if not, it was cut). Objects with those attributes or dicts with those keys.
+        """
+
+        def field_of(trajectory: Any, name: str) -> Any:
+            value = trajectory.get(name) if isinstance(trajectory, Mapping) else getattr(trajectory, name, None)
+            if value is None:
+                raise DemonstrationFormatError(f"A trajectory has no '{name}'; expected obs, acts, rews, terminal.")
+            return value
+
+        def episode(trajectory: Any) -> tuple:
+            n = len(field_of(trajectory, "acts"))
+            ends = np.zeros(n, dtype=bool)
+            ends[-1:] = True
+            terminal = bool(field_of(trajectory, "terminal"))
+            flags = (ends, np.zeros(n, dtype=bool)) if terminal else (np.zeros(n, dtype=bool), ends)
+            return (field_of(trajectory, "obs"), field_of(trajectory, "acts"), field_of(trajectory, "rews"), *flags)
+
+        return cls._from_episodes(map(episode, trajectories), observation_space, action_space, None)
+
+    @classmethod
+    def _from_episodes(
+        cls, episodes: Iterable[tuple], observation_space: spaces.Space, action_space: spaces.Space, env_id: str | None
+    ) -> Demonstrations:
+        """Build a recording from episodes ``(observations with T + 1 rows, actions, rewards, terminations,
+        truncations)``."""
         parts: dict[str, list[np.ndarray]] = {name: [] for name in ARRAY_FIELDS}
-        for episode in dataset.iterate_episodes():
-            observations = np.asarray(episode.observations)
+        for observations, actions, rewards, terminations, truncations in episodes:
+            observations = np.asarray(observations)
+            if len(observations) != len(actions) + 1:
+                raise DemonstrationFormatError(
+                    f"An episode has {len(observations)} observations for {len(actions)} actions; expected one more "
+                    "observation than actions (the last one after the last step)."
+                )
             parts["observations"].append(observations[:-1])
             parts["next_observations"].append(observations[1:])
-            parts["actions"].append(np.asarray(episode.actions))
-            parts["rewards"].append(np.asarray(episode.rewards, dtype=np.float64))
-            terminated = np.asarray(episode.terminations, dtype=bool)
-            truncated = np.asarray(episode.truncations, dtype=bool).copy()
+            parts["actions"].append(np.asarray(actions))
+            parts["rewards"].append(np.asarray(rewards, dtype=np.float64))
+            terminated = np.asarray(terminations, dtype=bool)
+            truncated = np.asarray(truncations, dtype=bool).copy()
             if len(truncated) and not (terminated[-1] or truncated[-1]):
                 truncated[-1] = True  # an episode that ends unflagged was cut: never replay across it
             parts["terminated"].append(terminated)
             parts["truncated"].append(truncated)
-        env_spec = dataset.spec.env_spec
+        if not parts["rewards"]:
+            raise DemonstrationFormatError("No episodes to import.")
         return cls(
-            observation_space=dataset.observation_space,
-            action_space=dataset.action_space,
-            env_id=env_spec.id if env_spec is not None else None,
+            observation_space=observation_space,
+            action_space=action_space,
+            env_id=env_id,
             **{name: np.concatenate(values) for name, values in parts.items()},
         )
+
+    # ------------------------------------------------------------------ statistics
+    def best_return(self, gamma: float) -> float:
+        """The largest discounted return ``Σ γ^t r_t`` of an episode, from its first step."""
+        best = -np.inf
+        for episode in self.episodes():
+            rewards = self.rewards[episode]
+            best = max(best, float(np.dot(gamma ** np.arange(len(rewards)), rewards)))
+        return best
+
+
+#: what ``demonstrations=`` of the algorithms accepts
+DemonstrationSource = Demonstrations | str | Path | Sequence[Any] | Any
+
+
+def as_demonstrations(
+    source: DemonstrationSource, observation_space: spaces.Space, action_space: spaces.Space
+) -> Demonstrations:
+    """A recording from what a user has: a :class:`Demonstrations`; a path to our ``.npz``; a Minari dataset
+    or its id; or a sequence of ``imitation``-style trajectories (for the given spaces)."""
+    if isinstance(source, Demonstrations):
+        return source
+    if isinstance(source, str | Path):
+        if Path(source).suffix == ".npz" or Path(source).exists():
+            return Demonstrations.load(source)
+        return Demonstrations.from_minari(str(source))
+    if hasattr(source, "iterate_episodes"):  # a MinariDataset
+        return Demonstrations.from_minari(source)
+    if isinstance(source, Sequence):
+        return Demonstrations.from_trajectories(source, observation_space, action_space)
+    raise TypeError(
+        f"demonstrations={type(source).__name__}: pass a Demonstrations, a path to its .npz, a Minari dataset "
+        "(or its id), or a sequence of trajectories with obs, acts, rews and terminal."
+    )
 
 
 def _outside(values: np.ndarray, space: spaces.Space) -> str | None:

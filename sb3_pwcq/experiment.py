@@ -150,10 +150,14 @@ def run_two_phase(
         demonstrations = record_demonstrations(config)
     env = gym.make(config.env_id, **config.env_kwargs)
     env.reset(seed=config.seed)  # seeds the learning env's random stream; learn() resets it again
-    hyperparameters = {**load_preset(config.env_id).hyperparameters_for(config.algo), **config.hyperparameters}
-    model = ALGORITHMS[config.algo](env, seed=config.seed, tensorboard_log=config.tensorboard_log, **hyperparameters)
-    if demonstrations is not None:
-        model.pretrain(demonstrations)
+    # the constructor fills what is not overridden from the env's preset (one source for CLI and Python)
+    model = ALGORITHMS[config.algo](
+        env,
+        seed=config.seed,
+        tensorboard_log=config.tensorboard_log,
+        demonstrations=demonstrations,
+        **config.hyperparameters,
+    )  # learn() replays the demonstrations first
     protocol = protocol_class(config.exploit_every, config.episodes, on_episode=on_episode)
     time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
     model.learn(total_timesteps=config.episodes * time_limit, callback=protocol, log_interval=config.exploit_every)
@@ -228,8 +232,7 @@ def check_config(config: TwoPhaseConfig, demonstrations: Demonstrations | None =
     """
     env = gym.make(config.env_id, **config.env_kwargs)
     try:
-        hyperparameters = {**load_preset(config.env_id).hyperparameters_for(config.algo), **config.hyperparameters}
-        ALGORITHMS[config.algo](env, seed=config.seed, **hyperparameters)
+        ALGORITHMS[config.algo](env, seed=config.seed, **config.hyperparameters)  # the preset fills the rest
         if demonstrations is not None:
             for kind in ("observation_space", "action_space"):
                 theirs, ours = getattr(demonstrations, kind), getattr(env, kind)

@@ -14,8 +14,12 @@ Consistency guarantees
 
 from __future__ import annotations
 
+import functools
+import inspect
 import sys
 import time
+import warnings
+from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -29,10 +33,11 @@ from stable_baselines3.common.utils import LinearSchedule, configure_logger, saf
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pwcq.collectors import Collector
-from sb3_pwcq.demonstrations import Demonstrations, space_to_json
+from sb3_pwcq.demonstrations import Demonstrations, DemonstrationSource, as_demonstrations, space_to_json
 from sb3_pwcq.exploration import EpsilonGreedy
 from sb3_pwcq.grid import ActionCodec, StateGrid
 from sb3_pwcq.policies import TabularPolicy
+from sb3_pwcq.presets import load_preset
 from sb3_pwcq.rules import MinimaxRule, UpdateRule
 from sb3_pwcq.vec_env import vectorize
 
@@ -40,6 +45,19 @@ SelfTabularAlgorithm = TypeVar("SelfTabularAlgorithm", bound="TabularAlgorithm")
 
 #: the env hook: ``env.unwrapped.pwcq_defaults`` may hold any of these keys
 HOOK_KEYS = ("bins", "circular_actions", "max_reward")
+
+
+def _remember_explicit_arguments(init: Callable[..., None]) -> Callable[..., None]:
+    """Record which constructor arguments the caller gave (``self._explicit_arguments``): the env's preset
+    fills only the others."""
+    signature = inspect.signature(init)
+
+    @functools.wraps(init)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> None:
+        self._explicit_arguments = set(signature.bind(self, *args, **kwargs).arguments) - {"self"}
+        init(self, *args, **kwargs)
+
+    return wrapper
 
 
 class TabularAlgorithm(BaseAlgorithm):
@@ -73,6 +91,11 @@ class TabularAlgorithm(BaseAlgorithm):
         rare) or ``"one"`` (a departure from the paper: one actuator, chosen uniformly, moves to another
         index in its window; the others keep the greedy index)
     :param demo_epochs: passes over the demonstrations in :meth:`pretrain` (the paper: one)
+    :param demonstrations: a recording to learn from before the first on-line step: the first ``learn()``
+        replays it with :meth:`pretrain` (unless ``pretrain`` was called already). A
+        :class:`~sb3_pwcq.demonstrations.Demonstrations`, a path to its ``.npz``, a Minari dataset (or its id),
+        or a sequence of trajectories shaped as the ``imitation`` library's (``obs`` with T + 1 rows, ``acts``,
+        ``rews``, ``terminal``). Not saved with the model.
     :param demo_replay_order: order in which :meth:`pretrain` applies the demonstrations' segments:
         ``"chronological"`` (the paper) or ``"reverse"`` (a departure: latest first, so the goal's value
         reaches back along a whole demonstration in one pass)
@@ -90,7 +113,10 @@ class TabularAlgorithm(BaseAlgorithm):
     #: the update rule and the collector: the two axes every concrete algorithm picks from
     rule_class: ClassVar[type[UpdateRule]]
     collector_class: ClassVar[type[Collector]]
+    #: this algorithm's name in the presets and the CLI (``pwcqlb``); None: no preset applies
+    preset_name: ClassVar[str | None] = None
 
+    @_remember_explicit_arguments
     def __init__(
         self,
         env: GymEnv | str | None,
@@ -108,6 +134,7 @@ class TabularAlgorithm(BaseAlgorithm):
         exploration_actuators: str = "all",
         demo_epochs: int = 1,
         demo_replay_order: str = "chronological",
+        demonstrations: DemonstrationSource | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -141,7 +168,8 @@ class TabularAlgorithm(BaseAlgorithm):
         self.exploration_actuators = exploration_actuators
         self.demo_epochs = demo_epochs
         self.demo_replay_order = demo_replay_order
-        self.exploration_rate = exploration_initial_eps
+        self.demonstrations: Demonstrations | None = None
+        self._demonstrations_replayed = False
         #: saved with the model, so :func:`sb3_pwcq.load_model` and the CLI can rebuild it without being told
         self.algorithm_name = type(self).__name__
         self.env_id = _env_id(self.env)
@@ -156,8 +184,13 @@ class TabularAlgorithm(BaseAlgorithm):
         if _init_setup_model:  # SB3's load() restores the saved hyperparameters itself, then sets up
             if self.env is not None:
                 self._apply_env_hook()
+                self._apply_preset()
             self._check_hyperparameters()
             self._setup_model()
+            if demonstrations is not None:
+                self.demonstrations = as_demonstrations(demonstrations, self.observation_space, self.action_space)
+                self._check_demonstration_spaces(self.demonstrations)
+        self.exploration_rate = self.exploration_initial_eps
 
     # ------------------------------------------------------------------ construction and validation
     def _check_spaces(self) -> None:
@@ -188,6 +221,17 @@ class TabularAlgorithm(BaseAlgorithm):
             self.circular_actions = hook.get("circular_actions")
         if self.max_reward is None:
             self.max_reward = hook.get("max_reward")
+
+    def _apply_preset(self) -> None:
+        """Fill every hyperparameter the caller did not give from the env's preset (the one the CLI and
+        rl-zoo3 read too: :mod:`sb3_pwcq.presets`); explicit arguments win, ``policy_kwargs`` merge."""
+        if self.preset_name is None or self.env_id is None:
+            return
+        for key, value in load_preset(self.env_id).hyperparameters_for(self.preset_name).items():
+            if key == "policy_kwargs":
+                self.policy_kwargs = {**value, **self.policy_kwargs}
+            elif key not in self._explicit_arguments:
+                setattr(self, key, value)
 
     def _check_hyperparameters(self) -> None:
         def require(ok: bool, message: str) -> None:
@@ -262,7 +306,8 @@ class TabularAlgorithm(BaseAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # Rebuilt by _setup_model; the random state is saved as a plain dict (_rng_state) instead.
-        return [*super()._excluded_save_params(), "explorer", "rule", "collector", "_rng", "exploration_schedule"]
+        excluded = ["explorer", "rule", "collector", "_rng", "exploration_schedule", "demonstrations"]
+        return [*super()._excluded_save_params(), *excluded]
 
     def save(self, *args: Any, **kwargs: Any) -> None:
         self._rng_state = self._rng.bit_generator.state
@@ -353,6 +398,8 @@ class TabularAlgorithm(BaseAlgorithm):
         :param reset_num_timesteps: False continues the previous ``learn()`` (counters, held actions)
         :param progress_bar: show a tqdm/rich progress bar
         """
+        if self.demonstrations is not None and not self._demonstrations_replayed:
+            self.pretrain(self.demonstrations)  # the constructor's recording, before the first step
         env_is_reset = reset_num_timesteps or self._last_obs is None
         reuse_pretrain_logger, self._logger_from_pretrain = self._logger_from_pretrain, False
         if reuse_pretrain_logger:  # the first learn() after pretrain() writes into the same run
@@ -451,6 +498,8 @@ class TabularAlgorithm(BaseAlgorithm):
         replay_order = self.demo_replay_order if replay_order is None else replay_order
         self._check_demonstration_spaces(demonstrations)
         _check_replay(n_epochs, replay_order, "n_epochs", "replay_order")
+        self._warn_if_start_above_demonstrations(demonstrations)
+        self._demonstrations_replayed = True
         segments = self._demonstration_segments(demonstrations)
         if replay_order == "reverse":
             segments.reverse()
@@ -469,6 +518,19 @@ class TabularAlgorithm(BaseAlgorithm):
         self._record_update_stats("pretrain")
         self.logger.dump(step=self.num_timesteps)
         return self
+
+    def _warn_if_start_above_demonstrations(self, demonstrations: Demonstrations) -> None:
+        """Untried actions keep the start value: above every demonstrated return, they outrank what was shown."""
+        start, best = self.initial_q_value(), demonstrations.best_return(self.gamma)
+        if start > best:
+            warnings.warn(
+                f"{type(self).__name__}: the table starts at {start:g}, above every discounted return the "
+                f"demonstrations reached (best {best:.1f}), so untried actions will outrank the demonstrated "
+                "ones and the greedy policy will ignore them. Start the table low, e.g. q_init = (smallest reward)"
+                " / (1 − gamma).",
+                UserWarning,
+                stacklevel=3,
+            )
 
     def _demonstration_segments(self, demonstrations: Demonstrations) -> list[tuple]:
         """Cut the recording into this algorithm's segments, in time order, with the collector that learns.

@@ -220,10 +220,10 @@ def test_bad_learning_options_are_refused_at_construction(options: dict, match: 
 
 @pytest.mark.parametrize("algo_class", [QLearning, PWCQLB])
 def test_pretraining_alone_reaches_the_ball(algo_class: type, robot_demos: Demonstrations) -> None:
-    # Measured: 20/20 (QLearning) and 16/20 (PWCQLB) from the paper's start. The floor of 12/20 leaves room
-    # for the sensor noise of other seeds while still failing a policy that does not follow the demonstrator.
+    # No hyperparameter argument: the robot's preset. The floor of 12/20 leaves room for the sensor noise
+    # of other seeds while still failing a policy that does not follow the demonstrator.
     env = gym.make(ROBOT)
-    model = algo_class(env, seed=0, q_init=-100.0).pretrain(robot_demos)
+    model = algo_class(env, seed=0).pretrain(robot_demos)
     successes = 0
     for episode in range(20):
         observation, _ = env.reset(seed=100 + episode)
@@ -323,3 +323,79 @@ def test_the_robot_preset_is_the_recommended_configuration_with_its_departures_n
     assert preset.hyperparameters_for("qhat")["q_init"] == 1000.0
     model = ALGORITHMS["pwcqlb"](gym.make(ROBOT), **pwcqlb)  # the bins still come from the env's hook
     assert model.policy.tie_break == "most_visited" and model.policy.grid.n_states == 120
+
+
+def test_the_readme_two_phase_snippet_is_the_cli_main_job(tmp_path, monkeypatch) -> None:
+    """The README's Python snippet and ``sb3-pwcq train`` (both with the preset) give the same trials and
+    table bit for bit; run here with 3 demonstrations and 10 learning episodes instead of 60 and 150."""
+    from pathlib import Path
+
+    from sb3_pwcq import PWCQLB
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    block = readme.split("<!-- two-phase snippet:", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    block = block.replace("n_episodes=60", "n_episodes=3").replace("150", "10")
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(block, "README.md", "exec"), scope)  # the README's own code
+    argv = ["train", "--demo-episodes", "3", "--episodes", "10", "--seed", "0", "--out", "cli", "--no-progress"]
+    main(argv)
+    cli_trials = read_trials_csv(tmp_path / "cli" / "exploit.csv")
+    assert [t.as_row() for t in scope["protocol"].trials] == [t.as_row() for t in cli_trials]
+    cli_model = PWCQLB.load(tmp_path / "cli" / "model.zip")
+    np.testing.assert_array_equal(scope["model"].q_table, cli_model.q_table)
+    assert scope["model"].demo_replay_order == "reverse"  # the preset reached the Python constructor
+
+
+def imitation_style(demos: Demonstrations) -> list[dict]:
+    """The recording as ``imitation``-style trajectories: obs with T + 1 rows, acts, rews, terminal."""
+    trajectories = []
+    for episode in demos.episodes():
+        observations = np.concatenate([demos.observations[episode], demos.next_observations[episode][-1:]])
+        terminal = bool(demos.terminated[episode][-1])
+        trajectories.append(
+            {"obs": observations, "acts": demos.actions[episode], "rews": demos.rewards[episode], "terminal": terminal}
+        )
+    return trajectories
+
+
+@pytest.mark.parametrize("form", ["Demonstrations", "npz path", "trajectories"])
+def test_demonstrations_in_the_constructor_are_replayed_by_the_first_learn(form: str, tmp_path) -> None:
+    demos = hand_recording()
+    source = {
+        "Demonstrations": demos,
+        "npz path": str(demos.save(tmp_path / "demos.npz")),
+        "trajectories": imitation_style(demos),
+    }[form]
+    model = PWCQ(Chain(), seed=0, demonstrations=source, **HAND)
+    model.q_table = START
+    recorder = Recorder()
+    model.set_logger(Logger(folder=None, output_formats=[recorder]))
+    model.learn(total_timesteps=0)  # replays, takes no step
+    np.testing.assert_array_equal(model.q_table, [[3.5, 1.5], [0.0, 5.0], [0.0, 0.0]])  # as pretrain() by hand
+    assert recorder.dumps[0]["pretrain/transitions"] == 3
+    model.learn(total_timesteps=0, reset_num_timesteps=False)  # not twice
+    np.testing.assert_array_equal(model.q_table, [[3.5, 1.5], [0.0, 5.0], [0.0, 0.0]])
+
+
+def test_trajectories_of_the_wrong_shape_or_source_are_named() -> None:
+    bad = [{"obs": np.array([0, 1]), "acts": np.array([0, 1]), "rews": np.array([-1.0, 1.0]), "terminal": True}]
+    with pytest.raises(DemonstrationFormatError, match="2 observations for 2 actions"):
+        PWCQ(Chain(), demonstrations=bad)
+    with pytest.raises(DemonstrationFormatError, match="has no 'rews'"):
+        PWCQ(Chain(), demonstrations=[{"obs": np.array([0, 1]), "acts": np.array([0]), "terminal": True}])
+    with pytest.raises(TypeError, match="demonstrations=int: pass a Demonstrations"):
+        PWCQ(Chain(), demonstrations=3)
+    with pytest.raises(ValueError, match="observation space"):
+        PWCQ(gym.make(ROBOT), demonstrations=hand_recording())  # other spaces: refused at construction
+
+
+def test_a_start_above_every_demonstrated_return_warns_with_the_fix() -> None:
+    # hand_recording's only episode returns −1 − .5 + .25·10 = 1 at γ = .5: a table at 2 ignores it
+    with pytest.warns(UserWarning, match=r"starts at 2, above every discounted return .* \(best 1.0\).*q_init"):
+        PWCQ(Chain(), q_init=2.0, **HAND).pretrain(hand_recording())
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        PWCQ(Chain(), q_init=0.0, **HAND).pretrain(hand_recording())  # below the best return: no warning
