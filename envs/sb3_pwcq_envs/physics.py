@@ -5,17 +5,96 @@ never through the global ``pybullet`` functions, so several envs in one process 
 world. The scene is the MSL field floor with walls, the robot base (a cylinder) and the ball
 (a dynamic sphere). The hot calls (``stepSimulation``, ``resetBaseVelocity``, ...) are bound once
 because ``BulletClient.__getattr__`` builds a new partial on every attribute access.
+
+pybullet prints from C, straight onto the process's file descriptors: a ``pybullet build time: ...``
+banner when it is imported and an ``argv[0]=`` line at every connect. Both are silenced here
+(:func:`native_output_silenced`), so they never reach the user's terminal, whatever imports this
+module: ``gym.make``, the command line or a spawned worker process.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
 import math
+import os
+import sys
+from collections.abc import Iterator
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from . import constants as C
+
+
+def _load_libc() -> ctypes.CDLL | None:
+    """The C library, whose ``fflush`` :func:`native_output_silenced` calls; None where it is not found."""
+    try:
+        libc = ctypes.CDLL(None) if os.name == "posix" else ctypes.CDLL(ctypes.util.find_library("c") or "msvcrt")
+        libc.fflush.argtypes = [ctypes.c_void_p]
+        return libc
+    except (OSError, AttributeError, TypeError):
+        return None
+
+
+_LIBC = _load_libc()
+
+
+def _c_fflush() -> None:
+    """Flush C's stdio buffers (``fflush(NULL)``): what C printed but has not written yet.
+
+    C buffers its stdout when it is a pipe or a file, so without this a silenced line would still be
+    written after the descriptor is restored. A no-op where the C library cannot be found.
+    """
+    if _LIBC is not None:
+        with contextlib.suppress(Exception):
+            _LIBC.fflush(None)
+
+
+@contextlib.contextmanager
+def native_output_silenced() -> Iterator[None]:
+    """Send what C code prints on file descriptors 1 and 2 to the null device, for the ``with`` body only.
+
+    Redirecting ``sys.stdout`` is not enough: pybullet writes to the descriptors themselves. Python's and
+    C's buffers are flushed first (so nothing printed before is lost) and C's again before the original
+    descriptors are restored, also when the body raises. Whatever the descriptors were (a terminal, a
+    pipe, pytest's capture files) is what they are again afterwards. Without descriptor 1 or 2 (a
+    daemon may close them) the body runs unsilenced. The descriptors are the process's, so what another thread writes
+    during the body (a connect takes ~15 ms) is silenced too; a progress bar redraws on its next refresh.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            stream.flush()
+    _c_fflush()
+    saved: list[int] = []
+    null: int | None = None
+    try:
+        for fd in (1, 2):
+            os.fstat(fd)  # both open, else a copy of one could land on the other's number
+        for fd in (1, 2):
+            saved.append(os.dup(fd))
+        null = os.open(os.devnull, os.O_WRONLY)
+    except OSError:
+        for copy in saved:
+            os.close(copy)
+    if null is None:
+        yield
+        return
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        yield
+    finally:
+        _c_fflush()
+        for fd, copy in zip((1, 2), saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
+        os.close(null)
+
+
+with native_output_silenced():  # the build-time banner, printed by pybullet's module initialisation
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 _FLOOR_RGBA = (0.15, 0.55, 0.2, 1.0)
 _WALL_RGBA = (0.85, 0.85, 0.85, 1.0)
@@ -32,7 +111,8 @@ class Physics:
     """
 
     def __init__(self, physics_hz: int = C.PHYSICS_HZ, visuals: bool = False) -> None:
-        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        with native_output_silenced():  # the ``argv[0]=`` line
+            self.client = BulletClient(connection_mode=pybullet.DIRECT)
         self.client_id: int = self.client._client
         self.timestep = 1.0 / physics_hz
         self.visuals = visuals
