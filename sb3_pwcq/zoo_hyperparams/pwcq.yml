@@ -1,0 +1,60 @@
+# rl-zoo3 hyperparameters of sb3-pwcq's PWCQ, in rl-zoo3's format (one entry per env id, "default" for
+# any other env): the default --conf-file of `python -m sb3_pwcq.zoo train --algo pwcq --env ENV`.
+# Keys are rl-zoo3's (policy, n_timesteps, env_wrapper, monitor_kwargs, ...) or PWCQ's constructor
+# arguments, plus sb3_pwcq.zoo's own demo_episodes / demo_controller / demo_reset_options / demo_seed: a
+# supervised phase (that many episodes of a controller, replayed before the first on-line step).
+
+# The robot: the preset's recommended configuration (sb3_pwcq/presets/omni_robot.toml, [hyperparameters];
+# tests/test_zoo.py checks they agree) after the paper's supervised phase: 60 episodes of the preset's
+# demonstrator (SuboptimalController, ball within 400 cm). 150 learning episodes of at most 200 steps.
+OmniRobotGoToBall-v0: &robot
+  policy: TabularPolicy
+  n_timesteps: 30000
+  demo_episodes: 60
+  gamma: 0.99
+  q_init: -100.0
+  learning_rate: 0.1
+  visit_decay: 0.0
+  exploration_initial_eps: 0.5
+  exploration_final_eps: 0.2
+  exploration_fraction: 1.0
+  exploration_delta: [2, 1, 2]
+  demo_replay_order: reverse
+  demo_epochs: 10
+  policy_kwargs:
+    tie_break: most_visited
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+OmniRobotGoToBallNonStationary-v0: *robot
+
+# Classic discrete envs (gymnasium's toy text); Taxi-v3 / CliffWalking-v0 are the ids before gymnasium 1.2.
+# Taxi: an illegal pick-up or drop-off leaves the state as it is, so a piecewise-constant learner holds it
+# until the time limit (measured: it does not learn Taxi; see the README's decisions).
+FrozenLake-v1:
+  policy: TabularPolicy
+  n_timesteps: 100000
+  learning_rate: 1.0
+  visit_decay: 0.8
+  exploration_fraction: 0.5
+Taxi-v4: &taxi
+  policy: TabularPolicy
+  n_timesteps: 100000
+  learning_rate: 1.0
+  visit_decay: 0.5
+  exploration_fraction: 0.5
+Taxi-v3: *taxi
+# CliffWalking has no time limit: a greedy policy walking into the edge would never end an evaluation.
+CliffWalking-v1: &cliff
+  policy: TabularPolicy
+  n_timesteps: 50000
+  learning_rate: 1.0
+  visit_decay: 0.5
+  exploration_fraction: 0.5
+  env_wrapper:
+    - gymnasium.wrappers.TimeLimit:
+        max_episode_steps: 200
+CliffWalking-v0: *cliff
+
+# Any other env: the algorithm's own defaults (a Box observation space needs policy_kwargs: {bins: ...}).
+default:
+  policy: TabularPolicy
+  n_timesteps: 100000
