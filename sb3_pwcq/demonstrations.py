@@ -22,6 +22,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_pwcq.grid import gym_action
+
 FORMAT_NAME, FORMAT_VERSION = "sb3-pwcq-demonstrations", 1
 ARRAY_FIELDS = ("observations", "actions", "rewards", "next_observations", "terminated", "truncated")
 
@@ -386,6 +388,7 @@ def collect_demonstrations(
         done = False
         while not done:
             action, _ = expert.predict(observation, deterministic=deterministic)
+            action = gym_action(action)
             next_observation, reward, terminated, truncated, _ = env.step(action)
             for name, value in zip(
                 ARRAY_FIELDS, (observation, action, reward, next_observation, terminated, truncated), strict=True

@@ -2,9 +2,10 @@
 
 State cells
     ``Discrete(n)`` observations are their own cells. ``MultiDiscrete(nvec)`` observations are raveled
-    in C order over ``nvec``. ``Box`` observations go through a per-dimension discretizer: each entry of
-    ``bins`` is either an int ``k`` (``k`` equal cells between that dimension's finite bounds) or a
-    strictly increasing list of ``k + 1`` edges (``k`` cells, ``[e_0, e_1), [e_1, e_2), ... [e_{k-1}, e_k]``).
+    in C order over ``nvec``, ``MultiBinary`` ones over their bits (``2 ** n`` cells). ``Box`` observations go
+    through a per-dimension discretizer: each entry of ``bins`` is either an int ``k`` (``k`` equal cells between
+    that dimension's finite bounds) or a strictly increasing list of ``k + 1`` edges (``k`` cells,
+    ``[e_0, e_1), [e_1, e_2), ... [e_{k-1}, e_k]``).
     Values below the first edge fall in the first cell and values above the last edge in the last cell
     (a sensor that reads past its range still lands in the outermost cell). The cell index of an
     observation is the C-order ravel of its per-dimension cell indices (``np.ravel_multi_index``).
@@ -12,7 +13,8 @@ State cells
 
 Actions
     ``Discrete(n)`` actions are their own index; ``MultiDiscrete(nvec)`` actions (one entry per actuator)
-    are raveled in C order over ``nvec``. ``ActionCodec`` converts table indices to the env's own format.
+    are raveled in C order over ``nvec``, 1-D ``MultiBinary(n)`` ones as ``MultiDiscrete([2] * n)``.
+    ``ActionCodec`` converts table indices to the env's own format.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -27,8 +30,19 @@ from gymnasium import spaces
 BinsSpec = Sequence[int | Sequence[float]]
 
 
-def _unsupported(kind: str, space: spaces.Space, what_to_do: str) -> TypeError:
-    return TypeError(f"Unsupported {kind} space {space}: {what_to_do}")
+def gym_action(action: Any) -> Any:
+    """A predicted action as a plain gymnasium env's ``step`` takes it. ``predict`` returns, as SB3's policies do, a
+    0-d array for a ``Discrete`` space; toy-text envs (FrozenLake, Taxi) look it up in a dict, so it goes as an int."""
+    return action.item() if isinstance(action, np.ndarray) and action.ndim == 0 else action
+
+
+class UnsupportedSpaceError(TypeError, AssertionError):
+    """A space the table cannot hold. Both a ``TypeError`` and, as SB3's algorithms raise for a space they do not
+    support (``assert isinstance(action_space, supported_action_spaces)``), an ``AssertionError``."""
+
+
+def _unsupported(kind: str, space: spaces.Space, what_to_do: str) -> UnsupportedSpaceError:
+    return UnsupportedSpaceError(f"Unsupported {kind} space {space}: {what_to_do}")
 
 
 class StateGrid:
@@ -52,6 +66,10 @@ class StateGrid:
                 raise _unsupported("observation", observation_space, "only 1-D MultiDiscrete is supported.")
             self.shape = tuple(int(n) for n in observation_space.nvec)
             self._offset = np.asarray(observation_space.start, dtype=np.int64)
+        elif isinstance(observation_space, spaces.MultiBinary):  # one 0/1 entry per bit, any shape, C order
+            self._reject_bins(bins, observation_space)
+            self.shape = (2,) * int(np.prod(observation_space.shape))
+            self._offset = np.zeros(len(self.shape), dtype=np.int64)
         elif isinstance(observation_space, spaces.Box):
             self.edges = _box_edges(observation_space, bins)
             # Inner edges only: searchsorted on them gives the cell, clipped into the outer cells for free.
@@ -62,7 +80,7 @@ class StateGrid:
             raise _unsupported(
                 "observation",
                 observation_space,
-                "use Discrete, MultiDiscrete or a Box with policy_kwargs=dict(bins=...); "
+                "use Discrete, MultiDiscrete, MultiBinary or a Box with policy_kwargs=dict(bins=...); "
                 "flatten Dict/Tuple observations first (gymnasium.wrappers.FlattenObservation).",
             )
         self.n_states = int(np.prod(self.shape))
@@ -79,7 +97,7 @@ class StateGrid:
         obs = np.asarray(observations)
         if isinstance(self.observation_space, spaces.Discrete):
             return obs.reshape(-1).astype(np.int64) - self._offset
-        if isinstance(self.observation_space, spaces.MultiDiscrete):
+        if isinstance(self.observation_space, spaces.MultiDiscrete | spaces.MultiBinary):
             index = obs.reshape(-1, len(self.shape)).astype(np.int64) - self._offset
             return np.ravel_multi_index(index.T, self.shape).astype(np.int64)
         obs = obs.reshape(-1, len(self.shape))
@@ -152,7 +170,7 @@ def _box_edges(space: spaces.Box, bins: BinsSpec | None) -> list[np.ndarray]:
 
 
 class ActionCodec:
-    """Table action index ↔ the env's action (``Discrete`` or ``MultiDiscrete``).
+    """Table action index ↔ the env's action (``Discrete``, ``MultiDiscrete`` or 1-D ``MultiBinary``).
 
     :param action_space: the env's action space
     """
@@ -167,11 +185,20 @@ class ActionCodec:
             self.nvec = action_space.nvec.astype(np.int64)
             self.start = np.asarray(action_space.start, dtype=np.int64)
             self.multi = True
+        elif isinstance(action_space, spaces.MultiBinary):
+            if not isinstance(action_space.n, int | np.integer):  # SB3's check and message
+                raise UnsupportedSpaceError(
+                    f"Multi-dimensional MultiBinary({action_space.n}) action space is not supported. "
+                    "You can flatten it instead."
+                )
+            self.nvec = np.full(int(action_space.n), 2, dtype=np.int64)
+            self.start = np.zeros(int(action_space.n), dtype=np.int64)
+            self.multi = True
         else:
             raise _unsupported(
                 "action",
                 action_space,
-                "use Discrete or 1-D MultiDiscrete actions; for a Box action space wrap the env in "
+                "use Discrete, 1-D MultiDiscrete or 1-D MultiBinary actions; for a Box action space wrap the env in "
                 "gymnasium.wrappers.DiscretizeAction first.",
             )
         self.n_actions = int(np.prod(self.nvec))

@@ -25,6 +25,7 @@ from PIL import Image
 from stable_baselines3.common.logger import Figure as LoggedFigure
 
 from sb3_pwcq.algorithms import load_model
+from sb3_pwcq.grid import gym_action
 from sb3_pwcq.tabular import TabularAlgorithm
 from sb3_pwcq_envs.actions import ACTION_NVEC, SPEED_VALUES, action_to_command
 
@@ -332,7 +333,7 @@ def record_rollout(
         frames = [Image.fromarray(env.render())]
         for _ in range(max_steps):
             action, _ = model.predict(observation, deterministic=True)
-            observation, _, terminated, truncated, _ = env.step(action)
+            observation, _, terminated, truncated, _ = env.step(gym_action(action))
             frames.append(Image.fromarray(env.render()))
             if terminated or truncated:
                 break

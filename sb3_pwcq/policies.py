@@ -147,6 +147,15 @@ class TabularPolicy(BasePolicy):
 
     def observation_cells(self, observation: np.ndarray | int) -> tuple[np.ndarray, bool]:
         """Cells of a single or batched observation, and whether it was batched."""
+        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
+            raise ValueError(  # SB3's own check and message (BasePolicy.predict)
+                "You have passed a tuple to the predict() function instead of a Numpy array or a Dict. "
+                "You are probably mixing Gym API with SB3 VecEnv API: `obs, info = env.reset()` (Gym) "
+                "vs `obs = vec_env.reset()` (SB3 VecEnv). "
+                "See related issue https://github.com/DLR-RM/stable-baselines3/issues/1694 "
+                "and documentation for more information: "
+                "https://stable-baselines3.readthedocs.io/en/master/guide/vec_envs.html#vecenv-api-vs-gym-api"
+            )
         obs = np.asarray(observation)
         vectorized = is_vectorized_observation(obs, self.observation_space)
         return self.grid.cells(obs if vectorized else obs[None]), vectorized
@@ -167,7 +176,8 @@ class TabularPolicy(BasePolicy):
     def env_actions(self, indices: np.ndarray, vectorized: bool) -> np.ndarray:
         """Table indices → the env's action format (batched if the observation was)."""
         actions = self.codec.to_env(np.asarray(indices, dtype=np.int64))
-        return actions if vectorized else actions[0]
+        # as SB3's policies: a single observation gives an array without the batch axis (0-d for Discrete)
+        return actions if vectorized else actions.squeeze(axis=0)
 
     def predict(
         self,

@@ -29,6 +29,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_pwcq.grid import gym_action
+
 
 @dataclass(frozen=True)
 class ExploitationTrial:
@@ -174,6 +176,6 @@ def run_episode(
     steps, episode_return, done = 0, 0.0, False
     while not done:
         action, _ = policy.predict(observation, deterministic=True)
-        observation, reward, terminated, truncated, info = env.step(action)
+        observation, reward, terminated, truncated, info = env.step(gym_action(action))
         steps, episode_return, done = steps + 1, episode_return + float(reward), terminated or truncated
     return steps, episode_return, episode_success(info, env.get_wrapper_attr, observation)

@@ -35,7 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_pwcq.collectors import Collector
 from sb3_pwcq.demonstrations import Demonstrations, DemonstrationSource, as_demonstrations, space_to_json
 from sb3_pwcq.exploration import EpsilonGreedy
-from sb3_pwcq.grid import ActionCodec, StateGrid
+from sb3_pwcq.grid import ActionCodec, StateGrid, UnsupportedSpaceError
 from sb3_pwcq.policies import TabularPolicy
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.rules import MinimaxRule, UpdateRule
@@ -60,12 +60,26 @@ def _remember_explicit_arguments(init: Callable[..., None]) -> Callable[..., Non
     return wrapper
 
 
+def _accept_sb3_keyword_env(init: Callable[..., None]) -> Callable[..., None]:
+    """Accept SB3's ``Algo("TabularPolicy", env=env)``: the first positional argument is then the policy (as in
+    SB3's signature), where Python would bind it to ``env`` and fail on ``env`` given twice."""
+
+    @functools.wraps(init)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> None:
+        if args and "env" in kwargs and "policy" not in kwargs:
+            kwargs["policy"], args = args[0], args[1:]
+        init(self, *args, **kwargs)
+
+    return wrapper
+
+
 class TabularAlgorithm(BaseAlgorithm):
     """Tabular Q-learning family on a state grid, as an SB3 algorithm.
 
     :param env: the environment (a gymnasium env, a VecEnv, or a registered id). Its observation space
-        must be ``Discrete``, ``MultiDiscrete``, or a 1-D ``Box`` gridded by ``policy_kwargs=dict(bins=...)``
-        (or by the env's ``pwcq_defaults``); its action space ``Discrete`` or ``MultiDiscrete``.
+        must be ``Discrete``, ``MultiDiscrete``, ``MultiBinary``, or a 1-D ``Box`` gridded by
+        ``policy_kwargs=dict(bins=...)`` (or by the env's ``pwcq_defaults``); its action space ``Discrete``,
+        ``MultiDiscrete`` or 1-D ``MultiBinary``. SB3's order ``Algo("TabularPolicy", env)`` is accepted too.
     :param policy: the policy, ``"TabularPolicy"`` (the only one) or its class
     :param learning_rate: the step size α: a float for a constant α, or a schedule (a function of the
         remaining progress, 1 → 0) as elsewhere in SB3. Ignored by ``QHat``.
@@ -116,6 +130,7 @@ class TabularAlgorithm(BaseAlgorithm):
     #: this algorithm's name in the presets and the CLI (``pwcqlb``); None: no preset applies
     preset_name: ClassVar[str | None] = None
 
+    @_accept_sb3_keyword_env
     @_remember_explicit_arguments
     def __init__(
         self,
@@ -194,15 +209,22 @@ class TabularAlgorithm(BaseAlgorithm):
 
     # ------------------------------------------------------------------ construction and validation
     def _check_spaces(self) -> None:
-        """Raise early on spaces the table cannot hold (the policy would, but with less context)."""
-        if not isinstance(self.action_space, spaces.Discrete | spaces.MultiDiscrete):
-            raise TypeError(
-                f"{type(self).__name__} needs Discrete or MultiDiscrete actions, got {self.action_space}; "
+        """Raise early on spaces the table cannot hold (the policy would, but with less context).
+
+        The error is an :class:`~sb3_pwcq.grid.UnsupportedSpaceError`: a ``TypeError``, and an ``AssertionError``
+        as SB3's algorithms raise for an unsupported space."""
+        if not isinstance(self.action_space, spaces.Discrete | spaces.MultiDiscrete | spaces.MultiBinary):
+            raise UnsupportedSpaceError(
+                f"{type(self).__name__} needs Discrete, MultiDiscrete or MultiBinary actions, got {self.action_space}; "
                 "for a Box action space wrap the env in gymnasium.wrappers.DiscretizeAction."
             )
-        if not isinstance(self.observation_space, spaces.Discrete | spaces.MultiDiscrete | spaces.Box):
-            raise TypeError(
-                f"{type(self).__name__} needs Discrete, MultiDiscrete or Box observations, got "
+        if isinstance(self.action_space, spaces.MultiBinary):
+            ActionCodec(self.action_space)  # raises SB3's message for a multi-dimensional MultiBinary
+        if not isinstance(
+            self.observation_space, spaces.Discrete | spaces.MultiDiscrete | spaces.MultiBinary | spaces.Box
+        ):
+            raise UnsupportedSpaceError(
+                f"{type(self).__name__} needs Discrete, MultiDiscrete, MultiBinary or Box observations, got "
                 f"{self.observation_space}; flatten Dict/Tuple spaces (gymnasium.wrappers.FlattenObservation)."
             )
 
@@ -424,6 +446,11 @@ class TabularAlgorithm(BaseAlgorithm):
                 break
         if self._log_updates or self._episode_num > self._episodes_at_last_dump:
             self._dump_logs()
+        # SB3's algorithms leave their last train/ values in the logger after learn(); so do we, for the counters
+        # (model.logger.name_to_value["train/n_updates"]). The next dump records them afresh.
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if self.rule.uses_step_size:
+            self.logger.record("train/learning_rate", self._current_lr)
         callback.on_training_end()
         return self
 
@@ -585,6 +612,10 @@ class TabularAlgorithm(BaseAlgorithm):
         self._log_segments = 0
         self._log_hold_steps = 0
 
+    def dump_logs(self) -> None:
+        """Write the logs now (SB3's public name, which ``LogEveryNTimesteps`` calls)."""
+        self._dump_logs()
+
     def _dump_logs(self) -> None:
         """Write SB3's usual keys plus the tabular ones, then clear the accumulators."""
         elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
@@ -593,6 +624,8 @@ class TabularAlgorithm(BaseAlgorithm):
         if self.ep_info_buffer:
             log("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
             log("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
+        if self.ep_success_buffer:  # the envs report info["is_success"] at the end of an episode
+            log("rollout/success_rate", safe_mean(self.ep_success_buffer))
         log("rollout/exploration_rate", self.exploration_rate)
         log("time/episodes", self._episode_num, exclude="tensorboard")
         log("time/fps", fps)

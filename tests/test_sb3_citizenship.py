@@ -332,3 +332,15 @@ def test_array_copy_vec_env_hands_out_what_dummy_vec_env_does() -> None:
         for key in theirs:
             assert mine[key].dtype == theirs[key].dtype
             np.testing.assert_array_equal(mine[key], theirs[key])
+
+
+def test_a_single_prediction_is_an_array_that_plain_toy_text_envs_can_step() -> None:
+    from sb3_pwcq import collect_demonstrations
+    from sb3_pwcq.protocol import run_episode
+
+    model = trained(QLearning)
+    action, _ = model.predict(0, deterministic=True)
+    assert isinstance(action, np.ndarray) and action.shape == ()  # as SB3's policies return it
+    assert run_episode(model, lake(), seed=0)[1:] == (1.0, True)  # FrozenLake's step looks the action up in a dict
+    demos = collect_demonstrations(lake(), model, n_episodes=2, seed=0)
+    assert demos.actions.shape == (len(demos),)
