@@ -101,6 +101,7 @@ class TracingTrials(ExploitationTrials):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.failures: collections.Counter = collections.Counter()
+        self.examples: list[list] = []  # (d): per failing trial, the cells, greedy actions, values, visits
 
     def _run_trial(self, observation: np.ndarray) -> None:
         super()._run_trial(observation)
@@ -108,6 +109,28 @@ class TracingTrials(ExploitationTrials):
             n_angles = len(self.model.policy.grid.edges[1]) - 1
             for steps, path in greedy_trials(self.model, 10):
                 self.failures[failure_kind(path, n_angles) if steps >= 200 else "reached"] += 1
+                if steps >= 200 and len(self.examples) < 3:
+                    self.examples.append(describe_tail(self.model, path))
+
+
+def describe_tail(model: Any, path: list[tuple[int, int]]) -> list[dict[str, Any]]:
+    """(d) Each cell of a failing trial's last 50 steps: (ring, sector), the greedy action as (speed,
+    direction, rotation) indices, its value and visits, and how many of the 50 steps were spent there."""
+    policy, n_angles = model.policy, len(model.policy.grid.edges[1]) - 1
+    counts = collections.Counter(cell for cell, _ in path[-50:])
+    rows = []
+    for cell, steps in counts.most_common(3):
+        action = [a for c, a in path[-50:] if c == cell][-1]
+        rows.append(
+            {
+                "ring, sector": (cell // n_angles, cell % n_angles),
+                "action": tuple(policy.codec.actuator_table[action].tolist()),
+                "value": round(float(policy.q_values[cell, action]), 2),
+                "visits": int(policy.visits[cell, action]),
+                "steps": steps,
+            }
+        )
+    return rows
 
 
 def step_size_stats(model: Any, trials: list) -> dict[str, float]:
@@ -169,6 +192,7 @@ def diagnose(name: str, overrides: dict, seed: int) -> dict[str, Any]:
         "two-cell cycles": len(cycles),
         "final timeouts by kind": dict(kinds),
         "mid-run traced trials after a protocol timeout": dict(protocol.failures),
+        "mid-run failing trials, their last cells": protocol.examples,
         "protocol timeouts after trial 10": sum(t.steps >= 200 for t in protocol.trials[10:]),
         "cycle cells (value, visits of greedy)": cycle_values,
         "step sizes": step_size_stats(model, trials),

@@ -9,6 +9,7 @@ the expert controllers.
 
 Tune on seeds the README does not report (the default 100–104); report on 0–4.
 
+    python benchmarks/option_sweep.py --settings benchmarks/settings/learning_level.json  # the README's table
     python benchmarks/option_sweep.py --setting paper='{}' \\
         --setting reverse10='{"demo_replay_order": "reverse", "demo_epochs": 10}' [--algo pwcqlb] \\
         [--env OmniRobotGoToBall-v0] [--seeds 100 101 102 103 104] [--workers 2]
@@ -45,13 +46,18 @@ def one_run(algo: str, env_id: str, seed: int, overrides: dict, demos: Demonstra
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--setting", type=parse_setting, action="append", required=True, metavar="NAME=JSON")
+    parser.add_argument("--setting", type=parse_setting, action="append", default=[], metavar="NAME=JSON")
+    parser.add_argument("--settings", type=Path, help="a JSON file of {name: overrides}, before any --setting")
     parser.add_argument("--algo", default="pwcqlb")
     parser.add_argument("--env", default="OmniRobotGoToBall-v0")
     parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102, 103, 104])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--curves", help="also write every run's exploitation-trial steps to this JSON file")
     args = parser.parse_args()
+    if args.settings:
+        args.setting = [*json.loads(args.settings.read_text()).items(), *args.setting]
+    if not args.setting:
+        parser.error("give --settings FILE or at least one --setting NAME=JSON")
 
     with process_pool(args.workers) as pool:
         references = pool.submit(reference_steps, args.env)

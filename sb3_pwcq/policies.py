@@ -46,6 +46,9 @@ class TabularPolicy(BasePolicy):
         the finite bounds) or a strictly increasing list of edges; see :mod:`sb3_pwcq.grid`
     :param tie_break: which of several maximal actions the greedy policy takes: ``"first"`` (the lowest
         index, as ``argmax``) or ``"most_visited"`` (the one updated most often)
+    :param tie_tolerance: with ``"most_visited"``, values within this much of the row's maximum count as
+        tied (0: exact ties only). Differences smaller than one step's reward are noise; among such actions
+        the most-tried one is the better-known
     """
 
     q_table: th.Tensor
@@ -57,13 +60,17 @@ class TabularPolicy(BasePolicy):
         action_space: spaces.Space,
         bins: BinsSpec | None = None,
         tie_break: str = "first",
+        tie_tolerance: float = 0.0,
         **kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space, **kwargs)
         if tie_break not in TIE_BREAKS:
             raise ValueError(f"tie_break={tie_break!r}: choose one of {TIE_BREAKS}.")
         self.bins = bins
+        if not tie_tolerance >= 0.0:
+            raise ValueError(f"tie_tolerance={tie_tolerance} must be ≥ 0.")
         self.tie_break = tie_break
+        self.tie_tolerance = float(tie_tolerance)
         self.grid = StateGrid(observation_space, bins)
         self.codec = ActionCodec(action_space)
         shape = (self.grid.n_states, self.codec.n_actions)
@@ -138,7 +145,7 @@ class TabularPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(bins=self.bins, tie_break=self.tie_break)
+        data.update(bins=self.bins, tie_break=self.tie_break, tie_tolerance=self.tie_tolerance)
         return data
 
     def to(self, *args: Any, **kwargs: Any) -> TabularPolicy:
@@ -167,10 +174,11 @@ class TabularPolicy(BasePolicy):
         return np.array([self.most_visited_greedy(c) for c in cells.tolist()], dtype=np.int64)
 
     def most_visited_greedy(self, cell: int) -> int:
-        """Among the maximal actions of ``cell``, the one updated most often (the first of those)."""
-        if self.row_ties[cell] == 1:
+        """Among the maximal actions of ``cell`` (within ``tie_tolerance``), the one updated most often (the
+        first of those)."""
+        if self.row_ties[cell] == 1 and not self.tie_tolerance:
             return self.row_greedy[cell]
-        tied = np.flatnonzero(self.q_values[cell] == self.row_max[cell])
+        tied = np.flatnonzero(self.q_values[cell] >= self.row_max[cell] - self.tie_tolerance)
         return int(tied[np.argmax(self.visits[cell, tied])])
 
     def env_actions(self, indices: np.ndarray, vectorized: bool) -> np.ndarray:

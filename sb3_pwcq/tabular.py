@@ -38,7 +38,7 @@ from sb3_pwcq.exploration import EpsilonGreedy
 from sb3_pwcq.grid import ActionCodec, StateGrid, UnsupportedSpaceError
 from sb3_pwcq.policies import TabularPolicy
 from sb3_pwcq.presets import load_preset
-from sb3_pwcq.rules import MinimaxRule, UpdateRule
+from sb3_pwcq.rules import MinimaxRule, StandardRule, UpdateRule
 from sb3_pwcq.vec_env import vectorize
 
 SelfTabularAlgorithm = TypeVar("SelfTabularAlgorithm", bound="TabularAlgorithm")
@@ -88,6 +88,10 @@ class TabularAlgorithm(BaseAlgorithm):
         ``α = learning_rate / (1 + n)^ω``. 0 turns the decay off. The default 0.8 lies in (1/2, 1], where
         the step sizes satisfy Robbins–Monro (Σα = ∞, Σα² < ∞); below 1 it converges polynomially fast,
         where ω = 1 is exponentially slow in 1/(1 − γ) (Even-Dar & Mansour, 2003). Ignored by ``QHat``.
+    :param first_update: how a pair's first update treats the start value: ``"step"`` (the paper: an
+        ordinary step of the rule from ``q_init``) or ``"replace"`` (a departure: the first target replaces
+        the start value, which carries no information about the pair, so a newly tried action is judged by
+        what it did at once instead of climbing from the start over many visits; later updates are the rule's)
     :param q_init: the initial value of every table entry. ``None`` means 0, except for ``QHat``, whose
         minimax rule can only lower values and so needs an optimistic start: ``max_reward / (1 − γ)``.
     :param max_reward: the largest one-step reward, used for ``QHat``'s optimistic start when ``q_init``
@@ -110,6 +114,9 @@ class TabularAlgorithm(BaseAlgorithm):
         :class:`~sb3_pwcq.demonstrations.Demonstrations`, a path to its ``.npz``, a Minari dataset (or its id),
         or a sequence of trajectories shaped as the ``imitation`` library's (``obs`` with T + 1 rows, ``acts``,
         ``rews``, ``terminal``). Not saved with the model.
+    :param demo_rule: the update rule of :meth:`pretrain`: ``"same"`` (the paper: the algorithm's own) or
+        ``"standard"`` (a departure: the demonstrations are averaged with Watkins' rule, so a demonstrated
+        action keeps the value of what it usually led to; the on-line phase then uses the algorithm's rule)
     :param demo_replay_order: order in which :meth:`pretrain` applies the demonstrations' segments:
         ``"chronological"`` (the paper) or ``"reverse"`` (a departure: latest first, so the goal's value
         reaches back along a whole demonstration in one pass)
@@ -139,6 +146,7 @@ class TabularAlgorithm(BaseAlgorithm):
         learning_rate: float | Schedule = 0.5,
         gamma: float = 0.99,
         visit_decay: float = 0.8,
+        first_update: str = "step",
         q_init: float | None = None,
         max_reward: float | None = None,
         exploration_initial_eps: float = 1.0,
@@ -149,6 +157,7 @@ class TabularAlgorithm(BaseAlgorithm):
         exploration_actuators: str = "all",
         demo_epochs: int = 1,
         demo_replay_order: str = "chronological",
+        demo_rule: str = "same",
         demonstrations: DemonstrationSource | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -173,6 +182,7 @@ class TabularAlgorithm(BaseAlgorithm):
         )
         self.gamma = gamma
         self.visit_decay = visit_decay
+        self.first_update = first_update
         self.q_init = q_init
         self.max_reward = max_reward
         self.exploration_initial_eps = exploration_initial_eps
@@ -183,6 +193,7 @@ class TabularAlgorithm(BaseAlgorithm):
         self.exploration_actuators = exploration_actuators
         self.demo_epochs = demo_epochs
         self.demo_replay_order = demo_replay_order
+        self.demo_rule = demo_rule
         self.demonstrations: Demonstrations | None = None
         self._demonstrations_replayed = False
         #: saved with the model, so :func:`sb3_pwcq.load_model` and the CLI can rebuild it without being told
@@ -268,6 +279,10 @@ class TabularAlgorithm(BaseAlgorithm):
             value = getattr(self, name)
             require(0.0 <= value <= 1.0, f"{name}={value} must lie in [0, 1].")
         _check_replay(self.demo_epochs, self.demo_replay_order, "demo_epochs", "demo_replay_order")
+        require(
+            self.first_update in FIRST_UPDATES, f"first_update={self.first_update!r}: choose one of {FIRST_UPDATES}."
+        )
+        require(self.demo_rule in DEMO_RULES, f"demo_rule={self.demo_rule!r}: choose one of {DEMO_RULES}.")
         if self.q_init is not None:
             require(bool(np.isfinite(self.q_init)), f"q_init={self.q_init} must be finite.")
         if self.max_reward is not None:
@@ -319,6 +334,7 @@ class TabularAlgorithm(BaseAlgorithm):
             self._rng.bit_generator.state = self._rng_state
         self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
         self._lr_varies = callable(self.learning_rate)  # a constant α needs no per-step schedule call
+        self._replace_first = self.first_update == "replace"
 
     def set_random_seed(self, seed: int | None = None) -> None:
         """Seed everything SB3 seeds, and this algorithm's own generator (exploration, tie draws)."""
@@ -363,7 +379,7 @@ class TabularAlgorithm(BaseAlgorithm):
         alpha = self._current_lr
         if self.visit_decay and self.rule.uses_step_size:
             alpha /= (1.0 + n) ** self.visit_decay
-        policy.write(cell, action, self.rule(q, target, alpha))
+        policy.write(cell, action, target if n == 0 and self._replace_first else self.rule(q, target, alpha))
         policy.visits[cell, action] = n + 1
         self._n_updates += 1
         self._log_updates += 1
@@ -535,11 +551,17 @@ class TabularAlgorithm(BaseAlgorithm):
             self._logger_from_pretrain = True
         self._reset_log_accumulators()
         row_max, table = self.policy.row_max, self.policy.q_values
-        for _ in range(n_epochs):
-            for cell, action, ret, discount, steps, next_cell, terminated, next_action in segments:
-                # bootstrap from the cell reached, or from the action switched to inside the cell
-                bootstrap = row_max[next_cell] if next_action < 0 else table.item(cell, next_action)
-                self._apply_segment(cell, action, ret, discount, steps, None if terminated else bootstrap)
+        online_rule = self.rule
+        if self.demo_rule == "standard":
+            self.rule = StandardRule()
+        try:
+            for _ in range(n_epochs):
+                for cell, action, ret, discount, steps, next_cell, terminated, next_action in segments:
+                    # bootstrap from the cell reached, or from the action switched to inside the cell
+                    bootstrap = row_max[next_cell] if next_action < 0 else table.item(cell, next_action)
+                    self._apply_segment(cell, action, ret, discount, steps, None if terminated else bootstrap)
+        finally:
+            self.rule = online_rule
         self.logger.record("pretrain/transitions", len(demonstrations) * n_epochs)
         self.logger.record("pretrain/episodes", demonstrations.n_episodes * n_epochs)
         self._record_update_stats("pretrain")
@@ -652,6 +674,8 @@ class TabularAlgorithm(BaseAlgorithm):
 
 
 REPLAY_ORDERS = ("chronological", "reverse")
+FIRST_UPDATES = ("step", "replace")
+DEMO_RULES = ("same", "standard")
 
 
 def _check_replay(n_epochs: Any, order: Any, epochs_name: str, order_name: str) -> None:

@@ -128,5 +128,14 @@ def test_most_visited_tie_break_takes_the_most_updated_of_the_maximal_actions() 
     assert visited.predict(1, deterministic=True)[0] == 0
     visited.q_table = np.array([[-100.0, -100.5], [-100.0, -100.0], [-100.0, -100.0]])
     assert visited.predict(0, deterministic=True)[0] == 0  # no tie: the maximum wins whatever the visits
+    near = np.array([[-100.0, -100.4], [-100.0, -100.0], [-100.0, -100.0]])
+    visited.q_table = near
+    assert visited.predict(0, deterministic=True)[0] == 0  # −100.4 is not tied with −100 ...
+    tolerant = PWCQLB(Chain(), q_init=-100.0, policy_kwargs=dict(tie_break="most_visited", tie_tolerance=0.5))
+    tolerant.q_table = near
+    tolerant.policy.visits[0] = [2, 7]
+    assert tolerant.predict(0, deterministic=True)[0] == 1  # ... but it is within a tolerance of 0.5
     with pytest.raises(ValueError, match="tie_break='random'"):
         PWCQLB(Chain(), policy_kwargs=dict(tie_break="random"))
+    with pytest.raises(ValueError, match=r"tie_tolerance=-1\.0 must be ≥ 0"):
+        PWCQLB(Chain(), policy_kwargs=dict(tie_break="most_visited", tie_tolerance=-1.0))

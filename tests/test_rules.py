@@ -56,3 +56,15 @@ def test_lower_bound_by_hand() -> None:
     # ep 2: Q(0,0): U = −1 + .9·5 = 3.5 ≥ −1 → −1 + .5·4.5 = 1.25 ; Q(1,0): U = 10 ≥ 5 → 7.5
     np.testing.assert_array_equal(two_episodes(QLB), [[1.25, -50.0], [7.5, -50.0], [0.0, -50.0]])
 
+
+
+def test_first_update_replace_by_hand() -> None:
+    # ep 1: first updates replace the start: Q(0,0) = U = −1 ; Q(1,0) = 10
+    # ep 2: ordinary steps: Q(0,0) = −1 + .5(−1 + .9·10 + 1) = 3.5 ; Q(1,0) = 10 + .5(10 − 10) = 10
+    table = two_episodes(QLearning, first_update="replace")
+    np.testing.assert_array_equal(table, [[3.5, -50.0], [10.0, -50.0], [0.0, -50.0]])
+
+
+def test_unknown_first_update_is_refused() -> None:
+    with pytest.raises(ValueError, match="first_update='always'"):
+        QLearning(Chain(), first_update="always")

@@ -399,3 +399,20 @@ def test_a_start_above_every_demonstrated_return_warns_with_the_fix() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         PWCQ(Chain(), q_init=0.0, **HAND).pretrain(hand_recording())  # below the best return: no warning
+
+
+def test_demo_rule_standard_averages_the_demonstrations_then_learns_with_the_lower_bound() -> None:
+    # The lower bound (the paper) on hand_recording from START: (s0, a0): U = −1 + .5·Q(s0, a1) = 1 < 6 → 1;
+    # (s0, a1): U = −1 + .5·max Q(s1,·) = −1 < 4 → −1 ; (s1, a1): U = 10 ≥ 0 → 5
+    paper = PWCQLB(Chain(), seed=0, **HAND)
+    paper.q_table = START
+    paper.pretrain(hand_recording())
+    np.testing.assert_array_equal(paper.q_table, [[1.0, -1.0], [0.0, 5.0], [0.0, 0.0]])
+    # demo_rule="standard": Watkins' rule in the supervised phase, as PWCQ's by hand above
+    averaged = PWCQLB(Chain(), seed=0, demo_rule="standard", **HAND)
+    averaged.q_table = START
+    averaged.pretrain(hand_recording())
+    np.testing.assert_array_equal(averaged.q_table, [[3.5, 1.5], [0.0, 5.0], [0.0, 0.0]])
+    assert type(averaged.rule).__name__ == "LowerBoundRule"  # the on-line phase keeps the algorithm's rule
+    with pytest.raises(ValueError, match="demo_rule='minimax'"):
+        PWCQLB(Chain(), demo_rule="minimax")
