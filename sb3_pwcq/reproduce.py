@@ -45,6 +45,7 @@ from sb3_pwcq.experiment import (
     reference_steps,
     run_two_phase,
 )
+from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial
 from sb3_pwcq.scaleout import (
     BACKENDS,
@@ -167,16 +168,23 @@ def run_key(job: Job) -> str:
     return f"{job['name']}-{job['config']['env_id']}-s{job['config']['seed']}"
 
 
+def run_identity(job: Job) -> dict[str, Any]:
+    """What a finished run must share with a job to be reused: its config and the preset values it ran with."""
+    config = job["config"]
+    return {**config, "preset": load_preset(config["env_id"]).hyperparameters_for(config["algo"])}
+
+
 class RunStore(ResultStore):
     """Finished runs: the trials in ``OUT/runs/<key>.csv``, the rest of the run's dict in its record.
 
     A run is reused only if its whole :class:`TwoPhaseConfig` (algorithm, env, seed, demo episodes,
-    episodes, exploitation period, hyperparameters) is the same; the recording it learned from is
-    determined by the same config. The reference measurements are not part of it: they do not change a run.
+    episodes, exploitation period, hyperparameters) is the same, and so are the env preset's values that
+    the constructor fills in (a changed preset reruns the runs it changes); the recording it learned from
+    is determined by the same config. The reference measurements are not part of it: they do not change a run.
     """
 
     def __init__(self, out: Path) -> None:
-        super().__init__(out / "records" / "runs", key=run_key, config=lambda job: job["config"])
+        super().__init__(out / "records" / "runs", key=run_key, config=run_identity)
         self.runs = out / "runs"
 
     def write(self, job: Job, run: dict[str, Any]) -> tuple[dict[str, Any], list[Path]]:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from sb3_pwcq import reproduce
-from sb3_pwcq.reproduce import fault_learning_episode, main
+from sb3_pwcq.reproduce import ABLATIONS, LABELS, fault_learning_episode, main
 from sb3_pwcq.scaleout import Grid, JobFailure, JobsFailed, ResultStore, replacing, run_grid
 
 TINY = [
@@ -74,13 +74,13 @@ def test_local_and_ray_backends_give_identical_runs(tmp_path) -> None:
     main([*TINY, "--backend", "ray", "--out", str(tmp_path / "ray")])
     local_runs = sorted((tmp_path / "local" / "runs").glob("*.csv"))
     assert [p.name for p in local_runs] == sorted(p.name for p in (tmp_path / "ray" / "runs").glob("*.csv"))
-    assert len(local_runs) == 2 * 2 + 2 * 2  # 2 algorithms x 2 seeds, plus the 2 ablations x 2 seeds
+    assert len(local_runs) == 2 * 2 + len(ABLATIONS) * 2  # 2 algorithms x 2 seeds, plus the ablations x 2 seeds
     for path in local_runs:
         assert path.read_bytes() == (tmp_path / "ray" / "runs" / path.name).read_bytes(), path.name
     for name in ("figure2.png", "table.md", "aggregate.csv"):
         assert (tmp_path / "local" / name).stat().st_size > 0
     table = (tmp_path / "local" / "table.md").read_text()
-    assert "PWC-Q_LB" in table and "Ablations" in table and "pwcqlb-no-demos" in table
+    assert "PWC-Q_LB" in table and "Ablations" in table and LABELS["pwcqlb-no-demos"] in table
 
 
 def test_fault_episode_counts_resets_and_trials() -> None:

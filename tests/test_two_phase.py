@@ -318,8 +318,10 @@ def test_the_robot_preset_is_the_recommended_configuration_with_its_departures_n
     pwcqlb = preset.hyperparameters_for("pwcqlb")
     assert "policy_kwargs" not in preset.per_algorithm  # a keyword table, not an algorithm's section
     assert pwcqlb["policy_kwargs"] == {"tie_break": "most_visited"}
-    assert (pwcqlb["demo_replay_order"], pwcqlb["demo_epochs"]) == ("reverse", 10)
-    assert (pwcqlb["learning_rate"], pwcqlb["visit_decay"], pwcqlb["exploration_delta"]) == (0.1, 0.0, [2, 1, 2])
+    assert "demo_replay_order" not in pwcqlb and "demo_epochs" not in pwcqlb  # the paper's: chronological, once
+    assert (pwcqlb["learning_rate"], pwcqlb["visit_decay"], pwcqlb["exploration_delta"]) == (0.05, 0.0, [2, 1, 2])
+    eps = (pwcqlb["exploration_initial_eps"], pwcqlb["exploration_final_eps"], pwcqlb["exploration_fraction"])
+    assert eps == (0.45, 0.3, 0.9)
     assert preset.hyperparameters_for("qhat")["q_init"] == 1000.0
     model = ALGORITHMS["pwcqlb"](gym.make(ROBOT), **pwcqlb)  # the bins still come from the env's hook
     assert model.policy.tie_break == "most_visited" and model.policy.grid.n_states == 120
@@ -344,7 +346,7 @@ def test_the_readme_two_phase_snippet_is_the_cli_main_job(tmp_path, monkeypatch)
     assert [t.as_row() for t in scope["protocol"].trials] == [t.as_row() for t in cli_trials]
     cli_model = PWCQLB.load(tmp_path / "cli" / "model.zip")
     np.testing.assert_array_equal(scope["model"].q_table, cli_model.q_table)
-    assert scope["model"].demo_replay_order == "reverse"  # the preset reached the Python constructor
+    assert scope["model"].learning_rate == 0.05  # the preset reached the Python constructor
 
 
 def imitation_style(demos: Demonstrations) -> list[dict]:

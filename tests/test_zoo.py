@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -118,7 +119,8 @@ def test_robot_run_uses_the_yaml_and_the_supervised_phase(robot: Path) -> None:
     assert type(model).__name__ == "PWCQLB"
     assert model.exploration_delta == [2, 1, 2] and model.q_init == -100.0
     assert model.policy_kwargs["tie_break"] == "most_visited"
-    assert int(model.policy.visits.sum()) > 400  # the demonstrations' updates and the 400 on-line steps
+    replayed = int(re.search(r"pretrain/.*?\|\s+n_updates\s+\|\s+(\d+)", out, re.S).group(1))
+    assert replayed > 0 and int(model.policy.visits.sum()) > replayed  # the demonstrations', then on-line updates
     header = (robot / "logs" / "pwcqlb" / f"{ROBOTS[0]}_1" / "0.monitor.csv").read_text().splitlines()[1]
     assert header.split(",")[-1] == "is_success"  # monitor_kwargs: plot_train -y success works
 
@@ -245,12 +247,13 @@ def test_yaml_covers_every_algorithm_and_env() -> None:
 
 
 @pytest.mark.parametrize("algo", sorted(ALGORITHMS))
-def test_robot_yaml_is_the_preset(algo: str) -> None:
-    """The robot's YAML holds exactly the preset's recommended hyperparameters (and QHat's own q_init)."""
+def test_robot_yaml_leaves_the_hyperparameters_to_the_preset(algo: str) -> None:
+    """The robot's YAML sets no hyperparameter: the constructor fills them from the preset, the one source the
+    CLI and the Python constructor read too (and QHat's own q_init)."""
     for env_id in ROBOTS:
         hp = read_yaml(algo)[env_id]
-        constructor = {key: value for key, value in hp.items() if key not in NOT_CONSTRUCTOR}
-        assert constructor == load_preset(env_id).hyperparameters_for(algo), (algo, env_id)
+        assert set(hp) <= NOT_CONSTRUCTOR, (algo, env_id, set(hp) - NOT_CONSTRUCTOR)
+        assert load_preset(env_id).hyperparameters_for(algo)  # ... and the preset has them
 
 
 def test_the_package_does_not_need_rl_zoo3() -> None:

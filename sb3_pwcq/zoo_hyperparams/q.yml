@@ -4,25 +4,14 @@
 # arguments, plus sb3_pwcq.zoo's own demo_episodes / demo_controller / demo_reset_options / demo_seed: a
 # supervised phase (that many episodes of a controller, replayed before the first on-line step).
 
-# The robot: the preset's recommended configuration (sb3_pwcq/presets/omni_robot.toml, [hyperparameters];
-# tests/test_zoo.py checks they agree) after the paper's supervised phase: 60 episodes of the preset's
-# demonstrator (SuboptimalController, ball within 400 cm). 150 learning episodes of at most 200 steps.
+# The robot: no hyperparameter here: the constructor fills them from the preset (sb3_pwcq/presets/
+# omni_robot.toml, the one source the CLI and Python read too; tests/test_zoo.py checks), after the
+# paper's supervised phase: 60 episodes of the preset's demonstrator (SuboptimalController, ball within
+# 400 cm). 150 learning episodes of at most 200 steps.
 OmniRobotGoToBall-v0: &robot
   policy: TabularPolicy
   n_timesteps: 30000
   demo_episodes: 60
-  gamma: 0.99
-  q_init: -100.0
-  learning_rate: 0.1
-  visit_decay: 0.0
-  exploration_initial_eps: 0.5
-  exploration_final_eps: 0.2
-  exploration_fraction: 1.0
-  exploration_delta: [2, 1, 2]
-  demo_replay_order: reverse
-  demo_epochs: 10
-  policy_kwargs:
-    tie_break: most_visited
   monitor_kwargs: "dict(info_keywords=('is_success',))"
 OmniRobotGoToBallNonStationary-v0: *robot
 
