@@ -66,11 +66,9 @@ LABELS = {
     "qlb": "Q_LB",
     "pwcq": "PWC-Q",
     "pwcqlb": "PWC-Q_LB",
-    "pwcqlb-paper-exact": "PWC-Q_LB, paper-exact (no departure; preset α, ε, δ)",
+    "pwcqlb-paper-exact": "PWC-Q_LB, paper-exact (first-index ties; the preset's α, ε, δ)",
     "pwcqlb-earlier-preset": "PWC-Q_LB, paper-exact with the earlier preset's α, ε, δ",
-    "pwcqlb-chronological": "PWC-Q_LB, chronological replay",
-    "pwcqlb-one-pass": "PWC-Q_LB, one pass over the demonstrations",
-    "pwcqlb-first-tie": "PWC-Q_LB, first-index tie break",
+    "pwcqlb-reverse-replay": "PWC-Q_LB + reverse replay, 10 passes (a departure)",
     "pwcqlb-ordinary-eps": "PWC-Q_LB, ordinary ε-greedy (δ = None)",
     "pwcqlb-no-demos": "PWC-Q_LB, no demonstration phase",
 }
@@ -87,13 +85,12 @@ EARLIER_PRESET = {
     "exploration_delta": [1, 1, 1],
 }
 #: ablations on the stationary env: name → (algo, overrides of TwoPhaseConfig). The recommended PWC-Q_LB
-#: (the preset) beside the paper-exact algorithm and each departure taken away on its own.
+#: (the preset, whose one departure is the most-visited tie break) beside the paper-exact algorithm, the
+#: earlier preset, another departure (reverse replay), and the paper's two safety ingredients taken away.
 ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "pwcqlb-paper-exact": ("pwcqlb", {"hyperparameters": PAPER_EXACT}),
     "pwcqlb-earlier-preset": ("pwcqlb", {"hyperparameters": EARLIER_PRESET}),
-    "pwcqlb-chronological": ("pwcqlb", {"hyperparameters": {"demo_replay_order": "chronological"}}),
-    "pwcqlb-one-pass": ("pwcqlb", {"hyperparameters": {"demo_epochs": 1}}),
-    "pwcqlb-first-tie": ("pwcqlb", {"hyperparameters": {"policy_kwargs": {"tie_break": "first"}}}),
+    "pwcqlb-reverse-replay": ("pwcqlb", {"hyperparameters": {"demo_replay_order": "reverse", "demo_epochs": 10}}),
     "pwcqlb-ordinary-eps": ("pwcqlb", {"hyperparameters": {"exploration_delta": None}}),
     "pwcqlb-no-demos": ("pwcqlb", {"demo_episodes": 0}),
 }
