@@ -48,7 +48,7 @@ def parse_setting(text: str) -> tuple[str, dict]:
 
 
 def floor_stats(model: Any) -> dict[str, float]:
-    """(0) How much of what was tried sits at the −100 start."""
+    """(0) How much of what was tried sits at the −100 start, and the best tried value of the visited cells."""
     q, visits = np.asarray(model.q_table), model.policy.visits
     tried = visits > 0
     best_tried = np.where(tried, q, -np.inf).max(axis=1)
@@ -57,6 +57,7 @@ def floor_stats(model: Any) -> dict[str, float]:
         "tried pairs at floor": float((q[tried] <= FLOOR).mean()),
         "cells with best tried at floor": int(((best_tried <= FLOOR) & visited).sum()),
         "visited cells": int(visited.sum()),
+        "best tried value (median of visited cells)": float(np.median(best_tried[visited])),
     }
 
 
@@ -80,7 +81,7 @@ def greedy_trials(model: Any, n_trials: int = TRIALS) -> list[tuple[int, list[tu
 def cycle_cells(path: list[tuple[int, int]], n_angles: int) -> tuple[int, int] | None:
     """(a) The two cells of one distance ring a timed-out trial's last 50 steps stay in, if it does."""
     tail = collections.Counter(cell for cell, _ in path[-50:])
-    if len(tail) > 2:
+    if len(tail) != 2:  # one cell is a stall, more is not a two-cell cycle
         return None
     cells = sorted(tail)
     rings = {cell // n_angles for cell in cells}
@@ -218,11 +219,13 @@ def main() -> None:
         mine = [r for r in reports if r["setting"] == name]
         timeouts, cycles = sum(r["timeouts"] for r in mine), sum(r["two-cell cycles"] for r in mine)
         floor = statistics.mean(r["after pretraining"]["tried pairs at floor"] for r in mine)
+        best = statistics.mean(r["after pretraining"]["best tried value (median of visited cells)"] for r in mine)
         print(
-            f"{name}: tried pairs at −100 after pretraining {floor:.0%}; "
+            f"{name}: tried pairs at −100 after pretraining {floor:.0%} (median best tried value {best:.1f}); "
             f"pretrained greedy {statistics.mean(r['after pretraining']['pretrained greedy steps'] for r in mine):.1f}"
             f" steps; final greedy {statistics.mean(r['final greedy steps'] for r in mine):.1f} steps; "
-            f"timeouts {timeouts}/{TRIALS * len(mine)}, of them two-cell cycles {cycles}"
+            f"timeouts {timeouts}/{TRIALS * len(mine)}, of them two-cell cycles {cycles}, stalls "
+            f"{sum(r['final timeouts by kind'].get('stall', 0) for r in mine)}"
         )
         midrun = sum(
             (collections.Counter(r["mid-run traced trials after a protocol timeout"]) for r in mine),
