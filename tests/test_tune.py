@@ -168,12 +168,13 @@ def test_a_trial_left_running_by_a_killed_process_is_failed_and_run_again(tmp_pa
 
 
 def running_trials(out: Path) -> list[optuna.trial.FrozenTrial]:
-    """The study's running trials that have recorded their worker (empty before the study exists)."""
+    """The study's running trials that have recorded their worker and sampled their configuration (empty before
+    the study exists): a trial caught earlier would be killed before it has parameters to queue again."""
     try:
         trials = load(out).get_trials(states=(TrialState.RUNNING,))
     except KeyError:  # no study yet
         return []
-    return [t for t in trials if "worker" in t.user_attrs]
+    return [t for t in trials if "worker" in t.user_attrs and "hyperparameters" in t.user_attrs]
 
 
 def test_the_snippet_is_toml_of_the_algorithms_hyperparameters(tmp_path, fake, capsys) -> None:
@@ -207,7 +208,7 @@ def test_bad_input_is_one_line_before_any_work(tmp_path, capsys, fake, arguments
     if space is not None:
         (tmp_path / "space.toml").write_text(space)
         arguments = [*arguments, "--space", str(tmp_path / "space.toml")]
-    with pytest.raises(SystemExit) as exit_info:
+    with pytest.raises(SystemExit, match=r"^2$") as exit_info:  # str(SystemExit(2)) is its code
         main([*FAKE, *arguments, "--out", str(tmp_path / "out")])
     error = capsys.readouterr().err.strip().splitlines()
     assert exit_info.value.code == 2 and len(error) == 1 and error[0].startswith("sb3-pwcq tune: error: ")
@@ -215,14 +216,14 @@ def test_bad_input_is_one_line_before_any_work(tmp_path, capsys, fake, arguments
 
 
 def test_an_env_whose_preset_has_no_search_space_names_the_fix(capsys, tmp_path) -> None:
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit, match=r"^2$"):
         main(["--env", "CartPole-v1", "--demo-episodes", "0", "--out", str(tmp_path)])
     assert "has no preset, so no search space; pass --space FILE.toml" in capsys.readouterr().err
 
 
 def test_resuming_with_another_protocol_is_refused(tmp_path, fake, capsys) -> None:
     main(["--trials", "1", *FAKE, "--out", str(tmp_path)])
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit, match=r"^2$"):
         main(["--trials", "2", *FAKE, "--episodes", "20", "--out", str(tmp_path)])
     assert "was run with --episodes 10 (this command: --episodes 20)" in capsys.readouterr().err
     assert len(load(tmp_path).trials) == 1
