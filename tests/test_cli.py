@@ -71,14 +71,17 @@ def no_work(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """Stop at any recording, training, evaluation or picture (in a fresh working folder)."""
     monkeypatch.chdir(tmp_path)
 
-    def refuse(*args: Any, **kwargs: Any) -> None:
-        raise WorkStarted
+    def refuse(name: str) -> Any:
+        def stub(*args: Any, **kwargs: Any) -> None:
+            raise WorkStarted(f"{name} started")
+
+        return stub
 
     for name in ("record_demonstrations", "run_two_phase"):
-        monkeypatch.setattr(f"sb3_pwcq.experiment.{name}", refuse)
+        monkeypatch.setattr(f"sb3_pwcq.experiment.{name}", refuse(name))
     for name in ("run_train", "run_evaluate", "run_show"):
-        monkeypatch.setattr(cli_module, name, refuse)
-    monkeypatch.setattr("sb3_pwcq.reproduce.main", refuse)
+        monkeypatch.setattr(cli_module, name, refuse(name))
+    monkeypatch.setattr("sb3_pwcq.reproduce.main", refuse("reproduce.main"))
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +115,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
 def expect_usage_error(capfd: pytest.CaptureFixture, argv: list[str], *named: str) -> str:
     """``main(argv)`` exits with status 2 and one line on stderr naming ``named``, before any work, fast."""
     start = time.perf_counter()
-    with pytest.raises(SystemExit) as exit_info:
+    with pytest.raises(SystemExit, match=r"^2$") as exit_info:  # str(SystemExit(2)) is its code
         main(argv)
     elapsed = time.perf_counter() - start
     err = capfd.readouterr().err
@@ -227,7 +230,7 @@ def test_train_refuses_a_read_only_out(capfd, no_work, tmp_path) -> None:
 
 
 def test_a_valid_train_command_reaches_the_work_and_creates_out(no_work, tmp_path) -> None:
-    with pytest.raises(WorkStarted):
+    with pytest.raises(WorkStarted, match=r"^run_train started$"):
         main(train("--set", "learning_rate=0.2", "--set", "exploration_delta=[1, 2, 1]", out=str(tmp_path / "a/b")))
     assert (tmp_path / "a/b").is_dir() and not list((tmp_path / "a/b").iterdir())  # the probe file is gone
 
@@ -250,7 +253,7 @@ def test_evaluate_and_show_mistakes(capfd, no_work, files, lake) -> None:
     expect_usage_error(capfd, ["evaluate", model, "--env-kwargs", '{"slippery": 1}'], "takes no 'slippery'")
     expect_usage_error(capfd, ["show", model, "--out", str(files.under_file)], "--out", "cannot be written")
     expect_usage_error(capfd, ["show", model, "--video", "--env", "CartPole-v1"], "CartPole-v1")
-    with pytest.raises(WorkStarted):  # the model's name without .zip, as SB3 takes it
+    with pytest.raises(WorkStarted, match=r"^run_evaluate started$"):  # the model's name without .zip, as SB3 takes it
         main(["evaluate", str(lake / "model")])
 
 
@@ -285,7 +288,7 @@ def test_reproduce_refuses_an_unwritable_out(capfd, no_work, files) -> None:
 
 
 def test_reproduce_delegates_a_valid_command(no_work, tmp_path) -> None:
-    with pytest.raises(WorkStarted):
+    with pytest.raises(WorkStarted, match=r"^reproduce\.main started$"):
         main(["reproduce", "--algos", "q", "--seeds", "0", "--no-progress", "--out", str(tmp_path / "grid")])
 
 
@@ -334,7 +337,7 @@ def test_a_failed_write_after_training_keeps_the_model(capfd, monkeypatch, tmp_p
         "2",
         out=str(tmp_path / "out"),
     )
-    with pytest.raises(SystemExit) as exit_info:
+    with pytest.raises(SystemExit, match=r"^1$") as exit_info:
         main(argv)
     err = capfd.readouterr().err
     assert exit_info.value.code == 1 and len(err.splitlines()) == 1 and "No space left on device" in err
@@ -343,7 +346,7 @@ def test_a_failed_write_after_training_keeps_the_model(capfd, monkeypatch, tmp_p
     assert load_model(rescue / "model.zip").num_timesteps == 12 and len(read_trials_csv(rescue / "exploit.csv")) == 3
 
     monkeypatch.setattr("sb3_pwcq.experiment.write_outputs", lambda *args: 1 / 0)  # a bug: its traceback, and a rescue
-    with pytest.raises(ZeroDivisionError):
+    with pytest.raises(ZeroDivisionError, match="division by zero"):
         main(argv)
     assert len(list(tmp_path.glob("sb3-pwcq-rescue-*"))) == 2 and "instead" in capfd.readouterr().err
 

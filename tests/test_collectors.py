@@ -69,14 +69,20 @@ def test_per_step_collector_updates_every_step() -> None:
 def test_truncation_closes_held_action_and_bootstraps() -> None:
     # TimeLimit 4: segment 0 (x: 0→3) closes on the cell change; segment 1 starts in cell 1 and is cut at
     # x = 4, still in cell 1: the one documented self-update, bootstrapping from the last observation.
+    # Cell 1 starts at 6 (action 0) so that the bootstrap max Q(1,·) is not zero and each mistake gives its own value.
     env = gym.wrappers.TimeLimit(Ramp(), max_episode_steps=4)
-    model = no_ties(PWCQ(env, policy_kwargs=EVERY_3, seed=0, **HAND))
+    model = PWCQ(env, policy_kwargs=EVERY_3, seed=0, **HAND)
+    model.q_table = np.array([[0.0, -50.0], [6.0, -50.0], [0.0, -50.0], [0.0, -50.0]])
     updates = record_updates(model)
     model.learn(total_timesteps=4)
     assert updates == [(0, 1, False), (1, 1, False)]
-    # Q(1,0) = .5 (4 + .5 · max Q(1,·)) with max Q(1,·) = 0 at that moment
-    assert model.q_table[1, 0] == 2.0
-    assert model.q_table[0, 0] == 0.5 * 2.75
+    # segment 0 (3 steps, G = 2.75): U = 2.75 + .125 · max Q(1,·) = 2.75 + .75 = 3.5 → Q(0,0) = .5 · 3.5 = 1.75
+    assert model.q_table[0, 0] == 1.75
+    # segment 1 (1 step, r = 4), cut: U = 4 + .5 · max Q(1,·) = 4 + 3 = 7 → Q(1,0) = 6 + .5 (7 − 6) = 6.5.
+    # As a termination it would be U = 4 → 5; bootstrapping from the reset observation (cell 0, max 1.75)
+    # U = 4.875 → 5.4375; from nothing (max Q = 0, as the old test set it up) 6 + .5 (4 − 6) = 5.
+    assert model.q_table[1, 0] == 6.5
+    assert model.policy.visits.sum() == 2
 
 
 def test_two_envs_hold_their_own_segments() -> None:

@@ -90,8 +90,44 @@ def test_log_pictures_writes_tensorboard_images(tmp_path: Path) -> None:
     assert image.step == 7 and image.width > 300
 
 
-def test_log_pictures_without_tensorboard_does_not_fail(lake_model: QLearning) -> None:
-    log_pictures(lake_model)  # the logger has no tensorboard output
+def test_log_pictures_without_tensorboard_does_not_fail(lake_model: QLearning, tmp_path: Path) -> None:
+    """Without a tensorboard output the pictures are recorded for tensorboard only: the other outputs show
+    nothing of them, nothing fails, and every figure is closed."""
+    import io
+
+    import matplotlib.pyplot as plt
+    from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, JSONOutputFormat, KVWriter, Logger
+
+    class Recorder(KVWriter):
+        def __init__(self) -> None:
+            self.dumps: list[tuple[dict, dict, int]] = []
+
+        def write(self, key_values: dict, key_excluded: dict, step: int = 0) -> None:
+            self.dumps.append((dict(key_values), dict(key_excluded), step))
+
+    text, recorder = io.StringIO(), Recorder()
+    outputs = [
+        HumanOutputFormat(text),
+        CSVOutputFormat(str(tmp_path / "p.csv")),
+        JSONOutputFormat(str(tmp_path / "p.json")),
+    ]
+    saved_logger = lake_model.logger
+    lake_model.set_logger(Logger(folder=None, output_formats=[*outputs, recorder]))
+    open_figures = plt.get_fignums()
+    try:
+        lake_model.logger.record("train/marker", 1.0)
+        log_pictures(lake_model)  # the logger has no tensorboard output
+    finally:
+        lake_model.set_logger(saved_logger)
+        for output in outputs:
+            output.close()
+    ((values, excluded, step),) = recorder.dumps  # one dump, at the model's step
+    assert step == lake_model.num_timesteps == 2000
+    assert set(values) == {"train/marker", "pictures/q_values"}  # FrozenLake: no policy map
+    assert set(excluded["pictures/q_values"]) == {"stdout", "log", "json", "csv"}
+    assert "marker" in text.getvalue() and "pictures" not in text.getvalue()
+    assert "pictures" not in (tmp_path / "p.csv").read_text() and "pictures" not in (tmp_path / "p.json").read_text()
+    assert plt.get_fignums() == open_figures  # the figure was closed after the dump
 
 
 def test_record_rollout_writes_an_animated_gif(robot_model: PWCQLB, tmp_path: Path) -> None:

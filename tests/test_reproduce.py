@@ -63,7 +63,7 @@ def test_a_grid_must_be_entered_and_a_failed_start_leaves_no_live_display() -> N
     with pytest.raises(RuntimeError, match="context manager"):
         Grid("serial", show_progress=False).map(square, [{"x": 1}])
     grid = Grid("local", workers=0)
-    with pytest.raises(ValueError), grid:
+    with pytest.raises(ValueError, match="max_workers must be greater than 0"), grid:
         pass
     assert not grid._progress.live.is_started
 
@@ -131,9 +131,9 @@ def test_a_failing_job_is_reported_and_does_not_cancel_the_others(tmp_path, caps
 def test_replacing_never_leaves_a_half_written_file(tmp_path) -> None:
     path = tmp_path / "run.csv"
     path.write_text("old")
-    with pytest.raises(KeyboardInterrupt), replacing(path) as temporary:
+    with pytest.raises(KeyboardInterrupt, match="interrupted mid-write"), replacing(path) as temporary:
         temporary.write_text("half")
-        raise KeyboardInterrupt
+        raise KeyboardInterrupt("interrupted mid-write")
     assert path.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["run.csv"]
     with replacing(path) as temporary:
         temporary.write_text("new")

@@ -15,7 +15,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pwcq import PWCQ, PWCQLB, QLB, QHat, QLearning
 from sb3_pwcq.vec_env import ArrayCopyDummyVecEnv
-from tests.toy_envs import Faulty, Ramp
+from tests.toy_envs import Chain, Faulty, Ramp
 
 ALL = [QLearning, QHat, QLB, PWCQ, PWCQLB]
 
@@ -108,9 +108,14 @@ def test_q_table_is_live_and_read_only() -> None:
 def test_vec_env_two_envs_and_batched_predict() -> None:
     venv = make_vec_env(lake, n_envs=2, seed=0)
     model = PWCQLB(venv, seed=0).learn(total_timesteps=2000)
-    actions, _ = model.predict(venv.reset(), deterministic=True)
+    observations = venv.reset()
+    actions, _ = model.predict(observations, deterministic=True)
     assert actions.shape == (2,)
-    assert model.num_timesteps == 2000
+    assert actions.tolist() == [int(model.predict(o, deterministic=True)[0]) for o in observations]
+    assert actions.tolist() == [int(model.q_table[o].argmax()) for o in observations.tolist()]
+    assert model.num_timesteps == 2000  # 1000 steps of each sub-env
+    episodes = sum(len(env.get_episode_lengths()) for env in venv.envs)
+    assert model._episode_num == episodes and sum(sum(env.get_episode_lengths()) for env in venv.envs) <= 2000
 
 
 def test_multidiscrete_actions_come_back_in_env_format() -> None:
@@ -122,9 +127,15 @@ def test_multidiscrete_actions_come_back_in_env_format() -> None:
             return super().step(0)
 
     model = PWCQ(TwoActuators(), policy_kwargs=dict(bins=[4]), exploration_delta=1, seed=0).learn(total_timesteps=200)
+    values = np.zeros((4, 6))
+    values[0, 5] = values[3, 1] = 1.0  # cell 0 (x = 1): index 5 = (1, 2); cell 3 (x = 11): index 1 = (0, 1)
+    model.q_table = values
     single, _ = model.predict(np.array([1.0], dtype=np.float32), deterministic=True)
-    batch, _ = model.predict(np.array([[1.0], [11.0]], dtype=np.float32), deterministic=False)
-    assert single.shape == (2,) and batch.shape == (2, 2)
+    assert single.shape == (2,) and single.tolist() == [1, 2]
+    batch, _ = model.predict(np.array([[1.0], [11.0]], dtype=np.float32), deterministic=True)
+    assert batch.shape == (2, 2) and batch.tolist() == [[1, 2], [0, 1]]
+    explored, _ = model.predict(np.array([[1.0], [11.0]], dtype=np.float32), deterministic=False)
+    assert explored.shape == (2, 2) and all(model.action_space.contains(a) for a in explored)
 
 
 def test_callbacks_and_evaluate_policy(tmp_path) -> None:
@@ -134,10 +145,20 @@ def test_callbacks_and_evaluate_policy(tmp_path) -> None:
     )
     checkpoints = CheckpointCallback(save_freq=1000, save_path=str(tmp_path), name_prefix="ql")
     model.learn(total_timesteps=3000, callback=[eval_callback, checkpoints], progress_bar=True)
-    assert len(eval_callback.evaluations_timesteps) == 6
-    assert len(list(tmp_path.glob("ql_*_steps.zip"))) == 3
-    mean_reward, _ = evaluate_policy(model, lake(), n_eval_episodes=3)
-    assert 0.0 <= mean_reward <= 1.0
+    assert eval_callback.evaluations_timesteps == [500, 1000, 1500, 2000, 2500, 3000]
+    assert sorted(p.name for p in tmp_path.glob("ql_*_steps.zip")) == [f"ql_{n}_steps.zip" for n in (1000, 2000, 3000)]
+    # FrozenLake 4x4 without slip: the trained greedy policy reaches the goal (return 1) every time; an untrained
+    # table's greedy action is 0 (left) everywhere, which never leaves the start (return 0), as does a random walk
+    # of the same length most of the time
+    mean_reward, std_reward = evaluate_policy(model, lake(), n_eval_episodes=3)
+    assert (mean_reward, std_reward) == (1.0, 0.0)
+    assert eval_callback.last_mean_reward == 1.0 and eval_callback.best_mean_reward == 1.0
+    np.testing.assert_array_equal(QLearning.load(tmp_path / "ql_3000_steps").q_table, model.q_table)
+    assert evaluate_policy(QLearning(lake(), seed=0), lake(), n_eval_episodes=3) == (0.0, 0.0)
+    random_returns = [
+        evaluate_policy(QLearning(lake(), seed=s), lake(), n_eval_episodes=20, deterministic=False)[0] for s in range(2)
+    ]
+    assert max(random_returns) < 0.5  # ε = 1 before learning: a random walk rarely finds the goal
     stop = QLearning(lake(), seed=0)
     stop.learn(total_timesteps=100_000, callback=StopTrainingOnMaxEpisodes(max_episodes=5))
     assert stop._episode_num == 5
@@ -156,9 +177,12 @@ def test_callback_sees_the_table_including_its_step() -> None:
 
 def test_set_env() -> None:
     model = trained(PWCQ)
+    visits = int(model.policy.visits.sum())
     model.set_env(lake())
+    assert model._last_obs is None and model.collector.held == [-1]  # the new env starts afresh
     model.learn(total_timesteps=200, reset_num_timesteps=False)
     assert isinstance(model.get_env(), ArrayCopyDummyVecEnv)
+    assert model.num_timesteps == 3200 and model.policy.visits.sum() > visits  # it learns on the new env
 
 
 def test_plain_env_is_wrapped_like_sb3_and_learns_the_same_table() -> None:
@@ -177,11 +201,20 @@ def test_plain_env_is_wrapped_like_sb3_and_learns_the_same_table() -> None:
     assert not np.any(vec_env.buf_obs[None] == -99.0)
 
 
+def recorded(model) -> Recorder:
+    recorder = Recorder()
+    model.set_logger(Logger(folder=None, output_formats=[recorder]))
+    return recorder
+
+
+NO_EXPLORATION = dict(exploration_initial_eps=0.0, exploration_final_eps=0.0)
+EVERY_3 = dict(bins=[[0, 3, 6, 9, 12]])  # Ramp's cell changes every 3 steps
+
+
 def test_logger_keys_and_silent_logger_before_learning() -> None:
     model = PWCQLB(lake(), seed=0)
     model.logger.record("anything", 1)  # a logger exists before learn()
-    recorder = Recorder()
-    model.set_logger(Logger(folder=None, output_formats=[recorder]))
+    recorder = recorded(model)
     model.learn(total_timesteps=3000, log_interval=10)
     keys = set().union(*recorder.dumps)
     for key in [
@@ -198,12 +231,65 @@ def test_logger_keys_and_silent_logger_before_learning() -> None:
         "train/lower_bound_fraction",
     ]:
         assert key in keys, key
-    assert 0.0 <= recorder.dumps[-1]["train/lower_bound_fraction"] <= 1.0
-    assert recorder.dumps[-1]["train/hold_steps_mean"] >= 1.0
+    assert recorder.dumps[-1]["time/total_timesteps"] == 3000 and recorder.dumps[-1]["train/learning_rate"] == 0.5
+    assert recorder.dumps[-1]["train/n_updates"] == int(model.policy.visits.sum())
     plain = QLearning(lake(), seed=0)
-    plain.set_logger(Logger(folder=None, output_formats=[recorder := Recorder()]))
+    recorder = recorded(plain)
     plain.learn(total_timesteps=500)
     assert not {"train/hold_steps_mean", "train/lower_bound_fraction"} & set().union(*recorder.dumps)
+
+
+def test_logged_td_error_lower_bound_fraction_and_hold_steps_by_hand() -> None:
+    """``train/td_error`` = mean |U − Q|, ``train/lower_bound_fraction`` = share of updates with U < Q,
+    ``train/hold_steps_mean`` = env steps per held action, on one Ramp episode (γ = α = .5, table at 10)."""
+    model = PWCQLB(
+        Ramp(), policy_kwargs=EVERY_3, seed=0, learning_rate=0.5, gamma=0.5, visit_decay=0.0, **NO_EXPLORATION
+    )
+    model.q_table = np.array([[10.0, -50.0]] * 4)
+    recorder = recorded(model)
+    model.learn(total_timesteps=12, log_interval=1)
+    # returns of the 3-step segments: G = 2.75, 8, 13.25, 18.5 (test_collectors.py::test_smdp_update_by_hand);
+    # max Q(s',·) = 10 when each is applied:
+    # (s0): U = 2.75 + .125·10 = 4     < 10 → Q = 4      |U − Q| = 6
+    # (s1): U = 8 + .125·10 = 9.25     < 10 → Q = 9.25   |U − Q| = .75
+    # (s2): U = 13.25 + .125·10 = 14.5 ≥ 10 → Q = 12.25  |U − Q| = 4.5
+    # (s3): terminal, U = 18.5         ≥ 10 → Q = 14.25  |U − Q| = 8.5
+    np.testing.assert_array_equal(model.q_table[:, 0], [4.0, 9.25, 12.25, 14.25])
+    (dump,) = recorder.dumps
+    assert dump["train/td_error"] == (6 + 0.75 + 4.5 + 8.5) / 4
+    assert dump["train/lower_bound_fraction"] == 0.5
+    assert dump["train/hold_steps_mean"] == 3.0
+    assert dump["train/n_updates"] == 4 and dump["train/q_mean"] == pytest.approx((39.75 - 200) / 8)
+    assert (dump["rollout/ep_rew_mean"], dump["rollout/ep_len_mean"]) == (78.0, 12.0)  # 1 + 2 + ... + 12
+    # a truncated episode: the held action of cell 1 is cut after 2 steps, so 5 steps over 2 segments
+    cut = PWCQLB(gym.wrappers.TimeLimit(Ramp(), max_episode_steps=5), policy_kwargs=EVERY_3, seed=0, **NO_EXPLORATION)
+    cut_recorder = recorded(cut)
+    cut.learn(total_timesteps=5, log_interval=1)
+    assert cut_recorder.dumps[0]["train/hold_steps_mean"] == 2.5
+
+
+def test_per_step_statistics_by_hand_and_no_pwc_or_lower_bound_keys() -> None:
+    model = QLearning(Chain(), seed=0, learning_rate=0.5, gamma=0.9, visit_decay=0.0, **NO_EXPLORATION)
+    model.q_table = np.array([[0.0, -50.0]] * 3)
+    recorder = recorded(model)
+    model.learn(total_timesteps=2, log_interval=1)
+    # |U − Q|: step 1: |−1 − 0| = 1 ; step 2: |10 − 0| = 10
+    (dump,) = recorder.dumps
+    assert dump["train/td_error"] == 5.5 and dump["train/n_updates"] == 2
+    assert not {"train/hold_steps_mean", "train/lower_bound_fraction"} & set(dump)
+    qlb = QLB(Chain(), seed=0, learning_rate=0.5, gamma=0.9, visit_decay=0.0, **NO_EXPLORATION)
+    qlb.q_table = np.array([[0.0, -50.0]] * 3)
+    qlb_recorder = recorded(qlb)
+    qlb.learn(total_timesteps=2, log_interval=1)
+    assert qlb_recorder.dumps[0]["train/lower_bound_fraction"] == 0.5  # U = −1 < 0 once, U = 10 ≥ 0 once
+    assert "train/hold_steps_mean" not in qlb_recorder.dumps[0]
+    hat = QHat(Chain(), seed=0, q_init=20.0, gamma=0.9, **NO_EXPLORATION)
+    hat.q_table = np.array([[20.0, 15.0]] * 3)
+    hat_recorder = recorded(hat)
+    hat.learn(total_timesteps=2, log_interval=1)
+    # Heger: |U − Q| = |−1 + .9·20 − 20| = 3, |10 − 20| = 10; no step size, so no train/learning_rate
+    assert hat_recorder.dumps[0]["train/td_error"] == 6.5 and "train/learning_rate" not in hat_recorder.dumps[0]
+    assert "train/lower_bound_fraction" not in hat_recorder.dumps[0]
 
 
 @pytest.mark.parametrize("algo_class", ALL)
@@ -259,7 +345,7 @@ def test_greedy_cache_stays_exact_under_random_writes() -> None:
 @pytest.mark.parametrize("algo_class", [QLearning, PWCQLB])
 def test_interrupted_learn_leaves_a_saveable_consistent_model(algo_class: type, exception: type, tmp_path) -> None:
     model = algo_class(Faulty(fail_at=50, exception=exception), seed=0)
-    with pytest.raises(exception):
+    with pytest.raises(exception, match="sensor cable unplugged"):  # Faulty's own exception, not another
         model.learn(total_timesteps=1000)
     assert model.num_timesteps == 49
     if algo_class is QLearning:

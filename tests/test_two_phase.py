@@ -24,7 +24,7 @@ from sb3_pwcq.cli import main
 from sb3_pwcq.experiment import read_trials_csv
 from sb3_pwcq_envs import SuboptimalController
 from tests.test_sb3_citizenship import Recorder
-from tests.toy_envs import Chain
+from tests.toy_envs import Chain, Corridor
 
 ROBOT = "OmniRobotGoToBall-v0"
 
@@ -140,7 +140,7 @@ def test_not_an_npz_and_pickled_content(tmp_path) -> None:
     (tmp_path / "notes.npz").write_text("hello")
     with pytest.raises(DemonstrationFormatError, match="not a readable"):
         Demonstrations.load(tmp_path / "notes.npz")
-    with pytest.raises(DemonstrationFormatError):
+    with pytest.raises(DemonstrationFormatError, match="field 'actions' cannot be read without pickle"):
         Demonstrations.load(corrupt(tmp_path, actions=np.array([{}, {}, {}], dtype=object)))
 
 
@@ -166,6 +166,41 @@ def test_pwc_replay_switch_inside_a_cell_by_hand() -> None:
     model.pretrain(hand_recording())
     np.testing.assert_array_equal(model.q_table, [[3.5, 1.5], [0.0, 5.0], [0.0, 0.0]])
     assert model.num_timesteps == 0
+
+
+def test_a_switch_inside_a_cell_bootstraps_from_the_action_switched_to() -> None:
+    """README: the target bootstraps from ``Q(s, a_next)``, never from ``Q(s, a)``. Three actions, so that
+    ``Q(s, a_next)`` (2) differs from ``Q(s, a)`` (6), from ``max Q(s, ·)`` (8) and from no bootstrap."""
+    recording = Demonstrations(
+        observation_space=spaces.Discrete(3),
+        action_space=spaces.Discrete(3),
+        observations=np.array([0, 0, 1]),
+        actions=np.array([0, 2, 2]),  # a0 in s0, then a2 in s0 (the switch), then a2 in s1
+        rewards=np.array([-1.0, -1.0, 10.0]),
+        next_observations=np.array([0, 1, 2]),
+        terminated=np.array([False, False, True]),
+        truncated=np.array([False, False, False]),
+    )
+    start = np.array([[6.0, 8.0, 2.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    model = PWCQ(Corridor(3), seed=0, **HAND)
+    # the segments: (cell, action, return, discount, steps, next cell, terminated, action switched to)
+    assert model._demonstration_segments(recording) == [
+        (0, 0, -1.0, 0.5, 1, 0, False, 2),
+        (0, 2, -1.0, 0.5, 1, 1, False, -1),
+        (1, 2, 10.0, 0.5, 1, 2, True, -1),
+    ]
+    model.q_table = start
+    model.pretrain(recording)
+    # (s0, a0): U = −1 + .5·Q(s0, a2) = 0 → Q(0,0) = 6 + .5(0 − 6) = 3   [Q(s0, a0): 4 ; max: 4.5 ; none: 2.5]
+    # (s0, a2) → s1: U = −1 + .5·max Q(s1,·) = −1 → Q(0,2) = 2 + .5(−1 − 2) = .5 ; (s1, a2) terminal: Q(1,2) = 5
+    np.testing.assert_array_equal(model.q_table, [[3.0, 8.0, 0.5], [0.0, 0.0, 5.0], [0.0, 0.0, 0.0]])
+    lower = PWCQLB(Corridor(3), seed=0, **HAND)
+    lower.q_table = start
+    lower.pretrain(recording)
+    # the lower bound takes U < Q at once: Q(0,0) = U = 0 (from Q(s0, a0) it would be 2), Q(0,2) = −1
+    np.testing.assert_array_equal(lower.q_table, [[0.0, 8.0, -1.0], [0.0, 0.0, 5.0], [0.0, 0.0, 0.0]])
+    per_step = QLearning(Corridor(3), seed=0, **HAND)  # per step: no segment spans a switch
+    assert [segment[-1] for segment in per_step._demonstration_segments(recording)] == [-1, -1, -1]
 
 
 def test_per_step_replay_by_hand() -> None:
@@ -287,7 +322,7 @@ def test_cli_overrides_and_reused_demos(tmp_path, robot_demos: Demonstrations) -
 
     model = load_model(tmp_path / "run" / "model.zip")
     assert model.exploration_delta == [0, 1, 0] and model.q_init == 50 and model.algorithm_name == "QHat"
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit, match=r"^2$"):  # argparse: invalid choice
         main(["train", "--algo", "dqn", "--out", str(tmp_path / "x")])
 
 

@@ -68,9 +68,9 @@ def test_flattening_last_index_varies_fastest() -> None:
 @pytest.mark.parametrize("bad", [-1, 1296, 10_000])
 def test_flattening_rejects_out_of_range_indices(bad: int) -> None:
     env = FlattenMultiDiscreteAction(RecordingEnv())
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=rf"action index {bad} is outside Discrete\(1296\)"):
         env.to_multi(bad)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="invalid entry in coordinates array"):  # numpy's ravel_multi_index
         env.to_flat([6, 0, 0])
 
 
@@ -82,7 +82,7 @@ def test_flattening_rejects_other_spaces_with_a_type_error(space: spaces.Space) 
 
 @pytest.mark.parametrize("space", [spaces.MultiDiscrete([[2, 3], [4, 5]]), spaces.MultiDiscrete([3, 4], start=[1, 0])])
 def test_flattening_rejects_unsupported_multidiscrete(space: spaces.Space) -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"Only a one-dimensional nvec|non-zero start"):
         FlattenMultiDiscreteAction(RecordingEnv(space))
 
 
@@ -121,30 +121,72 @@ def load_baselines() -> Any:
     return importlib.import_module("baselines")
 
 
+def assert_trial_rows(rows: list[dict[str, str]]) -> None:
+    """Rows of trials as the protocol writes them: numbered 1.., one every 5 learning episodes, each a robot
+    episode of at most 200 steps whose return is −1 a step and +10 on success."""
+    assert [int(r["index"]) for r in rows] == list(range(1, len(rows) + 1))
+    assert [int(r["learning_episodes"]) for r in rows] == [5 * (i + 1) for i in range(len(rows))]
+    timesteps = [int(r["learning_timesteps"]) for r in rows]
+    assert timesteps == sorted(timesteps) and all(t >= 5 * (i + 1) for i, t in enumerate(timesteps))
+    for r in rows:
+        steps, success = int(r["steps"]), r["success"] == "True"
+        assert 1 <= steps <= 200 and r["success"] in ("True", "False")
+        assert float(r["episode_return"]) == (11.0 - steps if success else -float(steps))
+        assert success or steps == 200  # a trial that does not reach the ball runs into the time limit
+
+
 def test_baselines_smoke_writes_csvs(tmp_path: Path) -> None:
     """A tiny budget, one seed, DQN + PPO + A2C through the pool: per-run CSVs, aggregate, table and plot."""
+    import json
+
     baselines = load_baselines()
-    # called alone (no pool): 400 steps are only a few learning episodes, so maybe no trial yet
+    fields = list(ExploitationTrial.__dataclass_fields__)
+    # called alone (no pool): 400 steps are at most 2 learning episodes of 200 (a random start seldom ends
+    # sooner), so no trial yet: the first comes after 5 learning episodes
     trials, demo_steps = baselines.run_baseline("a2c", "OmniRobotGoToBall-v0", 0, 400, tmp_path / "alone", "tiny")
-    assert demo_steps == 0 and (trials == [] or all(isinstance(t, ExploitationTrial) for t in trials))
-    assert (tmp_path / "alone" / "a2c-tiny-s0.csv").read_text().startswith("index,learning_episodes,steps")
+    assert (trials, demo_steps) == ([], 0)
+    assert (tmp_path / "alone" / "a2c-tiny-s0.csv").read_text().splitlines() == [",".join(fields)]
 
     out = tmp_path / "grid"
     tiny = ["--budget", "600", "--which", "1x", "--seeds", "0", "--workers", "2", "--demo-episodes", "2"]
     baselines.main([*tiny, "--out", str(out)])
-    fields = list(ExploitationTrial.__dataclass_fields__)
+    runs = json.loads((out / "runs.json").read_text())
+    assert sorted(runs) == [f"{m}-1x-s0" for m in ("a2c", "dqn", "dqn-demos", "ppo")]
+    per_run = {}
     for method in ("dqn", "ppo", "a2c", "dqn-demos"):
         with (out / f"{method}-1x-s0.csv").open(newline="") as handle:
             reader = csv.DictReader(handle)
             rows = list(reader)
             assert reader.fieldnames == fields
+        assert_trial_rows(rows)
+        meta = runs[f"{method}-1x-s0"]
+        assert (meta["method"], meta["budget"], meta["budget_name"], meta["seed"]) == (method, 600, "1x", 0)
+        assert meta["trials"] == len(rows) and meta["trial_steps"] == sum(int(r["steps"]) for r in rows)
+        assert meta["wall_seconds"] > 0 and (method == "dqn-demos" or meta["demo_steps"] == 0)
         # 600 steps are at least 3 learning episodes of at most 200 steps; PPO's rollout is 1024 steps
         assert all(int(r["learning_timesteps"]) <= 1024 for r in rows)
+        per_run[method] = rows
+    assert runs["dqn-demos-1x-s0"]["demo_steps"] > 0  # 2 recorded episodes, inside the budget
+    assert len(per_run["ppo"]) >= 1  # PPO's first rollout (1024 steps) holds 5 learning episodes, so a trial
     with (out / "baselines.csv").open(newline="") as handle:
-        assert {r["method"] for r in csv.DictReader(handle)} <= {"dqn", "ppo", "a2c", "dqn-demos"}
-    table = (out / "baselines.md").read_text()
-    for method in ("DQN", "PPO", "A2C", "DQN-DEMOS"):
-        assert f"| {method} | 1x (600) |" in table
+        merged = list(csv.DictReader(handle))
+    assert merged, "baselines.csv has no trial"
+    # every trial of every run, with its run's metadata, in (method, budget, seed) order
+    expected = [(m, str(i)) for m in sorted(per_run) for i in range(1, len(per_run[m]) + 1)]
+    assert [(r["method"], r["index"]) for r in merged] == expected
+    for r in merged:
+        (trial,) = [t for t in per_run[r["method"]] if t["index"] == r["index"]]
+        assert {k: r[k] for k in fields} == trial and (r["budget_name"], r["budget"], r["seed"]) == ("1x", "600", "0")
+    lines = [line for line in (out / "baselines.md").read_text().splitlines() if line.startswith("| ")]
+    header, *body = [[cell.strip() for cell in line.strip("|").split("|")] for line in lines]
+    table = {row[0]: dict(zip(header, row, strict=True)) for row in body}
+    assert sorted(table) == ["A2C", "DQN", "DQN-DEMOS", "PPO"]
+    for method, row in table.items():
+        trials = per_run[method.lower()]
+        steps = np.array([int(r["steps"]) for r in trials[-10:]], dtype=float)
+        assert (row["budget"], row["seeds"], row["trials/run"]) == ("1x (600)", "1", str(len(trials)))
+        assert row["200-step trials"] == f"{sum(int(r['steps']) >= 200 for r in trials)} / {len(trials)}"
+        assert row["last-10 steps"] == (f"{steps.mean():.1f} ± {steps.std():.1f}" if len(trials) else "–")
     assert (out / "baselines.png").stat().st_size > 0
 
 

@@ -78,5 +78,5 @@ def test_controllers_with_evaluate_policy() -> None:
 
 def test_package_exports() -> None:
     assert sb3_pwcq_envs.OmniRobotGoToBallEnv.__name__ == "OmniRobotGoToBallEnv"
-    with pytest.raises(AttributeError):
+    with pytest.raises(AttributeError, match="has no attribute 'NoSuchThing'"):
         _ = sb3_pwcq_envs.NoSuchThing

@@ -182,6 +182,63 @@ def test_success_sector_edges() -> None:
     assert not ok(np.array([49.9, 15.0], np.float32)) and not ok(np.array([50.0, 0.0], np.float32))
 
 
+def test_success_pays_plus_ten_and_every_other_step_minus_one() -> None:
+    """README: -1 per step; +10 and ``terminated`` on success (the task's reward, the env's and an episode's return)."""
+    task = GoToBallTask()
+    assert task.reward(np.array([30.0, 0.0], np.float32)) == (10.0, True)
+    assert task.reward(np.array([30.0, 20.0], np.float32)) == (-1.0, False)  # near but not facing it
+    assert task.reward(np.array([80.0, 0.0], np.float32)) == (-1.0, False)  # facing it but too far
+    env = quiet_env()
+    env.reset(seed=0, options={"ball_position": (95.0, 0.0)})
+    rewards, terminated, info = [], False, {}
+    while not terminated and len(rewards) < 50:
+        _, reward, terminated, truncated, info = env.step(np.array([1, 0, 4]))  # 20 % speed straight at it
+        rewards.append(reward)
+    assert terminated and not truncated and info["is_success"]
+    assert rewards[-1] == 10.0 and rewards[:-1] == [-1.0] * (len(rewards) - 1) and len(rewards) > 1
+    assert sum(rewards) == 11.0 - len(rewards)
+    env.close()
+
+
+def perception_errors(env: OmniRobotGoToBallEnv, distance_cm: float, n: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """Perceived minus true distance and angle of a ball at rest ``distance_cm`` to the left of a robot standing
+    still, over ``n`` steps (seeded)."""
+    env.reset(seed=0, options={"ball_position": (0.0, distance_cm)})
+    errors = []
+    for _ in range(n):
+        obs, _, terminated, _, info = env.step(np.array([0, 0, 4]))  # speed 0, no rotation
+        assert not terminated and info["distance_cm"] == pytest.approx(distance_cm, abs=1e-6)
+        errors.append((obs[0] - info["distance_cm"], obs[1] - info["angle_deg"]))
+    return np.array(errors).T
+
+
+def test_distance_noise_grows_with_distance_and_angle_noise_does_not() -> None:
+    """README: noise grows with distance. The distance's std is 0.5 cm + 2 % of it (constants.py): 2.5 cm at
+    100 cm, 10.5 cm at 500 cm; the angle's is 1.5 deg at both. 400 seeded draws each: within 10 %."""
+    env = OmniRobotGoToBallEnv()
+    near_d, near_a = perception_errors(env, 100.0)
+    far_d, far_a = perception_errors(env, 500.0)
+    env.close()
+    sigma = lambda d: C.DISTANCE_NOISE_FLOOR_CM + C.DISTANCE_NOISE_FRACTION * d  # noqa: E731
+    assert (sigma(100.0), sigma(500.0)) == pytest.approx((2.5, 10.5))
+    assert near_d.std() == pytest.approx(2.5, rel=0.1) and far_d.std() == pytest.approx(10.5, rel=0.1)
+    assert far_d.std() / near_d.std() == pytest.approx(4.2, rel=0.15)
+    assert abs(near_d.mean()) < 0.5 and abs(far_d.mean()) < 2.0  # unbiased
+    assert near_a.std() == pytest.approx(1.5, rel=0.1) and far_a.std() == pytest.approx(1.5, rel=0.1)
+    quiet = quiet_env()
+    assert np.abs(perception_errors(quiet, 500.0, n=20)).max() < 1e-3  # the noise is all the camera's
+    quiet.close()
+
+
+def test_perceive_scales_its_draws_by_the_distance() -> None:
+    task = GoToBallTask(distance_noise_fraction=0.02, distance_noise_floor_cm=0.5, angle_noise_deg=1.5)
+    # one standard-normal draw of +1 moves the reading by one std: 0.5 + 0.02 d
+    assert task.perceive(100.0, 10.0, 1.0, 0.0)[0] == pytest.approx(102.5)
+    assert task.perceive(500.0, 10.0, 1.0, 0.0)[0] == pytest.approx(510.5)
+    assert task.perceive(500.0, 10.0, -2.0, 1.0).tolist() == pytest.approx([479.0, 11.5])
+    assert task.perceive(595.0, 0.0, 3.0, 0.0)[0] == C.CAMERA_RANGE_CM  # clipped to the camera's range
+
+
 def test_reset_options_and_camera_range() -> None:
     env = quiet_env()
     obs, info = env.reset(seed=0)
@@ -194,7 +251,7 @@ def test_reset_options_and_camera_range() -> None:
     assert min(distances) >= 60.0 and max(distances) <= 400.5
     # uniform over the ring's area: the median radius is sqrt((60^2 + 400^2) / 2) = 286 cm
     assert np.median(distances) == pytest.approx(286.0, abs=25.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="outside the field"):
         env.reset(options={"ball_position": (5000.0, 0.0)})
     env.close()
 

@@ -236,7 +236,7 @@ def test_eval_friendly_error(model_class):
         warn=False,
     )
 
-    with pytest.warns(Warning), pytest.raises(AssertionError):
+    with pytest.warns(Warning), pytest.raises(AssertionError, match="Error while synchronizing normalization stats"):
         model.learn(100, callback=eval_callback)
 
 

@@ -69,14 +69,14 @@ def test_save_load(tmp_path, model_class):
     # Test that invalid object names throw errors
     invalid_object_params = deepcopy(original_params)
     invalid_object_params["I_should_not_be_a_valid_object"] = "and_I_am_an_invalid_tensor"
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="is an invalid object name"):
         model.set_parameters(invalid_object_params, exact_match=True)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="is an invalid object name"):
         model.set_parameters(invalid_object_params, exact_match=False)
 
     # Test that exact_match catches when something was missed.
     missing_object_params = {k: v for k, v in list(original_params.items())[:-1]}
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="Names of parameters do not match"):
         model.set_parameters(missing_object_params, exact_match=True)
 
     # Test that exact_match catches when something inside state-dict
@@ -88,7 +88,7 @@ def test_save_load(tmp_path, model_class):
         # Skip last item in state-dict
         for k, v in list(original_params[object_name].items())[:-1]:
             object_params[k] = v
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match=r"Missing key\(s\) in state_dict"):
         # PyTorch load_state_dict throws RuntimeError if strict but
         # invalid state-dict.
         model.set_parameters(missing_state_dict_tensor_params, exact_match=True)
@@ -216,7 +216,7 @@ def test_set_env(tmp_path, model_class):
     model.learn(total_timesteps=64)
 
     # num_env must be the same
-    with pytest.raises(AssertionError):
+    with pytest.raises(AssertionError, match="number of environments to be set is different"):
         model.set_env(env4)
 
     # Keep the same env, disable reset

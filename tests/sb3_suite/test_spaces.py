@@ -101,7 +101,7 @@ def test_action_spaces(model_class, env):
         if isinstance(env, DummyMultidimensionalAction):
             model.learn(64)
     else:
-        with pytest.raises(AssertionError):
+        with pytest.raises(AssertionError, match="needs Discrete, MultiDiscrete or MultiBinary actions"):
             model_class("TabularPolicy", env)
 
 

@@ -95,7 +95,7 @@ def test_vecenv_func_checker():
     """The functions in ``env_fns'' must return distinct instances since we need distinct environments."""
     env = CustomGymEnv(spaces.Box(low=np.zeros(2), high=np.ones(2)))
 
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="returned the same instance"):
         ArrayCopyDummyVecEnv([lambda: env for _ in range(N_ENVS)])
 
     env.close()
@@ -404,9 +404,10 @@ def test_vecenv_wrapper_getattr():
 
     double_wrapped = CustomWrapperA(CustomWrapperB(wrapped))
     _ = double_wrapped.var_a  # should not raise as it is directly defined here
-    with pytest.raises(AttributeError):  # should raise due to ambiguity
+    with pytest.raises(AttributeError, match="is ambiguous"):  # should raise due to ambiguity
         _ = double_wrapped.var_b
-    with pytest.raises(AttributeError):  # should raise as does not exist
+    # should raise as does not exist
+    with pytest.raises(AttributeError, match="has no attribute 'nonexistent_attribute'"):
         _ = double_wrapped.nonexistent_attribute
 
 
@@ -476,7 +477,7 @@ def test_framestack_vecenv():
 
     # Test invalid channels_order
     vec_env = ArrayCopyDummyVecEnv([make_image_env for _ in range(N_ENVS)])
-    with pytest.raises(AssertionError):
+    with pytest.raises(AssertionError, match="`channels_order` must be one of"):
         vec_env = VecFrameStack(vec_env, n_stack=2, channels_order="not_valid")
 
     # Test that it works with non-image envs when no channels_order is given
