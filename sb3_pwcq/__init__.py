@@ -10,8 +10,10 @@ from sb3_pwcq.tabular import TabularAlgorithm
 __version__ = "0.1.0"
 
 __all__ = [
+    "PWCDQN",  # lazy (module __getattr__ below)
     "PWCQ",
     "PWCQLB",
+    "PWCQRDQN",  # lazy: needs sb3-contrib
     "QLB",
     "DemonstrationFormatError",
     "Demonstrations",
@@ -24,3 +26,13 @@ __all__ = [
     "collect_demonstrations",
     "load_model",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """``PWCDQN`` and ``PWCQRDQN`` from :mod:`sb3_pwcq.deep`, imported on first use (``import sb3_pwcq`` does not
+    import sb3-contrib)."""
+    if name in ("PWCDQN", "PWCQRDQN"):
+        from sb3_pwcq import deep
+
+        return getattr(deep, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
