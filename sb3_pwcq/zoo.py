@@ -294,9 +294,9 @@ class ZooExperimentManager(_exp_manager.ExperimentManager):
 
 
 def register(env_id: str | None = None, space: str | Path | None = None) -> None:
-    """Make rl-zoo3 know our five algorithms: its ``ALGOS`` table, its samplers and converters, and its
-    ``train`` script's experiment manager (our YAML by default). Idempotent; call it before rl-zoo3 builds a
-    parser (``python -m sb3_pwcq.zoo`` does).
+    """Make rl-zoo3 know our five algorithms (and ``pwc_dqn`` / ``pwc_qrdqn``): its ``ALGOS`` table, its
+    samplers and converters, and its ``train`` script's experiment manager (our YAML by default). Idempotent;
+    call it before rl-zoo3 builds a parser (``python -m sb3_pwcq.zoo`` does).
 
     :param env_id: binds the samplers' search space to this env's preset (the manager rebinds it per run)
     :param space: a TOML file with a ``[tune.space]`` table, the search space of ``-optimize``
@@ -307,6 +307,9 @@ def register(env_id: str | None = None, space: str | Path | None = None) -> None
     register_samplers(env_id, space)
     ZooExperimentManager.space = None if space is None else str(space)
     train_module.ExperimentManager = ZooExperimentManager
+    from sb3_pwcq.deep import register_zoo  # PWC-DQN (and PWC-QR-DQN): rl-zoo3 runs them with its own YAML
+
+    register_zoo()
 
 
 # ----------------------------------------------------------------------------- the commands
