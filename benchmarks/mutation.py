@@ -123,7 +123,11 @@ class Mutant:
     @property
     def key(self) -> str:
         """A name that survives edits elsewhere in the file: the file, the unmutated line, the edit."""
-        return f"{self.path} | {self.source_line.strip()} | {self.old} -> {self.new}" if self.line else self.name
+        return (
+            f"{self.path} | {self.source_line.strip()} | col {self.col} | {self.old} -> {self.new}"
+            if self.line
+            else self.name
+        )
 
 
 def _byte_to_char(line: str, col: int) -> int:
@@ -257,7 +261,23 @@ NAMED = [
 ]
 
 #: surviving automatic mutants judged equivalent (no observable behaviour changes), keyed by ``Mutant.key``
-EQUIVALENT: dict[str, str] = {}
+EQUIVALENT: dict[str, str] = {
+    "envs/sb3_pwcq_envs/robot.py | f[2][0] * w0 + f[2][1] * w1 + f[2][2] * w2, | col 17 | 0 -> 1": (
+        "the forward kinematics' rotation row is 1/(3L) for each wheel (the wheels sit 120 deg apart): f[2][0] and "
+        "f[2][1] differ in the last bit only"
+    ),
+    "envs/sb3_pwcq_envs/task.py | a = (angle_deg + self.angle_noise_deg * n_angle + 180.0) % 360.0 - 180.0 | col 56"
+    " | + -> -": "(x + 180) mod 360 = (x - 180) mod 360: the same wrap to [-180, 180), up to rounding",
+    "sb3_pwcq/exploration.py | return (center + int(rng.integers(-delta, delta + 1))) % n | col 27 | + -> -": (
+        "center - U and center + U have the same law for U uniform on the symmetric window [-δ, δ] (only which seeded "
+        "draw gives which index changes, and nothing promises that)"
+    ),
+    "sb3_pwcq/tabular.py | self._n_updates = 0 | col 8 | statement -> pass": (
+        "SB3's BaseAlgorithm.__init__ already sets _n_updates = 0"
+    ),
+    "sb3_pwcq/tabular.py | def _close_segment(self, next_cell: int, terminated: bool, env_index: int = 0) -> None: |"
+    " col 80 | 0 -> 1": "the default is never used: the one caller (_observe) passes env_index",
+}
 
 
 # ------------------------------------------------------------------------------------------------ automatic mutants

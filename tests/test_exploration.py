@@ -108,6 +108,15 @@ def test_one_actuator_respects_edges_wrapping_and_zero_windows() -> None:
     assert_uniform(sample[heading_moved, 1], [21, 22, 0, 1])  # wraps, never stays at 23
 
 
+def test_one_actuator_never_picks_an_actuator_with_a_single_value() -> None:
+    # an actuator with one value cannot move: "one" always moves the other (it would retry forever otherwise)
+    sample = draws([1, 1], (0, 2), n=2000, nvec=[1, 5], circular=(False, False), actuators="one")
+    assert (sample[:, 0] == 0).all()
+    assert_uniform(sample[:, 1], [1, 3])
+    still = draws([0, 1], (1, 0), n=50, nvec=[3, 1], circular=(False, False), actuators="one")
+    assert (still == [1, 0]).all()  # nothing can move (δ = 0, one value): the greedy action itself
+
+
 def test_unknown_actuators_mode_is_refused() -> None:
     codec = ActionCodec(spaces.MultiDiscrete(NVEC))
     with pytest.raises(ValueError, match="exploration_actuators='some'"):

@@ -34,6 +34,14 @@ def test_uniform_bins_from_bounds() -> None:
     np.testing.assert_array_equal(grid.cells(np.array([[-1, -1], [-0.49, 0.0], [0.99, 0.99]])), [0, 3, 7])
 
 
+def test_one_cell_is_a_valid_grid_and_zero_cells_is_not() -> None:
+    grid = StateGrid(spaces.Box(-1.0, 1.0, shape=(2,)), [1, 3])  # the first dimension ignored
+    assert grid.shape == (1, 3) and grid.n_states == 3
+    assert grid.cells(np.array([[-1.0, -1.0], [0.9, 0.0], [5.0, 1.0]])).tolist() == [0, 1, 2]
+    with pytest.raises(ValueError, match=r"bins\[1\]=0: the number of cells must be at least 1"):
+        StateGrid(spaces.Box(-1.0, 1.0, shape=(2,)), [1, 0])
+
+
 def test_discrete_and_multidiscrete_cells() -> None:
     assert StateGrid(spaces.Discrete(5, start=2)).cells(np.array([2, 6])).tolist() == [0, 4]
     grid = StateGrid(spaces.MultiDiscrete([3, 4]))

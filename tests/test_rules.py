@@ -57,12 +57,23 @@ def test_lower_bound_by_hand() -> None:
     np.testing.assert_array_equal(two_episodes(QLB), [[1.25, -50.0], [7.5, -50.0], [0.0, -50.0]])
 
 
-
 def test_first_update_replace_by_hand() -> None:
     # ep 1: first updates replace the start: Q(0,0) = U = −1 ; Q(1,0) = 10
     # ep 2: ordinary steps: Q(0,0) = −1 + .5(−1 + .9·10 + 1) = 3.5 ; Q(1,0) = 10 + .5(10 − 10) = 10
     table = two_episodes(QLearning, first_update="replace")
     np.testing.assert_array_equal(table, [[3.5, -50.0], [10.0, -50.0], [0.0, -50.0]])
+
+
+def test_first_update_replace_only_replaces_each_pair_s_first_target() -> None:
+    # After episode 1 the pairs hold their first targets: Q(0,0) = −1, Q(1,0) = 10 (a step would give −.5, 5).
+    # Episode 2 steps: Q(0,0) = −1 + .5(−1 + .9·10 + 1) = 3.5 ; episode 3 steps again: 3.5 + .5(8 − 3.5) = 5.75.
+    model = QLearning(Chain(), seed=0, q_init=0.0, first_update="replace", **HAND)
+    model.q_table = np.array([[0.0, -50.0]] * 3)
+    tables = []
+    for _ in range(3):
+        model.learn(total_timesteps=2, reset_num_timesteps=False)
+        tables.append(model.q_table[:2, 0].tolist())
+    assert tables == [[-1.0, 10.0], [3.5, 10.0], [5.75, 10.0]]
 
 
 def test_unknown_first_update_is_refused() -> None:

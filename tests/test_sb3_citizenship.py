@@ -80,8 +80,34 @@ def test_save_load_round_trip(algo_class: type, tmp_path) -> None:
 def test_sb3_positional_order_and_policy_class() -> None:
     from sb3_pwcq import TabularPolicy
 
-    assert isinstance(PWCQ("TabularPolicy", lake()).policy, TabularPolicy)
-    assert isinstance(PWCQ(lake(), TabularPolicy).policy, TabularPolicy)
+    for model in (
+        PWCQ("TabularPolicy", lake()),  # SB3's positional order
+        PWCQ(lake(), TabularPolicy),  # ours
+        PWCQ("TabularPolicy", env=lake()),  # SB3's, with env as a keyword
+        PWCQ(TabularPolicy, "FrozenLake-v1"),  # a policy class, then an env id
+        PWCQ("FrozenLake-v1", TabularPolicy),  # an env id, then a policy class
+        PWCQ(policy=TabularPolicy, env="FrozenLake-v1"),
+    ):
+        assert isinstance(model.policy, TabularPolicy) and model.q_table.shape == (16, 4)
+        assert model.observation_space == spaces.Discrete(16) and model.env_id in (None, "FrozenLake-v1")
+
+
+def test_set_random_seed_reseeds_the_exploration_and_none_leaves_it() -> None:
+    runs = []
+    for construction_seed in (1, 2):
+        model = QLearning(lake(), seed=construction_seed)
+        model.set_random_seed(7)  # as SB3's: reseeds every generator, ours (exploration, tie draws) too
+        model.learn(total_timesteps=500)
+        runs.append(model)
+    assert runs[0].q_table.tobytes() == runs[1].q_table.tobytes()
+    np.testing.assert_array_equal(runs[0].policy.visits, runs[1].policy.visits)
+    state = runs[0]._rng.bit_generator.state
+    runs[0].set_random_seed(None)  # None: nothing reseeded
+    assert runs[0]._rng.bit_generator.state == state
+    reseeded = QLearning(lake(), seed=7)
+    first = reseeded._rng.random()
+    reseeded.set_random_seed(7)
+    assert reseeded._rng.random() == first
 
 
 def test_get_and_set_parameters() -> None:

@@ -25,11 +25,32 @@ from tests.toy_envs import Chain, Ramp
         (dict(exploration_delta=[1, 1]), "exploration_delta"),
         (dict(circular_actions=[True, False]), "circular_actions"),
         (dict(q_init=float("nan")), "q_init"),
+        (dict(max_reward=float("inf")), "max_reward=inf must be finite"),
+        (dict(max_reward=float("nan")), "max_reward=nan must be finite"),
     ],
 )
 def test_bad_hyperparameters(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         QLearning(Chain(), **kwargs)
+
+
+def test_the_boundaries_of_the_ranges_are_accepted() -> None:
+    """γ = 0, α = 0, ε = 0 and 1, a fraction of 0 or 1, ω = 0, δ = 0: each end of a documented range is valid."""
+    for kwargs in [
+        dict(gamma=0.0),
+        dict(learning_rate=0.0),
+        dict(visit_decay=0.0),
+        dict(exploration_initial_eps=0.0, exploration_final_eps=1.0),
+        dict(exploration_fraction=0.0),
+        dict(exploration_fraction=1.0),
+        dict(exploration_delta=0),
+        dict(q_init=-1e9, max_reward=0.0),
+    ]:
+        model = QLearning(Chain(), **kwargs).learn(total_timesteps=10)
+        assert model.num_timesteps == 10, kwargs
+    still = QLearning(Chain(), learning_rate=0.0, exploration_fraction=0.0, exploration_final_eps=0.2)
+    still.learn(total_timesteps=10)
+    assert not still.q_table.any() and still.exploration_rate == 0.2  # α = 0 learns nothing; ε at its end at once
 
 
 def test_qhat_without_an_optimistic_start() -> None:

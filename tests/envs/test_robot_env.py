@@ -14,7 +14,14 @@ import pytest
 import sb3_pwcq_envs
 from sb3_pwcq_envs import constants as C
 from sb3_pwcq_envs.go_to_ball import OmniRobotGoToBallEnv
-from sb3_pwcq_envs.robot import FK_MATRIX, IK_MATRIX, forward_kinematics, inverse_kinematics
+from sb3_pwcq_envs.robot import (
+    FK_MATRIX,
+    IK_MATRIX,
+    OmniRobot,
+    command_twist,
+    forward_kinematics,
+    inverse_kinematics,
+)
 from sb3_pwcq_envs.task import GoToBallTask
 
 NOISELESS = {"actuator_noise": 0.0, "distance_noise_fraction": 0.0, "angle_noise_deg": 0.0}
@@ -237,6 +244,30 @@ def test_perceive_scales_its_draws_by_the_distance() -> None:
     assert task.perceive(500.0, 10.0, 1.0, 0.0)[0] == pytest.approx(510.5)
     assert task.perceive(500.0, 10.0, -2.0, 1.0).tolist() == pytest.approx([479.0, 11.5])
     assert task.perceive(595.0, 0.0, 3.0, 0.0)[0] == C.CAMERA_RANGE_CM  # clipped to the camera's range
+    assert task.perceive(0.5, 0.0, -3.0, 0.0)[0] == 0.0  # ... and at zero, never negative
+    # angles wrap to [-180, 180): 179.9 + 1.5 → -178.6; one that float32 rounds up to 180 reads -180
+    assert task.perceive(100.0, 179.9, 0.0, 1.0)[1] == pytest.approx(-178.6, abs=1e-4)
+    assert task.perceive(100.0, -179.9, 0.0, -1.0)[1] == pytest.approx(178.6, abs=1e-4)
+    assert task.perceive(100.0, 179.999999, 0.0, 0.0).tolist() == [100.0, -180.0]
+
+
+def test_each_wheel_delivers_grip_times_battery_times_one_plus_its_noise() -> None:
+    """README: each wheel delivers ``grip_i x battery x (1 + noise)`` of its command; the base's twist is the forward
+    kinematics of the delivered speeds. Known draws, so the values are exact."""
+    robot = OmniRobot(actuator_noise=0.05)
+    robot.set_grip(1, 0.6)
+    robot.battery = 0.9
+    action = (3, 4, 6)  # 60 % speed, 60 deg, +10 % rotation
+    commanded = np.asarray(robot._wheel_lists[3][4][6])
+    np.testing.assert_allclose(
+        commanded, IK_MATRIX @ command_twist(60.0, 60.0, 10.0), atol=1e-12
+    )  # the lookup is the inverse kinematics
+    target = robot.command(action, 1.0, -2.0, 0.5)
+    delivered = commanded * np.array([1.0, 0.6, 1.0]) * 0.9 * (1.0 + 0.05 * np.array([1.0, -2.0, 0.5]))
+    np.testing.assert_allclose(target, FK_MATRIX @ delivered, atol=1e-12)
+    assert robot.target == target
+    quiet = OmniRobot(actuator_noise=0.0)
+    np.testing.assert_allclose(quiet.command(action, 5.0, -5.0, 5.0), command_twist(60.0, 60.0, 10.0), atol=1e-12)
 
 
 def test_reset_options_and_camera_range() -> None:
