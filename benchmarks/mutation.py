@@ -124,7 +124,7 @@ class Mutant:
     def key(self) -> str:
         """A name that survives edits elsewhere in the file: the file, the unmutated line, the edit."""
         return (
-            f"{self.path} | {self.source_line.strip()} | col {self.col} | {self.old} -> {self.new}"
+            f"{self.path} | {self.source_line.strip()} | col {self.col} | {self.description}"
             if self.line
             else self.name
         )
