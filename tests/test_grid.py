@@ -42,6 +42,21 @@ def test_one_cell_is_a_valid_grid_and_zero_cells_is_not() -> None:
         StateGrid(spaces.Box(-1.0, 1.0, shape=(2,)), [1, 0])
 
 
+def test_multibinary_and_offset_multidiscrete_cells() -> None:
+    bits = StateGrid(spaces.MultiBinary(3))  # 2^3 cells, C order: the first bit is the most significant
+    assert bits.shape == (2, 2, 2) and bits.n_states == 8
+    assert bits.cells(np.array([[0, 0, 0], [1, 0, 1], [1, 1, 1]])).tolist() == [0, 5, 7]
+    square = StateGrid(spaces.MultiBinary((2, 2)))  # any shape, raveled
+    assert square.n_states == 16 and square.cells(np.array([[[1, 0], [0, 1]]])).tolist() == [9]
+    offset = StateGrid(spaces.MultiDiscrete([3, 4], start=[1, -2]))  # values from start to start + n - 1
+    assert offset.cells(np.array([[1, -2], [3, 1], [2, 0]])).tolist() == [0, 11, 6]
+
+
+def test_explicit_edges_may_make_one_cell() -> None:
+    grid = StateGrid(spaces.Box(-1.0, 1.0, shape=(2,)), [[-1.0, 1.0], [-1.0, 0.0, 1.0]])
+    assert grid.shape == (1, 2) and grid.cells(np.array([[0.5, -0.5], [-3.0, 0.5]])).tolist() == [0, 1]
+
+
 def test_discrete_and_multidiscrete_cells() -> None:
     assert StateGrid(spaces.Discrete(5, start=2)).cells(np.array([2, 6])).tolist() == [0, 4]
     grid = StateGrid(spaces.MultiDiscrete([3, 4]))
@@ -89,8 +104,21 @@ def test_action_codec_round_trip() -> None:
     np.testing.assert_array_equal(codec.to_index(env_actions), indices)
     discrete = ActionCodec(spaces.Discrete(4, start=1))
     assert discrete.to_env(np.array([0, 3])).tolist() == [1, 4]
+    assert discrete.to_env_from_list([0, 3]).tolist() == [1, 4] and not discrete.is_identity  # the fast path too
+    plain = ActionCodec(spaces.Discrete(4))
+    assert plain.is_identity and plain.to_env_from_list([0, 3]).tolist() == [0, 3]
+    assert codec.to_env_from_list([1, 9]).tolist() == [[0, 0, 1], [0, 1, 0]]
     with pytest.raises(ValueError, match="outside"):
         codec.to_index(np.array([[6, 0, 0]]))
+
+
+def test_multibinary_actions_are_multidiscrete_twos() -> None:
+    codec = ActionCodec(spaces.MultiBinary(3))
+    assert codec.n_actions == 8 and codec.multi
+    assert codec.to_env(np.array([0, 5, 7])).tolist() == [[0, 0, 0], [1, 0, 1], [1, 1, 1]]
+    assert codec.to_index(np.array([[1, 0, 1]])).tolist() == [5]
+    with pytest.raises(TypeError, match=r"Multi-dimensional MultiBinary\(\(2, 3\)\) action space is not supported"):
+        ActionCodec(spaces.MultiBinary((2, 3)))
 
 
 def test_box_actions_are_refused_with_advice() -> None:

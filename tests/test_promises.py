@@ -123,7 +123,8 @@ def test_learning_rate_as_an_sb3_schedule_by_hand() -> None:
     # step 4 (α = .125):  Q(1,0) = 3.75 + .125(10 − 3.75) = 4.53125
     np.testing.assert_array_equal(model.q_table[:, 0], [0.21875, 4.53125, 0.0])
     assert [d["train/learning_rate"] for d in recorder.dumps] == [0.25, 0.0]  # after steps 2 and 4 of 4
-    assert model.logger.name_to_value["train/learning_rate"] == 0.0
+    assert model.logger.name_to_value["train/learning_rate"] == 0.0  # kept after learn(), as SB3's algorithms do
+    assert model.logger.name_to_value["train/n_updates"] == 4
     sb3 = QLearning(Chain(), learning_rate=LinearSchedule(0.5, 0.0, 1.0), gamma=0.9, visit_decay=0.0, **NO_EXPLORATION)
     sb3.q_table = np.array([[0.0, -50.0]] * 3)
     sb3.learn(total_timesteps=4)
@@ -153,7 +154,8 @@ def test_the_documented_defaults() -> None:
     assert model.q_table.min() == model.q_table.max() == 0.0
     assert model.first_update == "step" and model.demo_epochs == 1 and model.demo_replay_order == "chronological"
     assert model.policy.tie_break == "first" and model.policy.tie_tolerance == 0.0
-    assert inspect.signature(TabularAlgorithm.learn).parameters["log_interval"].default == 100
+    learn = inspect.signature(TabularAlgorithm.learn).parameters
+    assert learn["log_interval"].default == 100 and learn["total_timesteps"].default == 100_000
 
 
 def test_visit_decay_default_divides_alpha_by_visits_to_the_08() -> None:
@@ -173,6 +175,7 @@ def test_log_interval_default_dumps_every_100_episodes_and_at_the_end() -> None:
     model.learn(total_timesteps=500)  # 250 episodes of 2 steps, log_interval left at its default
     assert [d["time/episodes"] for d in recorder.dumps] == [100, 200, 250]
     assert [d["time/total_timesteps"] for d in recorder.dumps] == [200, 400, 500]
+    assert model.ep_info_buffer.maxlen == 100 and len(model.ep_info_buffer) == 100  # SB3's stats_window_size
 
 
 # ----------------------------------------------------------------------------------------- the preset
@@ -319,6 +322,21 @@ def test_pretrain_n_epochs_by_hand_on_a_pwc_learner() -> None:
     assert model.policy.visits.sum() == 6 and model.num_timesteps == 0
     with pytest.raises(ValueError, match=r"n_epochs=0 must be an int ≥ 1"):
         model.pretrain(hand_recording(), n_epochs=0)
+
+
+def test_pretrain_statistics_are_the_recording_s_alone_after_an_interrupted_learn() -> None:
+    from tests.test_two_phase import HAND, START, hand_recording
+    from tests.toy_envs import Faulty
+
+    model = PWCQ(Faulty(fail_at=50), seed=0, **HAND)  # Faulty has Chain's spaces
+    with pytest.raises(RuntimeError, match="sensor cable unplugged"):
+        model.learn(total_timesteps=1000)  # the on-line updates before the crash were never dumped
+    model.q_table = START
+    recorder = recorded(model)
+    model.pretrain(hand_recording())
+    # |U − Q| of the three segments (test_pwc_replay_switch_inside_a_cell_by_hand): |1 − 6|, |−1 − 4|, |10 − 0|
+    dump = recorder.dumps[-1]
+    assert dump["pretrain/td_error"] == pytest.approx(20 / 3) and dump["pretrain/hold_steps_mean"] == 1.0
 
 
 # ----------------------------------------------------------------------------------------- load drops a held action

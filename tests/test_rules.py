@@ -23,6 +23,19 @@ def two_episodes(algo_class: type, q0: float = 0.0, q1: float = -50.0, **kwargs:
     return model.q_table
 
 
+def test_the_base_rule_and_collector_are_abstract() -> None:
+    from sb3_pwcq.collectors import Collector
+    from sb3_pwcq.rules import UpdateRule
+
+    with pytest.raises(NotImplementedError, match=r"^$"):
+        UpdateRule()(2.0, 6.0, 0.25)
+    with pytest.raises(NotImplementedError, match=r"^$"):
+        Collector(1, 0.9).segment_ends(0, 1, False)
+    assert StandardRule.uses_step_size and LowerBoundRule.uses_step_size and not MinimaxRule.uses_step_size
+    assert LowerBoundRule.logs_lower_bound_fraction and not StandardRule.logs_lower_bound_fraction
+    assert not MinimaxRule.logs_lower_bound_fraction
+
+
 def test_rules_alone() -> None:
     assert StandardRule()(2.0, 6.0, 0.25) == 3.0
     assert MinimaxRule()(2.0, 6.0, 0.25) == 2.0 and MinimaxRule()(2.0, -1.0, 0.25) == -1.0

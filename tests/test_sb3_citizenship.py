@@ -337,6 +337,7 @@ def test_same_seed_same_trajectory() -> None:
 
 def test_predict_explores_unless_deterministic() -> None:
     model = QLearning(lake(), seed=0, exploration_initial_eps=1.0)
+    assert {int(model.predict(0)[0]) for _ in range(200)} == {0, 1, 2, 3}  # by default, as SB3's: not deterministic
     explored = {int(model.predict(0, deterministic=False)[0]) for _ in range(200)}
     greedy = {int(model.predict(0, deterministic=True)[0]) for _ in range(50)}
     assert explored == {0, 1, 2, 3} and greedy == {0}  # deterministic: first of the tied maxima
@@ -394,6 +395,12 @@ def test_box_observation_with_nan_raises_at_run_time() -> None:
     with pytest.raises(ValueError, match="NaN"):
         model.learn(total_timesteps=10)
     assert model._last_obs is None  # the env moved on: the next learn() resets it instead of continuing
+    held = PWCQ(Broken(), policy_kwargs=dict(bins=[4]), seed=0)
+    with pytest.raises(ValueError, match="NaN"):
+        held.learn(total_timesteps=10)
+    assert held._last_obs is None and held.collector.held == [-1]  # ... and the held action is dropped
+    held.learn(total_timesteps=2)  # x = 0 → 2: a new episode, no NaN yet
+    assert held.num_timesteps == 2 and held.collector.steps == [2]
 
 
 class Hooked(Ramp):

@@ -262,8 +262,9 @@ def test_each_wheel_delivers_grip_times_battery_times_one_plus_its_noise() -> No
     np.testing.assert_allclose(
         commanded, IK_MATRIX @ command_twist(60.0, 60.0, 10.0), atol=1e-12
     )  # the lookup is the inverse kinematics
-    target = robot.command(action, 1.0, -2.0, 0.5)
-    delivered = commanded * np.array([1.0, 0.6, 1.0]) * 0.9 * (1.0 + 0.05 * np.array([1.0, -2.0, 0.5]))
+    draws = np.array([0.5, -2.0, 1.5])  # none is ±1, so a draw divided instead of multiplied shows
+    target = robot.command(action, *draws.tolist())
+    delivered = commanded * np.array([1.0, 0.6, 1.0]) * 0.9 * (1.0 + 0.05 * draws)
     np.testing.assert_allclose(target, FK_MATRIX @ delivered, atol=1e-12)
     assert robot.target == target
     quiet = OmniRobot(actuator_noise=0.0)
