@@ -44,6 +44,25 @@ def one_run(algo: str, env_id: str, seed: int, overrides: dict, demos: Demonstra
     return [t.steps for t in run_two_phase(config, demos, references).trials]
 
 
+def print_table(title: str, names: list[str], seeds: list[int], results: dict, references: dict) -> None:
+    """The markdown table: per setting, its last-10 mean, each seed's, the late 200-step trials, the gap closed.
+
+    :param results: ``{(setting name, seed): exploitation-trial steps}``
+    """
+    sub, expert = references["sub_optimal"], references["expert"]
+    print(f"# {title}, seeds {seeds}; sub-optimal {sub:.1f}, expert {expert:.1f}\n")
+    print("| setting | last-10 mean ± std | per seed | 200-step trials after trial 10 | gap closed |")
+    print("|---|---:|---|---:|---:|")
+    for name in names:
+        mine = [results[(name, seed)] for seed in seeds]
+        last = [steps for curve in mine for steps in curve[-10:]]
+        per_seed = " ".join(f"{statistics.mean(curve[-10:]):.0f}" for curve in mine)
+        timeouts = sum(steps >= TIME_LIMIT for curve in mine for steps in curve[EARLY_TRIALS:])
+        mean = statistics.mean(last)
+        gap = (sub - mean) / (sub - expert)
+        print(f"| {name} | {mean:.1f} ± {statistics.pstdev(last):.1f} | {per_seed} | {timeouts} | {gap:.2f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--setting", type=parse_setting, action="append", default=[], metavar="NAME=JSON")
@@ -71,18 +90,7 @@ def main() -> None:
         )
         results = dict(zip(jobs, curves, strict=True))
 
-    sub, expert = references["sub_optimal"], references["expert"]
-    print(f"# {args.algo} on {args.env}, seeds {args.seeds}; sub-optimal {sub:.1f}, expert {expert:.1f}\n")
-    print("| setting | last-10 mean ± std | per seed | 200-step trials after trial 10 | gap closed |")
-    print("|---|---:|---|---:|---:|")
-    for name in settings:
-        mine = [results[(name, seed)] for seed in args.seeds]
-        last = [steps for curve in mine for steps in curve[-10:]]
-        per_seed = " ".join(f"{statistics.mean(curve[-10:]):.0f}" for curve in mine)
-        timeouts = sum(steps >= TIME_LIMIT for curve in mine for steps in curve[EARLY_TRIALS:])
-        mean = statistics.mean(last)
-        gap = (sub - mean) / (sub - expert)
-        print(f"| {name} | {mean:.1f} ± {statistics.pstdev(last):.1f} | {per_seed} | {timeouts} | {gap:.2f} |")
+    print_table(f"{args.algo} on {args.env}", list(settings), args.seeds, results, references)
     print("\nsettings: " + json.dumps(settings))
     if args.curves:
         curves = {name: {seed: results[(name, seed)] for seed in args.seeds} for name in settings}
