@@ -8,7 +8,8 @@ Measured side by side in one run, each as the median of several repeats:
    the robot base velocity set every substep, and the two pose reads per control step that any
    observation needs; nothing else.
 
-Also one 320x240 ``rgb_array`` frame with the tiny renderer. Reproduce with::
+Also one 320x240 ``rgb_array`` frame with the tiny renderer, and one ``reset()`` (which rebuilds the scene).
+Reproduce with::
 
     python benchmarks/env_throughput.py
 """
@@ -27,16 +28,19 @@ from sb3_pwcq_envs.physics import Physics
 
 
 def time_env(env: gym.Env, steps: int) -> float:
-    """Control steps per second of ``env`` driving toward +x with a little rotation."""
+    """Control steps per second of ``env`` driving toward +x with a little rotation, with a new episode every
+    200 steps as the time limit makes them (also for the unwrapped env, which has no time limit: a reset
+    rebuilds the scene, ~2 ms, so an env never reset would look ~10 % faster than the bare loop)."""
     action = np.array([3, 0, 5], dtype=np.int64)
     env.reset(seed=0, options={"ball_position": (-300.0, 0.0)})  # behind: no termination
     start = time.perf_counter()
-    done = 0
-    while done < steps:
+    since_reset = 0
+    for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(action)
-        done += 1
-        if terminated or truncated:
+        since_reset += 1
+        if terminated or truncated or since_reset == 200:
             env.reset(options={"ball_position": (-300.0, 0.0)})
+            since_reset = 0
     return steps / (time.perf_counter() - start)
 
 
@@ -76,11 +80,25 @@ def time_frame(repeats: int) -> float:
     return statistics.median(times)
 
 
+def time_reset(repeats: int) -> float:
+    """Median seconds of one ``reset()`` of the env as ``gym.make`` returns it."""
+    env = gym.make("OmniRobotGoToBall-v0")
+    env.reset(seed=0)
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        env.reset(seed=i + 1)
+        times.append(time.perf_counter() - start)
+    env.close()
+    return statistics.median(times)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000, help="control steps per repeat")
     parser.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported")
     parser.add_argument("--frames", type=int, default=20, help="frames to time")
+    parser.add_argument("--resets", type=int, default=100, help="resets to time")
     args = parser.parse_args()
 
     wrapped = gym.make("OmniRobotGoToBall-v0")
@@ -106,6 +124,8 @@ def main() -> None:
         print(f"| {name} | {median:,.0f} | {median / bare:.2f} |")
     frame = time_frame(args.frames)
     print(f"\nrgb_array frame 320x240 (ER_TINY_RENDERER): {frame * 1000:.1f} ms (median of {args.frames})")
+    reset = time_reset(args.resets)
+    print(f"reset() (resetSimulation and rebuild): {reset * 1000:.1f} ms (median of {args.resets})")
 
 
 if __name__ == "__main__":

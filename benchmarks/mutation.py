@@ -25,9 +25,10 @@ Usage (one worker by default; the machine is shared)::
     python benchmarks/mutation.py --limit 0 --json out.json  # every mutant, results as JSON
     python benchmarks/mutation.py --confirm                  # survivors re-run against the whole tests/ folder
 
-Cost, measured on the shared 2-core machine (1 worker): the unmutated fast test set takes ~45 s; a killed
+Cost, measured on the shared 2-core machine (1 worker): the unmutated fast test set takes ~50 s; a killed
 mutant costs 4-15 s (pytest stops at the first failure: most die in the first test files), a survivor the whole
-set (~45 s). The named mutants plus ``--limit 120`` took ~23 min; every mutant (``--limit 0``) takes ~1.5-2 h.
+set (~50 s). The named mutants plus ``--limit 120`` took 27.6 min (the README's run); every mutant
+(``--limit 0``) takes ~1.5-2 h.
 Not in CI for that reason. ``EQUIVALENT`` lists the surviving mutants judged not to change behaviour, each with
 its reason; they are reported apart and left out of the score.
 """

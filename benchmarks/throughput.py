@@ -6,17 +6,25 @@ medians and ratios, because single timings on a shared 2-core machine are noisy.
 - bare env loop: a hand-written numpy Q-learning loop stepping the gymnasium env directly;
 - bare SB3-stack loop: the same loop stepping SB3's ``DummyVecEnv([Monitor(env)])`` (the bar's reference);
 - bare ArrayCopy-stack loop: the same loop stepping ``ArrayCopyDummyVecEnv([Monitor(env)])``, the VecEnv our
-  algorithms wrap a plain env in (``sb3_pwcq.vec_env``), so the learner's own overhead shows against it.
+  algorithms wrap a plain env in (``sb3_pwcq.vec_env``), so the learner's own overhead shows against it;
+- ``QLearning on SB3's DummyVecEnv``: QLearning given ``DummyVecEnv([Monitor(env)])`` itself, what every
+  algorithm ran on before ``ArrayCopyDummyVecEnv``.
 
 Bars (issue #2): every algorithm ≥ 0.75× the bare SB3-stack loop and ≥ 20× DQN.
 
+``--profile ALGO`` instead runs cProfile over one ``learn()`` of ``--steps`` steps of that algorithm and prints
+the functions that take the most time (own time, then cumulative): where the per-step time goes.
+
     python benchmarks/throughput.py [--steps 100000] [--repeats 5] [--dqn-steps 5000]
+    python benchmarks/throughput.py --profile PWCQLB [--steps 50000] [--top 15]
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import platform
+import pstats
 import statistics
 import time
 from collections.abc import Callable
@@ -74,10 +82,12 @@ def bare_stack_loop(steps: int, vec_env_class: type[DummyVecEnv] = DummyVecEnv) 
     return steps / (time.perf_counter() - start)
 
 
-def algorithm_learn(algo_class: type, steps: int) -> float:
-    """learn() of one of our algorithms (constructed outside the timing); returns steps/s."""
+def algorithm_learn(algo_class: type, steps: int, sb3_vec_env: bool = False) -> float:
+    """learn() of one of our algorithms (constructed outside the timing; ``sb3_vec_env``: on SB3's own
+    ``DummyVecEnv([Monitor(env)])`` instead of the plain env it wraps itself); returns steps/s."""
     kwargs = {"q_init": 1.0} if algo_class is QHat else {}
-    model = algo_class(make_env(), learning_rate=ALPHA, seed=0, **kwargs)
+    env = DummyVecEnv([lambda: Monitor(make_env())]) if sb3_vec_env else make_env()
+    model = algo_class(env, learning_rate=ALPHA, seed=0, **kwargs)
     start = time.perf_counter()
     model.learn(total_timesteps=steps)
     return steps / (time.perf_counter() - start)
@@ -91,12 +101,37 @@ def dqn_learn(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+ALGORITHMS = {cls.__name__: cls for cls in (QLearning, QHat, QLB, PWCQ, PWCQLB)}
+
+
+def profile(algo_name: str, steps: int, top: int) -> None:
+    """cProfile over one learn() of ``steps`` steps; prints the ``top`` functions by own and cumulative time."""
+    algo_class = ALGORITHMS[algo_name]
+    kwargs = {"q_init": 1.0} if algo_class is QHat else {}
+    model = algo_class(make_env(), learning_rate=ALPHA, seed=0, **kwargs)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    model.learn(total_timesteps=steps)
+    profiler.disable()
+    stats = pstats.Stats(profiler)
+    total = stats.total_tt  # type: ignore[attr-defined]
+    print(f"# cProfile of {algo_name}.learn({steps:,}) on {ENV_ID} 8x8: {total:.2f} s under the profiler\n")
+    for key in ("tottime", "cumulative"):
+        print(f"## top {top} by {key}\n")
+        stats.sort_stats(key).print_stats(top)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=100_000, help="env steps per tabular measurement")
     parser.add_argument("--dqn-steps", type=int, default=5_000, help="env steps per DQN measurement")
     parser.add_argument("--repeats", type=int, default=5, help="interleaved repetitions (median reported)")
+    parser.add_argument("--profile", choices=sorted(ALGORITHMS), default=None, help="profile this algorithm instead")
+    parser.add_argument("--top", type=int, default=15, help="with --profile: functions listed")
     args = parser.parse_args()
+    if args.profile:
+        profile(args.profile, args.steps, args.top)
+        return
 
     contenders: dict[str, Callable[[], float]] = {
         "bare env loop": lambda: bare_env_loop(args.steps),
@@ -104,6 +139,7 @@ def main() -> None:
         "bare ArrayCopy-stack loop": lambda: bare_stack_loop(args.steps, ArrayCopyDummyVecEnv),
         **{cls.__name__: (lambda cls=cls: algorithm_learn(cls, args.steps)) for cls in (QLearning, QHat, QLB)},
         **{cls.__name__: (lambda cls=cls: algorithm_learn(cls, args.steps)) for cls in (PWCQ, PWCQLB)},
+        "QLearning on SB3's DummyVecEnv": lambda: algorithm_learn(QLearning, args.steps, sb3_vec_env=True),
         "DQN": lambda: dqn_learn(args.dqn_steps),
     }
     samples: dict[str, list[float]] = {name: [] for name in contenders}
