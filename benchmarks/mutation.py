@@ -278,6 +278,21 @@ EQUIVALENT: dict[str, str] = {
     ),
     "sb3_pwcq/tabular.py | def _close_segment(self, next_cell: int, terminated: bool, env_index: int = 0) -> None: |"
     " col 80 | 0 -> 1": "the default is never used: the one caller (_observe) passes env_index",
+    # found by the second sample (--seed 1)
+    "envs/sb3_pwcq_envs/robot.py | f[2][0] * w0 + f[2][1] * w1 + f[2][2] * w2, | col 32 | 1 -> 0": (
+        "f[2][1] -> f[2][0]: the rotation row's entries are all 1/(3L), these two differing in the last bit only"
+    ),
+    "sb3_pwcq/exploration.py | if epsilon > 0.0 and rng.random() < epsilon: | col 19 | > -> >=": (
+        "at ε = 0 the draw rng.random() < 0 is never true: the action is the same, only one more number is taken "
+        "from the seeded stream (which later draw meets which tie changes, not its law; nothing promises it)"
+    ),
+    "sb3_pwcq/rules.py | return target if target < q else q + alpha * (target - q) | col 32 | < -> <=": (
+        "at U = Q both branches give Q (U itself, or Q + α·0); the logged lower-bound share is counted apart"
+    ),
+    'sb3_pwcq/tabular.py | terminated = done and not info.get("TimeLimit.truncated", False) | col 66 | False -> True': (
+        "the default is never read: every SB3 VecEnv (DummyVecEnv, SubprocVecEnv, ours) sets TimeLimit.truncated "
+        "in each step's info"
+    ),
 }
 
 

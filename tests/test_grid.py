@@ -52,6 +52,11 @@ def test_multibinary_and_offset_multidiscrete_cells() -> None:
     assert offset.cells(np.array([[1, -2], [3, 1], [2, 0]])).tolist() == [0, 11, 6]
 
 
+def test_cell_list_of_a_multidiscrete_grid() -> None:
+    grid = StateGrid(spaces.MultiDiscrete([3, 4]))  # not the identity, no edges: the list path defers to cells()
+    assert grid.cell_list(np.array([[1, 2], [2, 3], [0, 0]])) == [6, 11, 0]
+
+
 def test_explicit_edges_may_make_one_cell() -> None:
     grid = StateGrid(spaces.Box(-1.0, 1.0, shape=(2,)), [[-1.0, 1.0], [-1.0, 0.0, 1.0]])
     assert grid.shape == (1, 2) and grid.cells(np.array([[0.5, -0.5], [-3.0, 0.5]])).tolist() == [0, 1]

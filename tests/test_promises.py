@@ -139,6 +139,8 @@ def test_a_float_learning_rate_is_constant_and_logged() -> None:
     # Q(0,0) = −.25, Q(1,0) = 2.5, Q(0,0) = −.25 + .25(−1 + 2.25 + .25) = .125, Q(1,0) = 2.5 + .25·7.5 = 4.375
     np.testing.assert_array_equal(model.q_table[:, 0], [0.125, 4.375, 0.0])
     assert [d["train/learning_rate"] for d in recorder.dumps] == [0.25, 0.25]
+    # SB3's name_to_value is a defaultdict(float): a key never recorded reads 0.0, so check a non-zero α
+    assert model.logger.name_to_value["train/learning_rate"] == 0.25  # kept after learn()
 
 
 # ----------------------------------------------------------------------------------------- defaults
