@@ -180,6 +180,15 @@ def test_log_interval_default_dumps_every_100_episodes_and_at_the_end() -> None:
     assert model.ep_info_buffer.maxlen == 100 and len(model.ep_info_buffer) == 100  # SB3's stats_window_size
 
 
+def test_sb3_s_log_every_n_timesteps_callback_dumps_through_dump_logs() -> None:
+    from stable_baselines3.common.callbacks import LogEveryNTimesteps
+
+    model = QLearning(Chain(), seed=0)
+    recorder = recorded(model)
+    model.learn(total_timesteps=12, callback=LogEveryNTimesteps(n_steps=5), log_interval=0)  # no episode dumps
+    assert [d["time/total_timesteps"] for d in recorder.dumps] == [5, 10, 12]  # the callback's two, then the end
+
+
 # ----------------------------------------------------------------------------------------- the preset
 def toml_hyperparameters(algo: str) -> dict:
     """The preset file's values for ``algo``, read here with tomllib (not through the package)."""
