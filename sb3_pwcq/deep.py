@@ -164,6 +164,17 @@ class SegmentReplayBuffer(ReplayBuffer):
         dones = np.asarray(terminated, dtype=np.float32).reshape(-1)
         self._write(observations, next_observations, actions, returns, dones, np.zeros_like(dones), discounts)
 
+    def add_batch(self, segments: Segments) -> None:
+        """Store a :class:`Segments` batch (the collector's closed segments, or a cut recording)."""
+        self.add_segments(
+            segments.observations,
+            segments.next_observations,
+            segments.actions,
+            segments.returns,
+            segments.terminated,
+            segments.discounts,
+        )
+
     def _write(
         self,
         obs: np.ndarray,
@@ -460,14 +471,7 @@ class PWCMixin:
 
     def _store_segments(self, replay_buffer: ReplayBuffer, segments: Segments) -> None:
         assert isinstance(replay_buffer, SegmentReplayBuffer)
-        replay_buffer.add_segments(
-            segments.observations,
-            segments.next_observations,
-            segments.actions,
-            segments.returns,
-            segments.terminated,
-            segments.discounts,
-        )
+        replay_buffer.add_batch(segments)
         self.n_segments += len(segments)
         self._log_segments += len(segments)
         self._log_hold_steps += int(segments.steps.sum())
@@ -690,14 +694,7 @@ def add_demonstrations(model: OffPolicyAlgorithm, demonstrations: Demonstrations
         model._logger = Logger(folder=None, output_formats=[])
     if isinstance(model, PWCMixin):
         segments = model.demonstration_segments(demonstrations)
-        buffer.add_segments(
-            segments.observations,
-            segments.next_observations,
-            segments.actions,
-            segments.returns,
-            segments.terminated,
-            segments.discounts,
-        )
+        buffer.add_batch(segments)
         stored = len(segments)
         if stored:
             model.logger.record("pretrain/hold_steps_mean", float(segments.steps.mean()))
