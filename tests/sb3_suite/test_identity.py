@@ -39,6 +39,7 @@ def test_discrete(model_class, env):
 @pytest.mark.parametrize("model_class", ALGOS)
 def test_continuous(model_class):
     env = DiscretizeAction(IdentityEnvBox(eps=0.5), bins=5)
+    env.unwrapped.observation_space.seed(0)  # its observations are drawn from this space, which nothing else seeds
 
     # SB3: A2C 2000, PPO 1000, SAC / TD3 / DDPG 400. With gamma=0.95 the values (about 20) dwarf the reward gap
     # between the actions (below 1), which the table resolves only near convergence: 2000 steps miss it on some
