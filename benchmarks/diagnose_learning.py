@@ -1,14 +1,16 @@
 """Why does on-line learning not close the gap to the expert? Vary one thing at a time and measure.
 
 Conditions (each a full two-phase run: 60 sub-optimal demonstrations, then learning episodes with an
-exploitation trial every 5), for PWC-Q_LB and Q-learning, seeds 0–2, with the robot preset:
+exploitation trial every 5), for PWC-Q_LB and Q-learning, tuning seeds 100–109, with the robot preset:
 - ``paper``: the default env;
 - ``no sensor noise``: the camera's distance and angle noise off (a flicker across a cell edge no longer
   ends a held action by chance);
 - ``no noise``: sensor and wheel noise off;
 - ``600 episodes``: the default env, four times the paper's learning budget.
 
-    python benchmarks/diagnose_learning.py [--seeds 0 1 2] [--workers 2]
+The table gives each condition's intervals and P(better than the first condition) (``sb3_pwcq.stats``).
+
+    python benchmarks/diagnose_learning.py [--seeds 100 ... 109] [--workers 2]
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 import argparse
 
 from sb3_pwcq.experiment import reference_steps
-from sb3_pwcq.reproduce import markdown_table, run_job
+from sb3_pwcq.reproduce import Report, markdown_table, run_job
 from sb3_pwcq.scaleout import run_grid
 
 ENV = "OmniRobotGoToBall-v0"
@@ -28,7 +30,7 @@ CONDITIONS = {
 }
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+parser.add_argument("--seeds", type=int, nargs="+", default=list(range(100, 110)))
 parser.add_argument("--algos", nargs="+", default=["pwcqlb", "q"])
 parser.add_argument("--workers", type=int, default=2)
 args = parser.parse_args()
@@ -49,4 +51,4 @@ runs = run_grid(run_job, jobs, workers=args.workers, description="diagnostic run
 for run in runs:  # one env id for every condition: the table groups by name
     run["env"] = ENV
 names = [f"{algo} / {condition}" for algo in args.algos for condition in CONDITIONS]
-print(markdown_table(runs, names, [ENV], references))
+print(markdown_table(Report(runs, references, reps=2000), names, [ENV], names[0], tested_first=False))

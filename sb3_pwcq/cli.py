@@ -4,7 +4,7 @@
                    --exploit-every 5 --seed 0 --out results/pwcqlb-s0
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
-    sb3-pwcq reproduce [--backend ray] [--seeds 0 1 2 3 4] ...
+    sb3-pwcq reproduce [--backend ray] [--seeds 0 1 ... 19] ...
     sb3-pwcq tune [--algo pwcqlb] [--trials 50] [--workers 2] [--out results/tune] ...
 
 Every command first checks what the user typed, then works. A mistake (an unknown env id, a ``--set`` key
@@ -783,7 +783,14 @@ def check_grid_values(args: argparse.Namespace) -> list[str]:
     for seed in args.seeds:
         if not 0 <= seed <= MAX_SEED:
             raise UsageError(f"--seeds {seed} is out of range: use integers in [0, {MAX_SEED}].")
-    for option, minimum in (("demo_episodes", 0), ("episodes", 1), ("exploit_every", 1), ("reference_episodes", 1)):
+    counts = (
+        ("demo_episodes", 0),
+        ("episodes", 1),
+        ("exploit_every", 1),
+        ("reference_episodes", 1),
+        ("bootstrap_reps", 1),
+    )
+    for option, minimum in counts:
         value = getattr(args, option, minimum)
         if value < minimum:
             flag = "--" + option.replace("_", "-")

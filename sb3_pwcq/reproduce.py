@@ -37,6 +37,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_pwcq import stats
 from sb3_pwcq.demonstrations import Demonstrations
 from sb3_pwcq.experiment import (
     TwoPhaseConfig,
@@ -95,6 +96,7 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "pwcqlb-no-demos": ("pwcqlb", {"demo_episodes": 0}),
 }
 TIME_LIMIT = 200
+REPORTED_SEEDS = range(20)  #: the README reports seeds 0-19; tuning uses seeds from 100 on
 LATE_EPISODE = 50  # "hit 200 steps after trial 50": after learning episode 50
 
 
@@ -228,7 +230,7 @@ def prepare_config(job: Job) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- outputs
-def write_aggregate(runs: Sequence[dict[str, Any]], path: Path) -> None:
+def write_trials(runs: Sequence[dict[str, Any]], path: Path) -> None:
     """Every run's trials in one CSV, with the run's name, env, seed and demo steps on each row."""
     with replacing(path) as temporary, temporary.open("w", newline="") as handle:
         all_rows = csv.DictWriter(handle, fieldnames=["name", "env", "seed", "demo_steps", *TRIAL_FIELDS])
@@ -238,49 +240,155 @@ def write_aggregate(runs: Sequence[dict[str, Any]], path: Path) -> None:
             all_rows.writerows({**ids, **row} for row in run["trials"])
 
 
-def summarize(runs: Sequence[dict[str, Any]], references: dict[str, float]) -> dict[str, str]:
-    """One table row (formatted cells) for the runs of one algorithm on one env; none if no run finished."""
-    if not runs:
-        return {}
-    last = [row["steps"] for run in runs for row in run["trials"][-10:]]
-    late_hits = sum(
-        row["steps"] >= TIME_LIMIT for run in runs for row in run["trials"] if row["learning_episodes"] > LATE_EPISODE
-    )
-    late_total = sum(row["learning_episodes"] > LATE_EPISODE for run in runs for row in run["trials"])
-    sub, expert = references.get("sub_optimal"), references.get("expert")
-    learned = statistics.mean(last)
-    gap = f"{(sub - learned) / (sub - expert):.2f}" if sub and expert else "—"
+def run_scores(runs: Sequence[dict[str, Any]]) -> stats.RunScores:
+    """The per-run scores of one setting's runs, in seed order; late trials are those after learning episode
+    :data:`LATE_EPISODE`."""
+    runs = sorted(runs, key=lambda run: run["seed"])
+    early = [sum(row["learning_episodes"] <= LATE_EPISODE for row in run["trials"]) for run in runs]
+    curves = [[row["steps"] for row in run["trials"]] for run in runs]
+    return stats.RunScores.from_curves(curves, early, TIME_LIMIT)
+
+
+def first_within(runs: Sequence[dict[str, Any]], expert: float | None) -> str:
+    """The median over seeds of the first exploitation trial within 1.2× the expert's steps."""
     firsts = [
         next((row["index"] for row in run["trials"] if expert and row["steps"] <= 1.2 * expert), None) for run in runs
     ]
-    reached = [f for f in firsts if f is not None]
-    first = f"{statistics.median(reached):.0f} ({len(reached)}/{len(runs)} seeds)" if reached else "—"
-    spread = statistics.pstdev(last) if len(last) > 1 else 0.0
-    return {
-        "last 10 (mean ± std)": f"{learned:.1f} ± {spread:.1f}",
-        f"200-step trials after ep. {LATE_EPISODE}": f"{late_hits} / {late_total}",
-        "gap closed": gap,
-        "first trial ≤ 1.2× expert": first,
-        "wall s/run": f"{statistics.mean(run['wall_seconds'] for run in runs):.1f}",
-    }
+    reached = [first for first in firsts if first is not None]
+    return f"{statistics.median(reached):.0f} ({len(reached)}/{len(runs)} seeds)" if reached else "—"
 
 
-def markdown_table(runs: Sequence[dict[str, Any]], names: Sequence[str], envs: Sequence[str], references) -> str:
+class Report:
+    """The grid's statistics, each computed once (the bootstraps are the slow part): per setting and env its
+    :class:`~sb3_pwcq.stats.Summary`, between two settings their :class:`~sb3_pwcq.stats.Improvement`."""
+
+    def __init__(self, runs: Sequence[dict[str, Any]], references: dict[str, dict[str, float]], reps: int) -> None:
+        self.runs, self.references, self.reps = runs, references, reps
+        self._scores: dict[tuple[str, str], stats.RunScores | None] = {}
+        self._summaries: dict[tuple[str, str], stats.Summary] = {}
+        self._improvements: dict[tuple[str, str, str], stats.Improvement] = {}
+
+    def mine(self, name: str, env: str) -> list[dict[str, Any]]:
+        return [run for run in self.runs if run["name"] == name and run["env"] == env]
+
+    def scores(self, name: str, env: str) -> stats.RunScores | None:
+        if (name, env) not in self._scores:
+            mine = self.mine(name, env)
+            self._scores[(name, env)] = run_scores(mine) if mine else None
+        return self._scores[(name, env)]
+
+    def summary(self, name: str, env: str) -> stats.Summary:
+        if (name, env) not in self._summaries:
+            self._summaries[(name, env)] = stats.summarize(self.scores(name, env), self.references[env], self.reps)
+        return self._summaries[(name, env)]
+
+    def improvement(self, better: str, than: str, env: str) -> stats.Improvement | None:
+        """P(``better`` beats ``than``) on ``env``; None if either has no run or they are the same."""
+        if better == than or self.scores(better, env) is None or self.scores(than, env) is None:
+            return None
+        if (better, than, env) not in self._improvements:
+            self._improvements[(better, than, env)] = stats.improvement(
+                self.scores(better, env), self.scores(than, env), self.reps
+            )
+        return self._improvements[(better, than, env)]
+
+
+def comparison(name: str, reference: str, tested_first: bool) -> tuple[str, str]:
+    """Who is tested against whom in a table row: the reference against the row (the Figure 2 table asks
+    whether PWC-Q_LB beats each algorithm), or the row against the reference (an ablation against the preset)."""
+    return (reference, name) if tested_first else (name, reference)
+
+
+def markdown_table(
+    report: Report, names: Sequence[str], envs: Sequence[str], reference: str, tested_first: bool
+) -> str:
+    """Per env, a row per setting: its summary with CIs, and the probability of improvement between the row and
+    ``reference`` (P(reference better than the row) if ``tested_first``, else P(row better than reference))."""
+    who = LABELS.get(reference, reference)
+    p_header = f"P({who} better)" if tested_first else f"P(better than {who})"
+    header = [
+        *stats.SUMMARY_COLUMNS,
+        f"{p_header}: last-10 steps",
+        f"{p_header}: late 200-step rate",
+        "first trial ≤ 1.2× expert",
+        "wall s/run",
+    ]
     lines = []
     for env in envs:
-        rows = [(n, summarize([r for r in runs if r["name"] == n and r["env"] == env], references[env])) for n in names]
-        rows = [(n, cells) for n, cells in rows if cells]
-        seeds = sorted({r["seed"] for r in runs if r["env"] == env})
-        refs = ", ".join(f"{k} {v:.1f}" for k, v in references[env].items())
+        present = [name for name in names if report.scores(name, env) is not None]
+        seeds = sorted({run["seed"] for run in report.runs if run["env"] == env})
+        refs = ", ".join(f"{k} {v:.1f}" for k, v in report.references[env].items())
         lines += [f"**{env}** — seeds {seeds}; reference controllers: {refs}", ""]
-        if not rows:
+        if not present:
             lines += ["No run finished.", ""]
             continue
-        header = list(rows[0][1])
         lines += ["| algorithm | " + " | ".join(header) + " |", "|---|" + "---:|" * len(header)]
-        lines += [f"| {LABELS.get(n, n)} | " + " | ".join(cells.values()) + " |" for n, cells in rows]
+        for name in present:
+            p = report.improvement(*comparison(name, reference, tested_first), env)
+            mine = report.mine(name, env)
+            cells = [
+                *stats.summary_cells(report.summary(name, env)),
+                *(stats.improvement_cells(p) if p else ["—", "—"]),
+                first_within(mine, report.references[env].get("expert")),
+                f"{statistics.mean(run['wall_seconds'] for run in mine):.1f}",
+            ]
+            lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+def write_aggregate(report: Report, tables: Sequence[tuple[str, Sequence[str], Sequence[str], str, bool]], path: Path):
+    """One row per table row (setting and env): its summary's intervals (value, low, high) and the probability of
+    improvement of the table's comparison; no wall-clock figure, so the same runs give the same bytes."""
+    rows = []
+    for table, names, envs, reference, tested_first in tables:
+        for env in envs:
+            for name in names:
+                if report.scores(name, env) is None:
+                    continue
+                better, than = comparison(name, reference, tested_first)
+                p = report.improvement(better, than, env)
+                row = {"table": table, "name": name, "env": env, **stats.summary_record(report.summary(name, env))}
+                row.update({"p_better": better if p else "", "p_than": than if p else ""})
+                row.update(stats.improvement_record(p, "p") if p else {})
+                rows.append(row)
+    fields = list(dict.fromkeys(field for row in rows for field in row)) or ["table", "name", "env"]
+    with replacing(path) as temporary, temporary.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def plot_intervals(report: Report, algos: Sequence[str], envs: Sequence[str], out: Path) -> list[Path]:
+    """rliable's performance profiles (one panel per env) and interval estimates (one figure per env) of the
+    algorithms."""
+    from sb3_pwcq.plots import plot_interval_estimates, plot_performance_profiles
+
+    thresholds = np.linspace(0, TIME_LIMIT, 201)
+    panels, written = [], []
+    for env in envs:
+        present = [algo for algo in algos if report.scores(algo, env) is not None]
+        if not present:
+            continue
+        scores = {LABELS.get(algo, algo): report.scores(algo, env) for algo in present}
+        profiles, cis = stats.performance_profiles(scores, thresholds, report.reps)
+        panels.append((env, profiles, cis, report.references[env]))
+        points, intervals = {}, {}
+        for algo in present:
+            summary = report.summary(algo, env)
+            estimates = [summary.iqm, summary.mean, summary.timeout_rate.scaled(100)]
+            points[LABELS.get(algo, algo)] = np.array([e.value for e in estimates])
+            intervals[LABELS.get(algo, algo)] = np.array([[e.low for e in estimates], [e.high for e in estimates]])
+        title = f"{env}: 95 % stratified bootstrap CIs over {summary.n_runs} runs"
+        path = out / f"intervals-{env}.png"
+        written.append(plot_interval_estimates(points, intervals, INTERVAL_METRICS, path, title))
+    if panels:
+        path = out / "performance_profile.png"
+        written.append(plot_performance_profiles([p[:3] for p in panels], thresholds, path, [p[3] for p in panels]))
+    return written
+
+
+INTERVAL_METRICS = ("last-10 IQM (steps)", "last-10 mean (steps)", "late 200-step trials (%)")
 
 
 def plot_figure2(runs: Sequence[dict[str, Any]], algos: Sequence[str], envs: Sequence[str], references, path: Path):
@@ -357,7 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sb3-pwcq reproduce", description=__doc__.splitlines()[0])
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--envs", nargs="+", default=list(ENVS))
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(REPORTED_SEEDS), help="default: 0-19")
     parser.add_argument("--demo-episodes", type=int, default=60)
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--exploit-every", type=int, default=5)
@@ -368,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, help="parallel workers (default: all cores)")
     parser.add_argument("--out", type=Path, default=Path("results/figure2"))
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--bootstrap-reps", type=int, default=stats.REPS, help="bootstrap replications per confidence interval"
+    )
     return parser
 
 
@@ -394,7 +505,14 @@ def prepare(grid: Grid, args: argparse.Namespace, demo_paths: dict[tuple[str, in
         hint = f"No run started; what finished is saved: rerun with --out {args.out} after the fix."
         raise JobsFailed(failures, len(results), "recordings and reference measurements", hint)
     prepared = dict(zip(jobs, results, strict=True))
-    return {env: prepared[("references", env)] for env in args.envs}
+    # in the preset's order: a record read back from disk has its keys sorted
+    return {env: in_preset_order(env, prepared[("references", env)]) for env in args.envs}
+
+
+def in_preset_order(env: str, references: dict[str, float]) -> dict[str, float]:
+    """The reference controllers' steps in the order the env's preset lists them."""
+    order = list(load_preset(env).reference_controllers)
+    return dict(sorted(references.items(), key=lambda item: order.index(item[0]) if item[0] in order else len(order)))
 
 
 def run_all(grid: Grid, jobs: Sequence[Job], out: Path) -> tuple[list[dict[str, Any]], list[JobFailure], int]:
@@ -409,22 +527,39 @@ def run_all(grid: Grid, jobs: Sequence[Job], out: Path) -> tuple[list[dict[str, 
 
 
 def write_outputs(args: argparse.Namespace, runs: list[dict], references: dict, summary: str) -> bool:
-    """``aggregate.csv``, ``table.md`` (also printed), ``figure2.png`` and, with two envs,
-    ``wheel_fault.png``; returns whether the wheel-fault figure was drawn."""
-    write_aggregate(runs, args.out / "aggregate.csv")
-    table = markdown_table(runs, list(args.algos), args.envs, references)
-    ablation_names = [n for n in ("pwcqlb", *ABLATIONS, "pwcq", "qhat") if any(r["name"] == n for r in runs)]
-    ablations = markdown_table(runs, ablation_names, args.envs[:1], references) if args.ablations else ""
+    """``trials.csv`` (every trial of every run), ``aggregate.csv`` (the intervals), ``table.md`` (also
+    printed), ``figure2.png``, rliable's ``performance_profile.png`` and ``intervals-<env>.png`` and, with two
+    envs, ``wheel_fault.png``; returns whether the wheel-fault figure was drawn.
+
+    Everything but the wall-clock figures depends on the runs alone, not on the order they finished in."""
+    runs = sorted(runs, key=lambda run: (run["name"], run["env"], run["seed"]))
+    report = Report(runs, references, args.bootstrap_reps)
+    write_trials(runs, args.out / "trials.csv")
+    tables = [("figure2", list(args.algos), args.envs, "pwcqlb", True)]
+    if args.ablations:
+        ablation_names = [n for n in ("pwcqlb", *ABLATIONS, "pwcq", "qhat") if any(r["name"] == n for r in runs)]
+        tables.append(("ablations", ablation_names, args.envs[:1], "pwcqlb", False))
+    texts = [markdown_table(report, names, envs, reference, first) for _, names, envs, reference, first in tables]
+    write_aggregate(report, tables, args.out / "aggregate.csv")
     plot_figure2(runs, args.algos, args.envs, references, args.out / "figure2.png")
+    plot_intervals(report, args.algos, args.envs, args.out)
     fault_plotted = len(args.envs) > 1 and plot_fault(
         runs, args.envs[1], args.exploit_every, args.out / "wheel_fault.png", references[args.envs[1]]
     )
-    text = f"# Figure 2 reproduction\n\n{summary}\n\n{table}\n"
-    if ablations:
-        text += f"\n## Ablations\n\n{ablations}\n"
+    text = f"# Figure 2 reproduction\n\n{summary}\n\n{STATISTICS_NOTE}\n\n{texts[0]}\n"
+    if len(texts) > 1:
+        text += f"\n## Ablations\n\n{texts[1]}\n"
     write_text_atomically(args.out / "table.md", text)
     print(text)
     return fault_plotted
+
+
+STATISTICS_NOTE = (
+    "Per run (seed): the mean steps of its last 10 exploitation trials, and its late trials (after learning "
+    f"episode {LATE_EPISODE}) at the {TIME_LIMIT}-step limit. Over runs: IQM and mean with 95 % stratified "
+    "bootstrap CIs, and probabilities of improvement P(X better than Y) with theirs (rliable; see "
+    "`sb3_pwcq.stats`). A comparison is decided only when its CI excludes 0.5."
+)
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:

@@ -273,6 +273,7 @@ REPRODUCE_MISTAKES = [
         ["--episodes", "4", "--exploit-every", "5"], ["--exploit-every 5 is more than --episodes 4"], id="exploit-every"
     ),
     pytest.param(["--workers", "0"], ["--workers 0 is out of range"], id="workers"),
+    pytest.param(["--bootstrap-reps", "0"], ["--bootstrap-reps 0 is out of range"], id="bootstrap-reps"),
     pytest.param(["--address", "auto"], ["--address auto is for --backend ray"], id="address"),
     pytest.param(["--backend", "slurm"], ["argument --backend: invalid choice: 'slurm'"], id="backend"),
 ]
@@ -584,6 +585,7 @@ def argv_strategy(files: SimpleNamespace, lake: Path) -> st.SearchStrategy[list[
         "--episodes": INTS,
         "--exploit-every": INTS,
         "--reference-episodes": INTS,
+        "--bootstrap-reps": INTS,
         "--backend": st.sampled_from(["local", "ray", "serial", "slurm"]),
         "--address": st.just("auto"),
         "--workers": INTS,

@@ -3,13 +3,15 @@ failed grid resumes to the same CSVs, skipping what finished and rerunning what 
 
 from __future__ import annotations
 
+import csv
 import os
+import re
 from collections import Counter
 from pathlib import Path
 
 import pytest
 
-from sb3_pwcq import reproduce
+from sb3_pwcq import reproduce, stats
 from sb3_pwcq.reproduce import ABLATIONS, LABELS, fault_learning_episode, main
 from sb3_pwcq.scaleout import Grid, JobFailure, JobsFailed, ResultStore, replacing, run_grid
 
@@ -33,6 +35,8 @@ TINY = [
     "--workers",
     "2",
     "--no-progress",
+    "--bootstrap-reps",
+    "200",
 ]
 
 
@@ -77,10 +81,52 @@ def test_local_and_ray_backends_give_identical_runs(tmp_path) -> None:
     assert len(local_runs) == 2 * 2 + len(ABLATIONS) * 2  # 2 algorithms x 2 seeds, plus the ablations x 2 seeds
     for path in local_runs:
         assert path.read_bytes() == (tmp_path / "ray" / "runs" / path.name).read_bytes(), path.name
-    for name in ("figure2.png", "table.md", "aggregate.csv"):
+    for name in OUTPUTS:
         assert (tmp_path / "local" / name).stat().st_size > 0
     table = (tmp_path / "local" / "table.md").read_text()
     assert "PWC-Q_LB" in table and "Ablations" in table and LABELS["pwcqlb-no-demos"] in table
+
+
+OUTPUTS = (
+    "figure2.png",
+    "table.md",
+    "aggregate.csv",
+    "trials.csv",
+    "performance_profile.png",
+    "intervals-OmniRobotGoToBall-v0.png",
+)
+
+
+def test_the_tables_carry_intervals_from_the_runs(tmp_path) -> None:
+    """table.md's IQM and CI columns and aggregate.csv's bounds are the stats module's numbers for these runs."""
+    out = tmp_path / "grid"
+    main([*IN_PROCESS, "--out", str(out)])
+    table = (out / "table.md").read_text()
+    assert "last-10 IQM [95 % CI]" in table and "P(PWC-Q_LB better): late 200-step rate" in table
+    rows = {row["name"]: row for row in csv.DictReader((out / "aggregate.csv").open())}
+    assert set(rows) == {"q", "pwcqlb"} and rows["q"]["p_better"] == "pwcqlb" and rows["pwcqlb"]["p_better"] == ""
+    trials = list(csv.DictReader((out / "trials.csv").open()))
+    for name, row in rows.items():
+        curves = [[int(t["steps"]) for t in trials if t["name"] == name and t["seed"] == str(seed)] for seed in (0, 1)]
+        early = [
+            sum(int(t["learning_episodes"]) <= 50 for t in trials if t["name"] == name and t["seed"] == str(seed))
+            for seed in (0, 1)
+        ]
+        summary = stats.summarize(stats.RunScores.from_curves(curves, early), {}, reps=200)
+        assert float(row["iqm_value"]) == round(summary.iqm.value, 6)
+        assert (float(row["iqm_low"]), float(row["iqm_high"])) == (
+            round(summary.iqm.low, 6),
+            round(summary.iqm.high, 6),
+        )
+        assert f"| {LABELS[name]} | 2 | {summary.iqm.format()} | {summary.mean.format()} |" in table
+        assert row["gap_value"] != ""  # the references are measured
+
+
+def without_wall_clock(table: str) -> str:
+    """table.md without its wall-clock figures: the grid's wall time and each row's seconds per run."""
+    lines = [re.sub(r"wall \d+ s.*", "wall", line) for line in table.splitlines()]
+    lines = [re.sub(r"\| [\d.]+ \|$", "|", line) if line.startswith("| ") else line for line in lines]
+    return "\n".join(line for line in lines if "read back from an earlier invocation" not in line)
 
 
 def test_fault_episode_counts_resets_and_trials() -> None:
@@ -187,7 +233,12 @@ def test_an_interrupted_grid_resumes_to_the_same_csvs(tmp_path, monkeypatch) -> 
     assert main([*IN_PROCESS, "--out", str(resumed)])["reused_runs"] == 3
     assert counted.calls == {("run_two_phase", "pwcqlb", 1): 1}
     assert csv_bytes(resumed) == csv_bytes(whole)
-    assert (resumed / "aggregate.csv").read_bytes() == (whole / "aggregate.csv").read_bytes()
+    # the reports do not depend on the order runs finished in, or on what was read back
+    for name in ("aggregate.csv", "trials.csv", "performance_profile.png", "intervals-OmniRobotGoToBall-v0.png"):
+        assert (resumed / name).read_bytes() == (whole / name).read_bytes(), name
+    assert without_wall_clock((resumed / "table.md").read_text()) == without_wall_clock(
+        (whole / "table.md").read_text()
+    )
 
     # a cut-short CSV does not count as finished: that run runs again, to the same bytes; nothing else does
     cut = resumed / "runs" / "q-OmniRobotGoToBall-v0-s0.csv"
