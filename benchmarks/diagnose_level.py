@@ -17,7 +17,10 @@ sub-optimal demonstrations, pretrain, measure; learn 150 episodes under the prot
   the table as it is then, each timeout classified: a two-cell cycle, a stall (one cell for the last 50
   steps: the held action never leaves it), or other.
 
-    python benchmarks/diagnose_level.py [--seeds 100 101 102] [--setting NAME=JSON ...] [--workers 2]
+At the end, the protocol's outcome per setting with 95 % CIs and P(better than the first setting)
+(``option_sweep.py``'s table).
+
+    python benchmarks/diagnose_level.py [--seeds 100 ... 109] [--setting NAME=JSON ...] [--workers 2]
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from option_sweep import TUNING_SEEDS, print_table  # benchmarks/option_sweep.py: the table with intervals
 
-from sb3_pwcq.experiment import ALGORITHMS, TwoPhaseConfig, record_demonstrations
+from sb3_pwcq.experiment import ALGORITHMS, TwoPhaseConfig, record_demonstrations, reference_steps
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrials
 from sb3_pwcq.scaleout import process_pool
@@ -199,19 +203,22 @@ def diagnose(name: str, overrides: dict, seed: int) -> dict[str, Any]:
         "step sizes": step_size_stats(model, trials),
         "local moves per explorative draw": local_move_rates(model, demos),
         "protocol last-10": statistics.mean(t.steps for t in protocol.trials[-10:]),
+        "protocol steps": [t.steps for t in protocol.trials],
     }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102])
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(TUNING_SEEDS))
     parser.add_argument("--setting", type=parse_setting, action="append", metavar="NAME=JSON")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     settings = args.setting or [("paper", {})]
     jobs = [(name, overrides, seed) for name, overrides in settings for seed in args.seeds]
     with process_pool(args.workers) as pool:
+        references = pool.submit(reference_steps, ENV)
         reports = list(pool.map(diagnose, *zip(*jobs, strict=True)))
+        references = references.result()
     for report in reports:
         print(json.dumps(report, ensure_ascii=False))
     print()
@@ -233,6 +240,9 @@ def main() -> None:
         )
         late = sum(r["protocol timeouts after trial 10"] for r in mine)
         print(f"  protocol trials at 200 after trial 10: {late}; traced trials of those tables: {dict(midrun)}")
+    print()
+    curves = {(r["setting"], r["seed"]): r["protocol steps"] for r in reports}
+    print_table(f"the protocol's trials on {ENV}", [name for name, _ in settings], args.seeds, curves, references)
 
 
 if __name__ == "__main__":

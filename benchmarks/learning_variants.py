@@ -29,7 +29,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from option_sweep import print_table, record  # benchmarks/option_sweep.py: the same recordings and table
+from option_sweep import TUNING_SEEDS, print_table, record  # benchmarks/option_sweep.py: recordings, table
 
 from sb3_pwcq import PWCQLB
 from sb3_pwcq.demonstrations import Demonstrations
@@ -115,7 +115,7 @@ def one_run(name: str, seed: int, demos: Demonstrations, references: dict) -> li
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(100, 110)))
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(TUNING_SEEDS))
     parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS))
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()

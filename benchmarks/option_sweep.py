@@ -3,31 +3,32 @@
 Each setting is a name and a JSON object of overrides on top of the env's preset (the paper-exact
 algorithm is the empty object). Every run is the unchanged protocol: 60 sub-optimal demonstrations (one
 recording per seed, shared by every setting), 150 learning episodes, a greedy exploitation trial every 5.
-The table reports per setting: the last-10 mean steps pooled over seeds (± std), each seed's last-10 mean,
-the exploitation trials after trial 10 that hit 200 steps, and the gap closed between the sub-optimal and
-the expert controllers.
+The table reports per setting, over its runs (one per seed), with 95 % stratified bootstrap CIs
+(``sb3_pwcq.stats``, rliable): the IQM and the mean of each run's last-10 mean steps, the exploitation
+trials after trial 10 that hit 200 steps and their rate, the gap closed between the sub-optimal and the
+expert controllers, and the probability that the setting does better than the first one, for steps and for
+timeouts (decided only when its CI excludes 0.5). Each seed's last-10 mean is listed too.
 
-Tune on seeds the README does not report (the default 100–104); report on 0–4.
+Tune on seeds the README does not report (the default 100–109); report on 0–19.
 
     python benchmarks/option_sweep.py --settings benchmarks/settings/learning_level.json  # the README's table
     python benchmarks/option_sweep.py --setting paper='{}' \\
         --setting reverse10='{"demo_replay_order": "reverse", "demo_epochs": 10}' [--algo pwcqlb] \\
-        [--env OmniRobotGoToBall-v0] [--seeds 100 101 102 103 104] [--workers 2]
+        [--env OmniRobotGoToBall-v0] [--seeds 100 ... 109] [--workers 2]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 from pathlib import Path
 
+from sb3_pwcq import stats
 from sb3_pwcq.demonstrations import Demonstrations
 from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, reference_steps, run_two_phase
 from sb3_pwcq.scaleout import process_pool
 
-TIME_LIMIT = 200
-EARLY_TRIALS = 10  # 200-step trials are counted after this many exploitation trials
+TUNING_SEEDS = range(100, 110)  #: never among the reported seeds 0-19
 
 
 def parse_setting(text: str) -> tuple[str, dict]:
@@ -45,22 +46,26 @@ def one_run(algo: str, env_id: str, seed: int, overrides: dict, demos: Demonstra
 
 
 def print_table(title: str, names: list[str], seeds: list[int], results: dict, references: dict) -> None:
-    """The markdown table: per setting, its last-10 mean, each seed's, the late 200-step trials, the gap closed.
+    """The markdown table: per setting, its summary with CIs, P(better than the first setting), each seed's
+    last-10 mean.
 
     :param results: ``{(setting name, seed): exploitation-trial steps}``
     """
     sub, expert = references["sub_optimal"], references["expert"]
     print(f"# {title}, seeds {seeds}; sub-optimal {sub:.1f}, expert {expert:.1f}\n")
-    print("| setting | last-10 mean ± std | per seed | 200-step trials after trial 10 | gap closed |")
-    print("|---|---:|---|---:|---:|")
+    scores = {name: stats.RunScores.from_curves([results[(name, seed)] for seed in seeds]) for name in names}
+    header = [*stats.SUMMARY_COLUMNS, f"P(better than {names[0]}): steps", "P(…): 200-step rate", "per seed"]
+    print("| setting | " + " | ".join(header) + " |")
+    print("|---|" + "---:|" * (len(header) - 1) + "---|")
     for name in names:
-        mine = [results[(name, seed)] for seed in seeds]
-        last = [steps for curve in mine for steps in curve[-10:]]
-        per_seed = " ".join(f"{statistics.mean(curve[-10:]):.0f}" for curve in mine)
-        timeouts = sum(steps >= TIME_LIMIT for curve in mine for steps in curve[EARLY_TRIALS:])
-        mean = statistics.mean(last)
-        gap = (sub - mean) / (sub - expert)
-        print(f"| {name} | {mean:.1f} ± {statistics.pstdev(last):.1f} | {per_seed} | {timeouts} | {gap:.2f} |")
+        p = stats.improvement(scores[name], scores[names[0]]) if name != names[0] else None
+        per_seed = " ".join(f"{value:.0f}" for value in scores[name].last_steps)
+        cells = [
+            *stats.summary_cells(stats.summarize(scores[name], references)),
+            *(stats.improvement_cells(p) if p else ["—", "—"]),
+            per_seed,
+        ]
+        print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 def main() -> None:
@@ -69,7 +74,7 @@ def main() -> None:
     parser.add_argument("--settings", type=Path, help="a JSON file of {name: overrides}, before any --setting")
     parser.add_argument("--algo", default="pwcqlb")
     parser.add_argument("--env", default="OmniRobotGoToBall-v0")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102, 103, 104])
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(TUNING_SEEDS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--curves", help="also write every run's exploitation-trial steps to this JSON file")
     args = parser.parse_args()

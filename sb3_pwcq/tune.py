@@ -1,7 +1,7 @@
 """Search an algorithm's hyperparameters for an env with Optuna, on the two-phase protocol: ``sb3-pwcq tune``.
 
     sb3-pwcq tune [--env OmniRobotGoToBall-v0] [--algo pwcqlb] [--trials 50] \\
-                  [--seeds 100 101 102 103 104] [--episodes 150 --demo-episodes 60 --exploit-every 5] \\
+                  [--seeds 100 ... 109] [--episodes 150 --demo-episodes 60 --exploit-every 5] \\
                   [--last 10] [--workers 2] [--out results/tune] [--storage STORAGE] [--space FILE.toml]
     python -m sb3_pwcq.tune ...  (the same)
 
@@ -36,8 +36,11 @@ A study remembers its protocol (env, algorithm, seeds, episodes, ...): resuming 
 is refused, as its values would not compare; its space may change between invocations (a widened range).
 At the end the best trials are printed as a table and the best configuration as a preset snippet
 (``[hyperparameters]``, TOML), also written to ``OUT/best_preset.toml``. Tune on seeds the README does not
-report (the default 100–104) and report the tuned configuration's bars on seeds 0–4, which the search
-never saw.
+report (the default 100–109) and report the tuned configuration's bars on seeds 0–19, which the search
+never saw. Ten seeds is the least that tells settings apart on the robot (one group of five seeds against
+the next moved the same configuration by 8 steps); fewer is warned about. The table gives, per best trial,
+the 95 % bootstrap CI of its mean over seeds and the probability that it beats the best trial
+(:mod:`sb3_pwcq.stats`, rliable).
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any, NoReturn
 
+import numpy as np
 import optuna
 from optuna.trial import FrozenTrial, Trial, TrialState
 
@@ -66,8 +70,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-DEFAULT_SEEDS = (100, 101, 102, 103, 104)  #: not among the README's seeds 0–4
-REPORTED_SEEDS = range(5)  #: the seeds the README reports
+DEFAULT_SEEDS = tuple(range(100, 110))  #: not among the README's seeds 0–19
+REPORTED_SEEDS = range(20)  #: the seeds the README reports
+MIN_SEEDS = 10  #: fewer seeds than this cannot tell the settings apart (warned)
 EARLY_TRIALS = 10  #: 200-step trials are counted after this many exploitation trials (as option_sweep)
 HEARTBEAT_SECONDS = 10  #: a database storage's heartbeat of a running trial
 GRACE_SECONDS = 60  #: a running trial without a heartbeat for this long was left by a dead process
@@ -420,8 +425,6 @@ def open_database(url: str, attempts: int = 3) -> optuna.storages.RDBStorage:
 def worker_seed(sampler_seed: int, finished: int, worker: int) -> int:
     """The sampler's seed in one worker: a resumed study or a second worker does not redraw the first trials'
     configurations (a fixed seed would), yet the same command on a fresh storage draws the same ones."""
-    import numpy as np
-
     return int(np.random.SeedSequence([sampler_seed, finished, worker]).generate_state(1)[0])
 
 
@@ -568,7 +571,7 @@ def preset_snippet(study: optuna.Study, spec: TuneSpec) -> str:
         f"trial every {protocol.exploit_every})",
         f"# Tuned for {protocol.algo}: name the table [hyperparameters.{protocol.algo}] to apply it to {protocol.algo} "
         "alone;",
-        "# the other hyperparameters are the preset's. Report it on seeds 0-4, which the search did not see.",
+        "# the other hyperparameters are the preset's. Report it on seeds 0-19, which the search did not see.",
         "[hyperparameters]",
     ]
     lines += [f"{name} = {toml_value(value)}" for name, value in hyperparameters_of(best, spec.space).items()]
@@ -598,11 +601,37 @@ def best_table(study: optuna.Study, spec: TuneSpec) -> Any:
         f"200-step after trial {EARLY_TRIALS}": [
             str(sum(t.user_attrs.get("timeouts_after_trial_10", {}).values())) for t in trials
         ],
+        **interval_rows(trials),
         **{d.name: [shown(config.get(d.name)) for config in configs] for d in spec.space},
     }
     for name, cells in rows.items():
         table.add_row(Text(name), *map(Text, cells))  # Text: a value such as "[1, 1, 2]" is not markup
     return table
+
+
+def interval_rows(trials: list[Trial]) -> dict[str, list[str]]:
+    """The 95 % bootstrap CI of each trial's mean over seeds, and P(it beats the best trial) for the per-seed
+    means and the per-seed 200-step trials (rliable, :mod:`sb3_pwcq.stats`; — with one seed)."""
+    from rliable import metrics
+
+    from sb3_pwcq import stats
+
+    def per_seed(trial: Trial, name: str) -> np.ndarray:
+        return np.array(list(trial.user_attrs.get(name, {}).values()), dtype=np.float64)
+
+    means = [per_seed(trial, "seed_last_means") for trial in trials]
+    timeouts = [per_seed(trial, "timeouts_after_trial_10") for trial in trials]
+    ci, p_steps, p_timeouts = [], [], []
+    for index, (mine, late) in enumerate(zip(means, timeouts, strict=True)):
+        ci.append(stats.interval(mine, metrics.aggregate_mean).format() if len(mine) > 1 else "—")
+        against = index > 0 and len(mine) > 1 and len(means[0]) > 1
+        p_steps.append(stats.probability_of_improvement(-mine, -means[0]).format(2) if against else "—")
+        p_timeouts.append(stats.probability_of_improvement(-late, -timeouts[0]).format(2) if against else "—")
+    return {
+        "mean [95 % CI]": ci,
+        f"P(beats trial {trials[0].number}): steps": p_steps,
+        "P(…): 200-step trials": p_timeouts,
+    }
 
 
 def state_counts(study: optuna.Study) -> dict[str, int]:
@@ -766,7 +795,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         parser.error(str(error))
     if set(spec.protocol.seeds) & set(REPORTED_SEEDS):
         print(
-            "warning: --seeds includes seeds 0-4, which the README reports; tune on others (default 100-104).",
+            "warning: --seeds includes seeds 0-19, which the README reports; tune on others (default 100-109).",
+            file=sys.stderr,
+        )
+    if len(spec.protocol.seeds) < MIN_SEEDS:
+        print(
+            f"warning: {len(spec.protocol.seeds)} seed(s) per trial: fewer than {MIN_SEEDS} cannot tell settings "
+            "apart on the robot (the default is 100-109; pruning keeps ten affordable).",
             file=sys.stderr,
         )
     failed_dead = fail_dead_trials(study)

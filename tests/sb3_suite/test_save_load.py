@@ -26,6 +26,7 @@ from tests.sb3_suite.common import ALGOS, table_kwargs
 
 MODEL_LIST = ALGOS
 
+
 def select_env(model_class) -> gym.Env:
     """
     Selects an environment with the correct action space as DQN only supports discrete action space
