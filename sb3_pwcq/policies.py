@@ -15,6 +15,14 @@ walk into one corner forever. ``predict(deterministic=True)`` takes the first ma
 observation always gives the same action; with ``tie_break="most_visited"`` it takes, among the maximal
 actions, the one updated most often (the first of those if several): in a cell where nothing has risen above
 the start value, that is the demonstrated action rather than action 0.
+
+Cells without evidence: with ``uninformed_action="demonstrated"`` (a departure from the paper, off by
+default), ``predict`` takes, in a cell whose best value is still within ``uninformed_margin`` of the table's
+start value (nothing tried there ever rose above the start), the action the demonstrator took most often in
+that cell (the first of those if several). Those counts are the ``demo_action_counts`` buffer, filled by
+``pretrain`` and saved with the model, so the greedy policy consults nothing but the model. Cells the
+demonstrator never visited keep the tie break's choice; learning's own greedy choice is unchanged (its draws
+among tied maxima are much of what the learner explores).
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from stable_baselines3.common.utils import is_vectorized_observation
 from sb3_pwcq.grid import ActionCodec, BinsSpec, StateGrid
 
 TIE_BREAKS = ("first", "most_visited")
+UNINFORMED_ACTIONS = ("greedy", "demonstrated")
 #: rows up to this many actions are scanned in Python when drawing among tied maxima
 SMALL_ROW = 32
 
@@ -49,10 +58,18 @@ class TabularPolicy(BasePolicy):
     :param tie_tolerance: with ``"most_visited"``, values within this much of the row's maximum count as
         tied (0: exact ties only). Differences smaller than one step's reward are noise; among such actions
         the most-tried one is the better-known
+    :param uninformed_action: what ``predict`` takes in a cell whose best value is within
+        ``uninformed_margin`` of :attr:`start_value`: ``"greedy"`` (the tie break's choice, the paper) or
+        ``"demonstrated"`` (the demonstrator's most frequent action in that cell, where it went)
+    :param uninformed_margin: how close to the start value a cell's best value must be to count as holding no
+        evidence (the default only admits rounding)
     """
 
     q_table: th.Tensor
     visit_counts: th.Tensor
+    demo_action_counts: th.Tensor
+    #: the value every entry starts from; the algorithm sets it (cells still there hold no evidence)
+    start_value: float = 0.0
 
     def __init__(
         self,
@@ -61,6 +78,8 @@ class TabularPolicy(BasePolicy):
         bins: BinsSpec | None = None,
         tie_break: str = "first",
         tie_tolerance: float = 0.0,
+        uninformed_action: str = "greedy",
+        uninformed_margin: float = 1e-9,
         **kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space, **kwargs)
@@ -71,11 +90,18 @@ class TabularPolicy(BasePolicy):
             raise ValueError(f"tie_tolerance={tie_tolerance} must be ≥ 0.")
         self.tie_break = tie_break
         self.tie_tolerance = float(tie_tolerance)
+        if uninformed_action not in UNINFORMED_ACTIONS:
+            raise ValueError(f"uninformed_action={uninformed_action!r}: choose one of {UNINFORMED_ACTIONS}.")
+        if not uninformed_margin >= 0.0:
+            raise ValueError(f"uninformed_margin={uninformed_margin} must be ≥ 0.")
+        self.uninformed_action = uninformed_action
+        self.uninformed_margin = float(uninformed_margin)
         self.grid = StateGrid(observation_space, bins)
         self.codec = ActionCodec(action_space)
         shape = (self.grid.n_states, self.codec.n_actions)
         self.register_buffer("q_table", th.zeros(shape, dtype=th.float64))
         self.register_buffer("visit_counts", th.zeros(shape, dtype=th.int64))
+        self.register_buffer("demo_action_counts", th.zeros(shape, dtype=th.int64))
         self.refresh_cache()
 
     def refresh_cache(self) -> None:
@@ -88,6 +114,17 @@ class TabularPolicy(BasePolicy):
         self.row_greedy: list[int] = greedy.tolist()
         self.row_max: list[float] = best.tolist()
         self.row_ties: list[int] = (self.q_values == best[:, None]).sum(axis=1).tolist()
+        self._refresh_demonstrated()
+
+    def _refresh_demonstrated(self) -> None:
+        counts = self.demo_action_counts.numpy()
+        #: per cell, the demonstrator's most frequent action (−1: never demonstrated there)
+        self.demonstrated: list[int] = np.where(counts.any(axis=1), counts.argmax(axis=1), -1).tolist()
+
+    def count_demonstrated(self, cells: np.ndarray, actions: np.ndarray) -> None:
+        """Add demonstrated (cell, action) pairs to ``demo_action_counts``."""
+        np.add.at(self.demo_action_counts.numpy(), (np.asarray(cells), np.asarray(actions)), 1)
+        self._refresh_demonstrated()
 
     def _rescan(self, cell: int) -> None:
         row = self.q_values[cell]
@@ -139,13 +176,21 @@ class TabularPolicy(BasePolicy):
         self.refresh_cache()
 
     def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
+        if "demo_action_counts" not in state_dict:  # saved before the buffer existed: no demonstrations counted
+            state_dict = {**state_dict, "demo_action_counts": th.zeros_like(self.demo_action_counts)}
         result = super().load_state_dict(state_dict, strict=strict, assign=assign)
         self.refresh_cache()
         return result
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(bins=self.bins, tie_break=self.tie_break, tie_tolerance=self.tie_tolerance)
+        data.update(
+            bins=self.bins,
+            tie_break=self.tie_break,
+            tie_tolerance=self.tie_tolerance,
+            uninformed_action=self.uninformed_action,
+            uninformed_margin=self.uninformed_margin,
+        )
         return data
 
     def to(self, *args: Any, **kwargs: Any) -> TabularPolicy:
@@ -168,10 +213,21 @@ class TabularPolicy(BasePolicy):
         return self.grid.cells(obs if vectorized else obs[None]), vectorized
 
     def greedy_indices(self, cells: np.ndarray) -> np.ndarray:
-        """Greedy table action index of each cell (ties broken by ``tie_break``)."""
-        if self.tie_break == "first":
-            return np.array([self.row_greedy[c] for c in cells.tolist()], dtype=np.int64)
-        return np.array([self.most_visited_greedy(c) for c in cells.tolist()], dtype=np.int64)
+        """Greedy table action index of each cell (ties broken by ``tie_break``; cells without evidence as
+        ``uninformed_action`` says)."""
+        choose = self.row_greedy.__getitem__ if self.tie_break == "first" else self.most_visited_greedy
+        if self.uninformed_action == "demonstrated":
+            choose = self._demonstrated_where_uninformed(choose)
+        return np.array([choose(c) for c in cells.tolist()], dtype=np.int64)
+
+    def _demonstrated_where_uninformed(self, choose: Any) -> Any:
+        floor = self.start_value + self.uninformed_margin
+
+        def demonstrated_or(cell: int) -> int:
+            shown = self.demonstrated[cell]
+            return shown if shown >= 0 and self.row_max[cell] <= floor else choose(cell)
+
+        return demonstrated_or
 
     def most_visited_greedy(self, cell: int) -> int:
         """Among the maximal actions of ``cell`` (within ``tie_tolerance``), the one updated most often (the

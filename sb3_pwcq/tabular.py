@@ -326,6 +326,7 @@ class TabularAlgorithm(BaseAlgorithm):
         )
         self.policy = self.policy_class(self.observation_space, self.action_space, **self.policy_kwargs)
         self.policy.set_q_values(np.full_like(self.policy.q_values, self.initial_q_value()))
+        self.policy.start_value = self.initial_q_value()
         self.explorer = self._make_explorer(self.policy.codec)
         self.rule = self.rule_class()
         self.collector = self.collector_class(self.n_envs, self.gamma)
@@ -519,23 +520,26 @@ class TabularAlgorithm(BaseAlgorithm):
     ) -> SelfTabularAlgorithm:
         """Replay recorded transitions through this algorithm's own rule and collector (the paper's first phase).
 
-        Per-step algorithms update every transition. Piecewise-constant ones replay the recording as held
-        actions: a segment ends when the cell changes or the episode ends (an ordinary SMDP update), or
-        when the demonstrator changes its action inside the same cell ``s``. In that last case the held
-        action ``a`` is closed with the target ``Σ γ^(i−1) r_i + γ^N Q(s, a_next)``: it bootstraps from the
-        action the demonstrator switched to, never from ``Q(s, a)`` itself (which would be a self-update).
+                Per-step algorithms update every transition. Piecewise-constant ones replay the recording as held
+                actions: a segment ends when the cell changes or the episode ends (an ordinary SMDP update), or
+                when the demonstrator changes its action inside the same cell ``s``. In that last case the held
+                action ``a`` is closed with the target ``Σ γ^(i−1) r_i + γ^N Q(s, a_next)``: it bootstraps from the
+                action the demonstrator switched to, never from ``Q(s, a)`` itself (which would be a self-update).
 
-        The segments are cut once, in time order; each target is computed from the table as it stands when
-        that segment is applied. In ``"reverse"`` order the segments are applied latest first (last episode
-        first, and each episode from its end), so the value of reaching the goal travels back along a whole
-        demonstration in one pass instead of one segment per pass.
+                The segments are cut once, in time order; each target is computed from the table as it stands when
+                that segment is applied. In ``"reverse"`` order the segments are applied latest first (last episode
+                first, and each episode from its end), so the value of reaching the goal travels back along a whole
+                demonstration in one pass instead of one segment per pass.
+
+                Each transition's (cell, action) is also counted in the policy's ``demo_action_counts`` (what
+                ``uninformed_action="demonstrated"`` consults), once per call whatever ``n_epochs``.
 
         Logs ``pretrain/...`` keys to the model's logger (configuring it as ``learn()`` would, if needed)
-        and does not advance ``num_timesteps``.
+                and does not advance ``num_timesteps``.
 
-        :param demonstrations: the recording (its spaces must be this model's)
-        :param n_epochs: number of passes over the recording (default: the model's ``demo_epochs``)
-        :param replay_order: ``"chronological"`` or ``"reverse"`` (default: the model's ``demo_replay_order``)
+                :param demonstrations: the recording (its spaces must be this model's)
+                :param n_epochs: number of passes over the recording (default: the model's ``demo_epochs``)
+                :param replay_order: ``"chronological"`` or ``"reverse"`` (default: the model's ``demo_replay_order``)
         """
         n_epochs = self.demo_epochs if n_epochs is None else n_epochs
         replay_order = self.demo_replay_order if replay_order is None else replay_order
@@ -543,6 +547,10 @@ class TabularAlgorithm(BaseAlgorithm):
         _check_replay(n_epochs, replay_order, "n_epochs", "replay_order")
         self._warn_if_start_above_demonstrations(demonstrations)
         self._demonstrations_replayed = True
+        # what the demonstrator did in each cell: the greedy policy's fallback where the table holds no evidence
+        self.policy.count_demonstrated(
+            self.policy.grid.cells(demonstrations.observations), self.policy.codec.to_index(demonstrations.actions)
+        )
         segments = self._demonstration_segments(demonstrations)
         if replay_order == "reverse":
             segments.reverse()

@@ -148,3 +148,65 @@ def test_most_visited_tie_break_takes_the_most_updated_of_the_maximal_actions() 
         PWCQLB(Chain(), policy_kwargs=dict(tie_break="random"))
     with pytest.raises(ValueError, match=r"tie_tolerance=-1\.0 must be ≥ 0"):
         PWCQLB(Chain(), policy_kwargs=dict(tie_break="most_visited", tie_tolerance=-1.0))
+
+
+def test_uninformed_cells_take_the_demonstrated_action_in_predict_only(tmp_path) -> None:
+    """uninformed_action="demonstrated": where a cell's best value is still the start, predict takes the
+    demonstrator's most frequent action there; learning's greedy draw and informed cells are unchanged."""
+    from sb3_pwcq import PWCQLB
+    from sb3_pwcq.demonstrations import Demonstrations
+    from tests.toy_envs import Chain
+
+    env = Chain()
+    # the demonstrator: action 1 twice and 0 once in cell 0, action 0 in cell 1; never in cell 2
+    recording = Demonstrations(
+        env.observation_space,
+        env.action_space,
+        observations=np.array([0, 1, 0, 1, 0]),
+        actions=np.array([1, 0, 1, 0, 0]),
+        rewards=[-1.0, 10.0, -1.0, 10.0, -1.0],
+        next_observations=np.array([1, 2, 1, 2, 1]),
+        terminated=[False, True, False, True, False],
+        truncated=[False, False, False, False, True],
+    )
+    kwargs = dict(q_init=-100.0, learning_rate=0.5, demo_epochs=1)
+    paper = PWCQLB(env, **kwargs)
+    fallback = PWCQLB(env, **kwargs, policy_kwargs=dict(uninformed_action="demonstrated"))
+    for model in (paper, fallback):
+        model.pretrain(recording, n_epochs=3)  # the counts are per call, not per pass
+    assert fallback.policy.demo_action_counts.tolist() == [[1, 2], [2, 0], [0, 0]]
+    assert fallback.policy.demonstrated == [1, 0, -1]
+    table = np.full((3, 2), -100.0)
+    table[1] = [-99.0, -100.0]  # cell 1 holds evidence: its maximum decides
+    for model in (paper, fallback):
+        model.q_table = table
+    assert paper.predict(0, deterministic=True)[0] == 0  # the paper: the first of the tied maxima
+    assert fallback.predict(0, deterministic=True)[0] == 1  # no evidence: the demonstrator's modal action
+    assert fallback.predict(1, deterministic=True)[0] == 0
+    assert fallback.predict(2, deterministic=True)[0] == 0  # never demonstrated: the tie break
+    table[0] = [-100.0, -100.0 + 1e-6]  # above the start by more than the margin: evidence, greedy again
+    fallback.q_table = table
+    assert fallback.predict(0, deterministic=True)[0] == 1 and fallback.policy.row_greedy[0] == 1
+    table[0] = [-100.0 + 1e-6, -100.0]
+    fallback.q_table = table
+    assert fallback.predict(0, deterministic=True)[0] == 0
+    wide = PWCQLB(env, **kwargs, policy_kwargs=dict(uninformed_action="demonstrated", uninformed_margin=1e-3))
+    wide.pretrain(recording)
+    wide.q_table = table
+    assert wide.predict(0, deterministic=True)[0] == 1  # within 1e-3 of the start: still no evidence
+    # learning's greedy choice does not consult the demonstrations: uniform among the tied maxima
+    fallback.q_table = np.full((3, 2), -100.0)
+    rng = np.random.default_rng(0)
+    assert Counter(fallback.policy.sample_greedy(0, rng) for _ in range(400)).keys() == {0, 1}
+    # saved and loaded with the model (no pickle needed for the counts: a torch buffer)
+    fallback.save(tmp_path / "model.zip")
+    loaded = PWCQLB.load(tmp_path / "model.zip")
+    assert loaded.policy.uninformed_action == "demonstrated" and loaded.policy.demonstrated == [1, 0, -1]
+    assert loaded.predict(0, deterministic=True)[0] == 1
+    older = {k: v for k, v in fallback.policy.state_dict().items() if k != "demo_action_counts"}
+    loaded.policy.load_state_dict(older)  # a model saved before the counts existed: none counted
+    assert loaded.policy.demonstrated == [-1, -1, -1] and loaded.predict(0, deterministic=True)[0] == 0
+    with pytest.raises(ValueError, match="uninformed_action='teacher'"):
+        PWCQLB(env, policy_kwargs=dict(uninformed_action="teacher"))
+    with pytest.raises(ValueError, match=r"uninformed_margin=-1\.0 must be ≥ 0"):
+        PWCQLB(env, policy_kwargs=dict(uninformed_margin=-1.0))
