@@ -63,6 +63,10 @@ class TabularPolicy(BasePolicy):
         ``"demonstrated"`` (the demonstrator's most frequent action in that cell, where it went)
     :param uninformed_margin: how close to the start value a cell's best value must be to count as holding no
         evidence (the default only admits rounding)
+    :param greedy_pessimism: ``c`` of a lower-confidence-bound choice in ``predict`` (0: off, the paper): the
+        action maximising ``Q − c / √(n + 1)`` with ``n`` its updates, so that an action lifted by one or two
+        lucky samples does not outrank a well-tried one by less than its uncertainty. Learning's own greedy
+        choice is unchanged
     """
 
     q_table: th.Tensor
@@ -80,6 +84,7 @@ class TabularPolicy(BasePolicy):
         tie_tolerance: float = 0.0,
         uninformed_action: str = "greedy",
         uninformed_margin: float = 1e-9,
+        greedy_pessimism: float = 0.0,
         **kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space, **kwargs)
@@ -96,6 +101,9 @@ class TabularPolicy(BasePolicy):
             raise ValueError(f"uninformed_margin={uninformed_margin} must be ≥ 0.")
         self.uninformed_action = uninformed_action
         self.uninformed_margin = float(uninformed_margin)
+        if not greedy_pessimism >= 0.0:
+            raise ValueError(f"greedy_pessimism={greedy_pessimism} must be ≥ 0.")
+        self.greedy_pessimism = float(greedy_pessimism)
         self.grid = StateGrid(observation_space, bins)
         self.codec = ActionCodec(action_space)
         shape = (self.grid.n_states, self.codec.n_actions)
@@ -190,6 +198,7 @@ class TabularPolicy(BasePolicy):
             tie_tolerance=self.tie_tolerance,
             uninformed_action=self.uninformed_action,
             uninformed_margin=self.uninformed_margin,
+            greedy_pessimism=self.greedy_pessimism,
         )
         return data
 
@@ -216,9 +225,16 @@ class TabularPolicy(BasePolicy):
         """Greedy table action index of each cell (ties broken by ``tie_break``; cells without evidence as
         ``uninformed_action`` says)."""
         choose = self.row_greedy.__getitem__ if self.tie_break == "first" else self.most_visited_greedy
+        if self.greedy_pessimism:
+            choose = self.pessimistic_greedy
         if self.uninformed_action == "demonstrated":
             choose = self._demonstrated_where_uninformed(choose)
         return np.array([choose(c) for c in cells.tolist()], dtype=np.int64)
+
+    def pessimistic_greedy(self, cell: int) -> int:
+        """The action maximising ``Q − greedy_pessimism / √(updates + 1)`` in ``cell`` (the first of those)."""
+        scores = self.q_values[cell] - self.greedy_pessimism / np.sqrt(self.visits[cell] + 1.0)
+        return int(scores.argmax())
 
     def _demonstrated_where_uninformed(self, choose: Any) -> Any:
         floor = self.start_value + self.uninformed_margin

@@ -210,3 +210,26 @@ def test_uninformed_cells_take_the_demonstrated_action_in_predict_only(tmp_path)
         PWCQLB(env, policy_kwargs=dict(uninformed_action="teacher"))
     with pytest.raises(ValueError, match=r"uninformed_margin=-1\.0 must be ≥ 0"):
         PWCQLB(env, policy_kwargs=dict(uninformed_margin=-1.0))
+
+
+def test_greedy_pessimism_discounts_rarely_updated_actions_in_predict_only() -> None:
+    """greedy_pessimism=c: predict maximises Q − c / √(n + 1); c = 0 is the plain maximum."""
+    from sb3_pwcq import PWCQLB
+    from tests.toy_envs import Chain
+
+    model = PWCQLB(Chain(), q_init=-100.0, policy_kwargs=dict(greedy_pessimism=0.3))
+    model.q_table = np.array([[-99.9, -99.95], [-99.0, -99.5], [-100.0, -100.0]])
+    model.policy.visits[0] = [0, 8]  # −99.9 − 0.3 = −100.2 against −99.95 − 0.1 = −100.05: the tried one
+    model.policy.visits[1] = [0, 8]  # −99.3 against −99.6: a lead larger than the penalty keeps the maximum
+    assert model.predict(0, deterministic=True)[0] == 1
+    assert model.predict(1, deterministic=True)[0] == 0
+    model.policy.visits[0] = [8, 8]  # equally tried: −99.9 − 0.1 against −99.95 − 0.1, the maximum
+    assert model.predict(0, deterministic=True)[0] == 0
+    rng = np.random.default_rng(0)
+    assert model.policy.sample_greedy(0, rng) == 0  # learning's greedy choice is the plain maximum
+    plain = PWCQLB(Chain(), q_init=-100.0)
+    plain.q_table = model.q_table
+    plain.policy.visits[0] = [0, 8]
+    assert plain.predict(0, deterministic=True)[0] == 0
+    with pytest.raises(ValueError, match=r"greedy_pessimism=-0\.1 must be ≥ 0"):
+        PWCQLB(Chain(), policy_kwargs=dict(greedy_pessimism=-0.1))
