@@ -8,7 +8,10 @@ at the start of each of the last ``--last`` exploitation trials, and then lets e
 drive one trial on a fresh env put in exactly that state, from the same start as the learner's trial.
 So learner and controllers are compared on the same robot at the same point of the run.
 
-    python benchmarks/nonstationary_references.py [--algo pwcqlb] [--seeds 0 1 2 3 4] [--set KEY=JSON ...]
+The last line gives the gap closed per seed averaged over seeds, with its 95 % stratified bootstrap CI over
+seeds (rliable, ``sb3_pwcq.stats``).
+
+    python benchmarks/nonstationary_references.py [--algo pwcqlb] [--seeds 0 ... 19] [--set KEY=JSON ...]
 """
 
 from __future__ import annotations
@@ -20,7 +23,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from rliable import metrics
 
+from sb3_pwcq import stats
 from sb3_pwcq.experiment import TwoPhaseConfig, make_controller, record_demonstrations, run_two_phase
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrials, run_episode
@@ -77,7 +82,7 @@ def one_seed(algo: str, seed: int, overrides: dict, last: int) -> dict[str, Any]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", default="pwcqlb")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(20)), help="default: the reported 0-19")
     parser.add_argument("--last", type=int, default=10, help="the last exploitation trials compared")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=JSON")
     parser.add_argument("--workers", type=int, default=2)
@@ -102,6 +107,16 @@ def main() -> None:
         print(f"| {label} | {battery:.3f} | {learned:.1f} | {sub:.1f} | {expert:.1f} | {gap:.2f} |")
     timeouts = sum(s >= TIME_LIMIT for r in rows for s in r["learned"])
     print(f"\nlearned trials at {TIME_LIMIT} steps among these: {timeouts} of {args.last * len(rows)}")
+    gaps = [seed_gap(row) for row in rows]
+    print(
+        f"gap closed per seed, mean over seeds [95 % CI]: {stats.interval(np.array(gaps), metrics.aggregate_mean).format(2)}"
+    )
+
+
+def seed_gap(row: dict[str, Any]) -> float:
+    """One seed's gap closed: its last trials against the controllers on the same robots."""
+    learned, sub, expert = (statistics.mean(row[key]) for key in ("learned", "sub_optimal", "expert"))
+    return (sub - learned) / (sub - expert)
 
 
 if __name__ == "__main__":

@@ -13,12 +13,20 @@ loses only its runs in flight. A run that raises does not stop the others; the t
 runs that finished, then :class:`~sb3_pwcq.scaleout.JobsFailed` lists the failed ones (name, env, seed);
 rerun to retry them.
 
-Table columns, per algorithm and env (pooled over seeds):
-- last 10: mean ± std steps of the last 10 exploitation trials;
-- 200-step trials after episode 50: exploitation trials that hit the time limit after learning episode 50;
-- gap closed: ``(sub − learned) / (sub − expert)`` with ``learned`` = the last-10 mean and ``sub``,
+Outputs in ``OUT``: ``trials.csv`` (every exploitation trial of every run), ``aggregate.csv`` (one row per
+table row: each interval's value, low and high, and the row's probability of improvement), ``table.md``,
+``figure2.png``, rliable's ``performance_profile.png`` and ``intervals-<env>.png``, and ``wheel_fault.png``.
+Apart from the wall-clock figures they depend on the runs alone, not on the order the runs finished in.
+
+Table columns, per algorithm and env, over its runs (one per seed; :mod:`sb3_pwcq.stats` says how, with
+95 % stratified bootstrap CIs from rliable):
+- last-10 IQM and mean: of each run's mean steps over its last 10 exploitation trials;
+- late 200-step trials: exploitation trials after learning episode 50 that hit the time limit, and their rate;
+- gap closed: ``(sub − learned) / (sub − expert)`` with ``learned`` a run's last-10 mean and ``sub``,
   ``expert`` the reference controllers' mean steps (1 = as good as the expert, 0 = no better than the
-  demonstrator, < 0 = worse);
+  demonstrator, < 0 = worse), averaged over runs;
+- P(PWC-Q_LB better) (Figure 2) or P(better than PWC-Q_LB) (ablations): the probability of improvement, for
+  the last-10 steps and for the late-timeout rate; a verdict needs its CI to exclude 0.5;
 - first trial within 1.2× expert: median over seeds of the first exploitation trial that took at most
   1.2 × the expert's mean steps (— if no seed got there);
 - wall: mean seconds per run (each run on one core).
