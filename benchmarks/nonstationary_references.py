@@ -107,10 +107,8 @@ def main() -> None:
         print(f"| {label} | {battery:.3f} | {learned:.1f} | {sub:.1f} | {expert:.1f} | {gap:.2f} |")
     timeouts = sum(s >= TIME_LIMIT for r in rows for s in r["learned"])
     print(f"\nlearned trials at {TIME_LIMIT} steps among these: {timeouts} of {args.last * len(rows)}")
-    gaps = [seed_gap(row) for row in rows]
-    print(
-        f"gap closed per seed, mean over seeds [95 % CI]: {stats.interval(np.array(gaps), metrics.aggregate_mean).format(2)}"
-    )
+    gaps = stats.interval(np.array([seed_gap(row) for row in rows]), metrics.aggregate_mean)
+    print(f"gap closed per seed, mean over seeds [95 % CI]: {gaps.format(2)}")
 
 
 def seed_gap(row: dict[str, Any]) -> float:
