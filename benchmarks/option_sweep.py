@@ -12,6 +12,7 @@ timeouts (decided only when its CI excludes 0.5). Each seed's last-10 mean is li
 Tune on seeds the README does not report (the default 100–109); report on 0–19.
 
     python benchmarks/option_sweep.py --settings benchmarks/settings/learning_level.json  # the README's table
+    python benchmarks/option_sweep.py --from-curves CURVES.json --against NAME  # re-table saved runs
     python benchmarks/option_sweep.py --setting paper='{}' \\
         --setting reverse10='{"demo_replay_order": "reverse", "demo_epochs": 10}' [--algo pwcqlb] \\
         [--env OmniRobotGoToBall-v0] [--seeds 100 ... 109] [--workers 2]
@@ -45,20 +46,23 @@ def one_run(algo: str, env_id: str, seed: int, overrides: dict, demos: Demonstra
     return [t.steps for t in run_two_phase(config, demos, references).trials]
 
 
-def print_table(title: str, names: list[str], seeds: list[int], results: dict, references: dict) -> None:
-    """The markdown table: per setting, its summary with CIs, P(better than the first setting), each seed's
-    last-10 mean.
+def print_table(
+    title: str, names: list[str], seeds: list[int], results: dict, references: dict, against: str | None = None
+) -> None:
+    """The markdown table: per setting, its summary with CIs, P(better than ``against``, by default the first
+    setting), each seed's last-10 mean.
 
     :param results: ``{(setting name, seed): exploitation-trial steps}``
     """
+    against = against or names[0]
     sub, expert = references["sub_optimal"], references["expert"]
     print(f"# {title}, seeds {seeds}; sub-optimal {sub:.1f}, expert {expert:.1f}\n")
     scores = {name: stats.RunScores.from_curves([results[(name, seed)] for seed in seeds]) for name in names}
-    header = [*stats.SUMMARY_COLUMNS, f"P(better than {names[0]}): steps", "P(…): 200-step rate", "per seed"]
+    header = [*stats.SUMMARY_COLUMNS, f"P(better than {against}): steps", "P(…): 200-step rate", "per seed"]
     print("| setting | " + " | ".join(header) + " |")
     print("|---|" + "---:|" * (len(header) - 1) + "---|")
     for name in names:
-        p = stats.improvement(scores[name], scores[names[0]]) if name != names[0] else None
+        p = stats.improvement(scores[name], scores[against]) if name != against else None
         per_seed = " ".join(f"{value:.0f}" for value in scores[name].last_steps)
         cells = [
             *stats.summary_cells(stats.summarize(scores[name], references)),
@@ -77,7 +81,15 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=list(TUNING_SEEDS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--curves", help="also write every run's exploitation-trial steps to this JSON file")
+    parser.add_argument("--from-curves", type=Path, help="no runs: the table of a --curves file written before")
+    parser.add_argument("--against", help="the setting the others are compared with (default: the first)")
     args = parser.parse_args()
+    if args.from_curves:
+        saved = json.loads(args.from_curves.read_text())
+        results = {(n, int(seed)): curve for n, by_seed in saved["curves"].items() for seed, curve in by_seed.items()}
+        seeds = sorted({seed for _, seed in results})
+        print_table(saved["title"], list(saved["curves"]), seeds, results, saved["references"], args.against)
+        return
     if args.settings:
         args.setting = [*json.loads(args.settings.read_text()).items(), *args.setting]
     if not args.setting:
@@ -95,11 +107,13 @@ def main() -> None:
         )
         results = dict(zip(jobs, curves, strict=True))
 
-    print_table(f"{args.algo} on {args.env}", list(settings), args.seeds, results, references)
+    title = f"{args.algo} on {args.env}"
+    print_table(title, list(settings), args.seeds, results, references, args.against)
     print("\nsettings: " + json.dumps(settings))
     if args.curves:
         curves = {name: {seed: results[(name, seed)] for seed in args.seeds} for name in settings}
-        Path(args.curves).write_text(json.dumps({"settings": settings, "curves": curves}))
+        saved = {"title": title, "settings": settings, "references": references, "curves": curves}
+        Path(args.curves).write_text(json.dumps(saved))
 
 
 if __name__ == "__main__":  # the process pool spawns workers that import this file
