@@ -184,8 +184,6 @@ class TabularPolicy(BasePolicy):
         self.refresh_cache()
 
     def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
-        if "demo_action_counts" not in state_dict:  # saved before the buffer existed: no demonstrations counted
-            state_dict = {**state_dict, "demo_action_counts": th.zeros_like(self.demo_action_counts)}
         result = super().load_state_dict(state_dict, strict=strict, assign=assign)
         self.refresh_cache()
         return result

@@ -203,9 +203,6 @@ def test_uninformed_cells_take_the_demonstrated_action_in_predict_only(tmp_path)
     loaded = PWCQLB.load(tmp_path / "model.zip")
     assert loaded.policy.uninformed_action == "demonstrated" and loaded.policy.demonstrated == [1, 0, -1]
     assert loaded.predict(0, deterministic=True)[0] == 1
-    older = {k: v for k, v in fallback.policy.state_dict().items() if k != "demo_action_counts"}
-    loaded.policy.load_state_dict(older)  # a model saved before the counts existed: none counted
-    assert loaded.policy.demonstrated == [-1, -1, -1] and loaded.predict(0, deterministic=True)[0] == 0
     with pytest.raises(ValueError, match="uninformed_action='teacher'"):
         PWCQLB(env, policy_kwargs=dict(uninformed_action="teacher"))
     with pytest.raises(ValueError, match=r"uninformed_margin=-1\.0 must be ≥ 0"):
