@@ -19,7 +19,8 @@ the start value, that is the demonstrated action rather than action 0.
 Cells without evidence: with ``uninformed_action="demonstrated"`` (a departure from the paper, off by
 default), ``predict`` takes, in a cell whose best value is still within ``uninformed_margin`` of the table's
 start value (nothing tried there ever rose above the start), the action the demonstrator took most often in
-that cell (the first of those if several). Those counts are the ``demo_action_counts`` buffer, filled by
+that cell (the first of those if several); with ``uninformed_min_updates=k`` also where the action it would
+take rests on fewer than ``k`` updates. Those counts are the ``demo_action_counts`` buffer, filled by
 ``pretrain`` and saved with the model, so the greedy policy consults nothing but the model. Cells the
 demonstrator never visited keep the tie break's choice; learning's own greedy choice is unchanged (its draws
 among tied maxima are much of what the learner explores).
@@ -63,6 +64,10 @@ class TabularPolicy(BasePolicy):
         ``"demonstrated"`` (the demonstrator's most frequent action in that cell, where it went)
     :param uninformed_margin: how close to the start value a cell's best value must be to count as holding no
         evidence (the default only admits rounding)
+    :param uninformed_min_updates: with ``"demonstrated"``, a cell also counts as holding no evidence when the
+        action the greedy policy would take there rests on fewer than this many updates (0: the value alone
+        decides): one or two lucky samples lift an action a little above the start, and it then outranks
+        the demonstrated action at the start value
     :param greedy_pessimism: ``c`` of a lower-confidence-bound choice in ``predict`` (0: off, the paper): the
         action maximising ``Q − c / √(n + 1)`` with ``n`` its updates, so that an action lifted by one or two
         lucky samples does not outrank a well-tried one by less than its uncertainty. Learning's own greedy
@@ -84,6 +89,7 @@ class TabularPolicy(BasePolicy):
         tie_tolerance: float = 0.0,
         uninformed_action: str = "greedy",
         uninformed_margin: float = 1e-9,
+        uninformed_min_updates: int = 0,
         greedy_pessimism: float = 0.0,
         **kwargs: Any,
     ) -> None:
@@ -101,6 +107,9 @@ class TabularPolicy(BasePolicy):
             raise ValueError(f"uninformed_margin={uninformed_margin} must be ≥ 0.")
         self.uninformed_action = uninformed_action
         self.uninformed_margin = float(uninformed_margin)
+        if not (isinstance(uninformed_min_updates, int | np.integer) and uninformed_min_updates >= 0):
+            raise ValueError(f"uninformed_min_updates={uninformed_min_updates!r} must be an integer ≥ 0.")
+        self.uninformed_min_updates = int(uninformed_min_updates)
         if not greedy_pessimism >= 0.0:
             raise ValueError(f"greedy_pessimism={greedy_pessimism} must be ≥ 0.")
         self.greedy_pessimism = float(greedy_pessimism)
@@ -196,6 +205,7 @@ class TabularPolicy(BasePolicy):
             tie_tolerance=self.tie_tolerance,
             uninformed_action=self.uninformed_action,
             uninformed_margin=self.uninformed_margin,
+            uninformed_min_updates=self.uninformed_min_updates,
             greedy_pessimism=self.greedy_pessimism,
         )
         return data
@@ -235,11 +245,16 @@ class TabularPolicy(BasePolicy):
         return int(scores.argmax())
 
     def _demonstrated_where_uninformed(self, choose: Any) -> Any:
-        floor = self.start_value + self.uninformed_margin
+        floor, min_updates = self.start_value + self.uninformed_margin, self.uninformed_min_updates
 
         def demonstrated_or(cell: int) -> int:
             shown = self.demonstrated[cell]
-            return shown if shown >= 0 and self.row_max[cell] <= floor else choose(cell)
+            if shown < 0:
+                return choose(cell)
+            if self.row_max[cell] <= floor:
+                return shown
+            chosen = choose(cell)
+            return shown if self.visits.item(cell, chosen) < min_updates else chosen
 
         return demonstrated_or
 

@@ -230,3 +230,22 @@ def test_greedy_pessimism_discounts_rarely_updated_actions_in_predict_only() -> 
     assert plain.predict(0, deterministic=True)[0] == 0
     with pytest.raises(ValueError, match=r"greedy_pessimism=-0\.1 must be ≥ 0"):
         PWCQLB(Chain(), policy_kwargs=dict(greedy_pessimism=-0.1))
+
+
+def test_uninformed_min_updates_also_distrusts_a_rarely_updated_greedy_action() -> None:
+    from sb3_pwcq import PWCQLB
+    from tests.toy_envs import Chain
+
+    kwargs = dict(uninformed_action="demonstrated", uninformed_min_updates=3)
+    model = PWCQLB(Chain(), q_init=-100.0, policy_kwargs=kwargs)
+    model.policy.count_demonstrated(np.array([0, 0, 1]), np.array([1, 1, 0]))
+    model.q_table = np.array([[-99.5, -100.0], [-100.0, -99.5], [-100.0, -100.0]])
+    model.policy.visits[0] = [2, 9]  # the greedy action 0 rests on 2 updates: the demonstrated 1 instead
+    model.policy.visits[1] = [9, 3]  # the greedy action 1 rests on 3: kept, though the demonstrator took 0
+    assert model.predict(0, deterministic=True)[0] == 1
+    assert model.predict(1, deterministic=True)[0] == 1
+    model.policy.visits[0] = [3, 9]
+    assert model.predict(0, deterministic=True)[0] == 0
+    assert model.predict(2, deterministic=True)[0] == 0  # never demonstrated: the greedy choice
+    with pytest.raises(ValueError, match=r"uninformed_min_updates=-1 must be an integer ≥ 0"):
+        PWCQLB(Chain(), policy_kwargs=dict(uninformed_min_updates=-1))
