@@ -80,6 +80,7 @@ LABELS = {
     "pwcqlb-reverse-replay": "PWC-Q_LB + reverse replay, 10 passes (a departure)",
     "pwcqlb-ordinary-eps": "PWC-Q_LB, ordinary ε-greedy (δ = None)",
     "pwcqlb-no-demos": "PWC-Q_LB, no demonstration phase",
+    "pwcqlb-demonstrated": "PWC-Q_LB + the demonstrated action in cells without evidence (a departure)",
 }
 #: ablations the paper lacks, on the stationary env: name → (algo, overrides of TwoPhaseConfig)
 PAPER_EXACT = {"demo_replay_order": "chronological", "demo_epochs": 1, "policy_kwargs": {"tie_break": "first"}}
@@ -95,13 +96,15 @@ EARLIER_PRESET = {
 }
 #: ablations on the stationary env: name → (algo, overrides of TwoPhaseConfig). The recommended PWC-Q_LB
 #: (the preset, whose one departure is the most-visited tie break) beside the paper-exact algorithm, the
-#: earlier preset, another departure (reverse replay), and the paper's two safety ingredients taken away.
+#: earlier preset, two other departures (reverse replay; the greedy policy's fallback to the demonstrated
+#: action where the table holds no evidence), and the paper's two safety ingredients taken away.
 ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "pwcqlb-paper-exact": ("pwcqlb", {"hyperparameters": PAPER_EXACT}),
     "pwcqlb-earlier-preset": ("pwcqlb", {"hyperparameters": EARLIER_PRESET}),
     "pwcqlb-reverse-replay": ("pwcqlb", {"hyperparameters": {"demo_replay_order": "reverse", "demo_epochs": 10}}),
     "pwcqlb-ordinary-eps": ("pwcqlb", {"hyperparameters": {"exploration_delta": None}}),
     "pwcqlb-no-demos": ("pwcqlb", {"demo_episodes": 0}),
+    "pwcqlb-demonstrated": ("pwcqlb", {"hyperparameters": {"policy_kwargs": {"uninformed_action": "demonstrated"}}}),
 }
 TIME_LIMIT = 200
 REPORTED_SEEDS = range(20)  #: the README reports seeds 0-19; tuning uses seeds from 100 on
