@@ -54,10 +54,6 @@ class Interval:
     def scaled(self, factor: float) -> Interval:
         return Interval(self.value * factor, self.low * factor, self.high * factor)
 
-    def excludes(self, point: float) -> bool:
-        """Whether the CI lies wholly on one side of ``point`` (0.5 for a probability of improvement)."""
-        return self.low > point or self.high < point
-
 
 @dataclass(frozen=True)
 class RunScores:
