@@ -21,15 +21,16 @@ The variants are registered in :data:`sb3_pwcq.experiment.ALGORITHMS` under thei
 imported (also by the process pool's workers), so :func:`run_two_phase` builds them with the robot preset
 filled in exactly as for ``pwcqlb``.
 
-    python benchmarks/learning_variants.py [--seeds 100 ... 109] [--workers 2]
+    python benchmarks/learning_variants.py [--seeds 100 ... 109] [--workers 2] [--curves FILE.json]
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
-from option_sweep import TUNING_SEEDS, print_table, record  # benchmarks/option_sweep.py: recordings, table
+from option_sweep import TUNING_SEEDS, curves_table, print_table, record, save_curves  # recordings, tables
 
 from sb3_pwcq import PWCQLB
 from sb3_pwcq.demonstrations import Demonstrations
@@ -118,6 +119,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=list(TUNING_SEEDS))
     parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--curves", type=Path, help="also write every run's exploitation-trial steps to this JSON")
     args = parser.parse_args()
 
     with process_pool(args.workers) as pool:
@@ -128,7 +130,16 @@ def main() -> None:
         curves = pool.map(one_run, *zip(*[(n, s, demos[s], references) for n, s in jobs], strict=True))
         results = dict(zip(jobs, curves, strict=True))
 
-    print_table(f"PWC-Q_LB variants on {ENV}", args.variants, args.seeds, results, references)
+    title = f"PWC-Q_LB variants on {ENV}"
+    print_table(title, args.variants, args.seeds, results, references)
+    if args.curves:
+        settings = {name: VARIANTS[name][1] for name in args.variants}
+        save_curves(args.curves, title, settings, references, results, args.seeds)
+
+
+def variants_table(data: Path) -> str:
+    """The docs' table (``benchmarks/tables.py``), from the committed curves of the command above."""
+    return curves_table(data / "learning-variants.json")
 
 
 if __name__ == "__main__":  # the process pool spawns workers that import this file

@@ -11,7 +11,8 @@ So learner and controllers are compared on the same robot at the same point of t
 The last line gives the gap closed per seed averaged over seeds, with its 95 % stratified bootstrap CI over
 seeds (rliable, ``sb3_pwcq.stats``).
 
-    python benchmarks/nonstationary_references.py [--algo pwcqlb] [--seeds 0 ... 19] [--set KEY=JSON ...]
+    python benchmarks/nonstationary_references.py [--algo pwcqlb] [--seeds 0 ... 19] [--set KEY=JSON ...] \\
+        [--json docs/results/data/nonstationary-references.json]
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -86,6 +88,7 @@ def main() -> None:
     parser.add_argument("--last", type=int, default=10, help="the last exploitation trials compared")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=JSON")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--json", type=Path, help="also write every seed's trials to this file (the docs' data)")
     args = parser.parse_args()
     overrides = {k: json.loads(v) for k, _, v in (o.partition("=") for o in args.overrides)}
 
@@ -93,9 +96,23 @@ def main() -> None:
         n = len(args.seeds)
         rows = list(pool.map(one_seed, [args.algo] * n, args.seeds, [overrides] * n, [args.last] * n))
 
-    print(f"# {args.algo} on {ENV}, the last {args.last} exploitation trials, seeds {args.seeds}\n")
-    print("| seed | battery | learned | sub-optimal on that robot | expert on that robot | gap closed |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    saved = {"algo": args.algo, "env": ENV, "last": args.last, "seeds": rows}
+    if args.json:
+        args.json.write_text(json.dumps(saved))
+    print(seeds_table(saved))
+
+
+def seeds_table(saved: dict[str, Any]) -> str:
+    """Per seed and over all: the battery, the learner's and the controllers' last trials on that robot, and
+    the gap closed; then the timeouts among them and the per-seed gap's mean with its CI."""
+    rows, last = saved["seeds"], saved["last"]
+    lines = [
+        f"**{saved['algo']} on {saved['env']}**, the last {last} exploitation trials, seeds "
+        f"{[row['seed'] for row in rows]}",
+        "",
+        "| seed | battery | learned | sub-optimal on that robot | expert on that robot | gap closed |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
     for row in [*rows, None]:
         pick = rows if row is None else [row]
         learned, sub, expert = (
@@ -104,11 +121,24 @@ def main() -> None:
         battery = statistics.mean(b for r in pick for b in r["battery"])
         label = "all" if row is None else str(row["seed"])
         gap = (sub - learned) / (sub - expert)
-        print(f"| {label} | {battery:.3f} | {learned:.1f} | {sub:.1f} | {expert:.1f} | {gap:.2f} |")
+        lines.append(f"| {label} | {battery:.3f} | {learned:.1f} | {sub:.1f} | {expert:.1f} | {gap:.2f} |")
     timeouts = sum(s >= TIME_LIMIT for r in rows for s in r["learned"])
-    print(f"\nlearned trials at {TIME_LIMIT} steps among these: {timeouts} of {args.last * len(rows)}")
-    gaps = stats.interval(np.array([seed_gap(row) for row in rows]), metrics.aggregate_mean)
-    print(f"gap closed per seed, mean over seeds [95 % CI]: {gaps.format(2)}")
+    gaps = seed_gaps_interval(saved)
+    lines += [
+        "",
+        f"Learned trials at {TIME_LIMIT} steps among these: {timeouts} of {last * len(rows)}. "
+        f"Gap closed per seed, mean over seeds [95 % CI]: {gaps.format(2)}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def seed_gaps_interval(saved: dict[str, Any]) -> stats.Interval:
+    return stats.interval(np.array([seed_gap(row) for row in saved["seeds"]]), metrics.aggregate_mean)
+
+
+def own_robot_table(data: Path) -> str:
+    """The docs' table (``benchmarks/tables.py``), from the committed ``--json`` of the command above."""
+    return seeds_table(json.loads((data / "nonstationary-references.json").read_text()))
 
 
 def seed_gap(row: dict[str, Any]) -> float:

@@ -46,9 +46,9 @@ def one_run(algo: str, env_id: str, seed: int, overrides: dict, demos: Demonstra
     return [t.steps for t in run_two_phase(config, demos, references).trials]
 
 
-def print_table(
+def table_markdown(
     title: str, names: list[str], seeds: list[int], results: dict, references: dict, against: str | None = None
-) -> None:
+) -> str:
     """The markdown table: per setting, its summary with CIs, P(better than ``against``, by default the first
     setting), each seed's last-10 mean.
 
@@ -56,11 +56,10 @@ def print_table(
     """
     against = against or names[0]
     sub, expert = references["sub_optimal"], references["expert"]
-    print(f"# {title}, seeds {seeds}; sub-optimal {sub:.1f}, expert {expert:.1f}\n")
+    lines = [f"**{title}**, seeds {seeds}; sub-optimal {sub:.1f}, expert {expert:.1f}", ""]
     scores = {name: stats.RunScores.from_curves([results[(name, seed)] for seed in seeds]) for name in names}
     header = [*stats.SUMMARY_COLUMNS, f"P(better than {against}): steps", "P(…): 200-step rate", "per seed"]
-    print("| setting | " + " | ".join(header) + " |")
-    print("|---|" + "---:|" * (len(header) - 1) + "---|")
+    lines += ["| setting | " + " | ".join(header) + " |", "|---|" + "---:|" * (len(header) - 1) + "---|"]
     for name in names:
         p = stats.improvement(scores[name], scores[against]) if name != against else None
         per_seed = " ".join(f"{value:.0f}" for value in scores[name].last_steps)
@@ -69,7 +68,41 @@ def print_table(
             *(stats.improvement_cells(p) if p else ["—", "—"]),
             per_seed,
         ]
-        print(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def print_table(*args, **kwargs) -> None:
+    """:func:`table_markdown`, printed."""
+    print(table_markdown(*args, **kwargs))
+
+
+def save_curves(path: Path, title: str, settings: dict, references: dict, results: dict, seeds: list[int]) -> None:
+    """Every run's exploitation-trial steps as JSON: what :func:`curves_table` re-tables without a run."""
+    curves = {name: {seed: results[(name, seed)] for seed in seeds} for name in settings}
+    saved = {"title": title, "settings": settings, "references": references, "curves": curves}
+    Path(path).write_text(json.dumps(saved))
+
+
+def curves_table(path: Path, against: str | None = None) -> str:
+    """The table of a :func:`save_curves` file (``--from-curves``): formatting only, no run."""
+    saved = json.loads(Path(path).read_text())
+    results = {(n, int(seed)): curve for n, by_seed in saved["curves"].items() for seed, curve in by_seed.items()}
+    seeds = sorted({seed for _, seed in results})
+    return table_markdown(saved["title"], list(saved["curves"]), seeds, results, saved["references"], against)
+
+
+# the docs' tables (``benchmarks/tables.py``), from the curves files committed in docs/results/data/
+def learning_level_table(data: Path) -> str:
+    return curves_table(data / "learning-level.json")
+
+
+def safe_improvement_table(data: Path) -> str:
+    return curves_table(data / "safe-improvement.json", against="preset")
+
+
+def fallback_80_table(data: Path) -> str:
+    return curves_table(data / "fallback-80.json", against="preset")
 
 
 def main() -> None:
@@ -85,10 +118,7 @@ def main() -> None:
     parser.add_argument("--against", help="the setting the others are compared with (default: the first)")
     args = parser.parse_args()
     if args.from_curves:
-        saved = json.loads(args.from_curves.read_text())
-        results = {(n, int(seed)): curve for n, by_seed in saved["curves"].items() for seed, curve in by_seed.items()}
-        seeds = sorted({seed for _, seed in results})
-        print_table(saved["title"], list(saved["curves"]), seeds, results, saved["references"], args.against)
+        print(curves_table(args.from_curves, args.against))
         return
     if args.settings:
         args.setting = [*json.loads(args.settings.read_text()).items(), *args.setting]
@@ -111,9 +141,7 @@ def main() -> None:
     print_table(title, list(settings), args.seeds, results, references, args.against)
     print("\nsettings: " + json.dumps(settings))
     if args.curves:
-        curves = {name: {seed: results[(name, seed)] for seed in args.seeds} for name in settings}
-        saved = {"title": title, "settings": settings, "references": references, "curves": curves}
-        Path(args.curves).write_text(json.dumps(saved))
+        save_curves(args.curves, title, settings, references, results, args.seeds)
 
 
 if __name__ == "__main__":  # the process pool spawns workers that import this file

@@ -645,6 +645,25 @@ def success_cell(successes: Sequence[bool | None]) -> str:
     return rate if len(known) == len(successes) else f"{rate} of {len(known)}"
 
 
+def main_job_table(data: Path) -> str:
+    """The docs' table of the main job (``benchmarks/tables.py``): the first, middle and last ten trials of
+    ``train``'s ``exploit.csv`` beside its ``references.json``, copied to ``data/main-job/``."""
+    from sb3_pwcq.experiment import read_trials_csv
+
+    trials = read_trials_csv(data / "main-job" / "exploit.csv")
+    references = json.loads((data / "main-job" / "references.json").read_text())
+    lines = ["| exploitation trials | mean steps | success |", "|---|---:|---:|"]
+    for label, chosen in split_trials(trials):
+        mean_steps = statistics.mean(t.steps for t in chosen)
+        lines.append(f"| {label} | {mean_steps:.1f} | {success_cell([t.success for t in chosen])} |")
+    names, means = (
+        " / ".join(n.replace("_", "-") for n in references),
+        " / ".join(f"{v:.1f}" for v in references.values()),
+    )
+    lines += [f"| {names} controller | {means} | |", "", "Steps per trial: " + " ".join(str(t.steps) for t in trials)]
+    return "\n".join(lines) + "\n"
+
+
 def summary_table(result: TwoPhaseResult) -> Table:
     """First, middle and last ten exploitation trials (thirds under 30), with the reference controllers."""
     trials = result.trials

@@ -13,6 +13,7 @@ The ε and α schedules run over ``episodes × time limit`` env steps, an upper 
 from __future__ import annotations
 
 import csv
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -184,24 +185,27 @@ def write_trials_csv(trials: list[ExploitationTrial], path: Path) -> Path:
     return path
 
 
+def trial_from_row(row: dict[str, str]) -> ExploitationTrial:
+    """One trial from a CSV row of :class:`ExploitationTrial`'s fields (other columns are ignored)."""
+    return ExploitationTrial(
+        int(row["index"]),
+        int(row["learning_episodes"]),
+        int(row["steps"]),
+        float(row["episode_return"]),
+        {"True": True, "False": False}.get(row["success"]),  # an empty cell: unknown (None)
+        int(row["learning_timesteps"]),
+    )
+
+
 def read_trials_csv(path: Path) -> list[ExploitationTrial]:
     with path.open(newline="") as handle:
-        return [
-            ExploitationTrial(
-                int(row["index"]),
-                int(row["learning_episodes"]),
-                int(row["steps"]),
-                float(row["episode_return"]),
-                {"True": True, "False": False}.get(row["success"]),  # an empty cell: unknown (None)
-                int(row["learning_timesteps"]),
-            )
-            for row in csv.DictReader(handle)
-        ]
+        return [trial_from_row(row) for row in csv.DictReader(handle)]
 
 
 def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
-    """``model.zip``, ``demonstrations.npz``, ``exploit.csv``, ``learning_curve.png`` and the model's pictures
-    (``policy_map.png`` where the grid allows, ``q_values.png``; also logged as tensorboard images)."""
+    """``model.zip``, ``demonstrations.npz``, ``exploit.csv``, ``references.json`` (the reference controllers'
+    mean steps), ``learning_curve.png`` and the model's pictures (``policy_map.png`` where the grid allows,
+    ``q_values.png``; also logged as tensorboard images)."""
     from sb3_pwcq.pictures import log_pictures, save_pictures
     from sb3_pwcq.plots import plot_learning_curve
 
@@ -211,6 +215,8 @@ def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
     if result.demonstrations is not None:
         paths["demonstrations"] = result.demonstrations.save(out_dir / "demonstrations.npz")
     paths["exploit"] = write_trials_csv(result.trials, out_dir / "exploit.csv")
+    paths["references"] = out_dir / "references.json"
+    paths["references"].write_text(json.dumps(result.reference_steps, indent=1) + "\n")
     title = f"{type(result.model).__name__} on {result.config.env_id}, seed {result.config.seed}"
     time_limit = result.model.env.envs[0].spec.max_episode_steps if result.model.env is not None else None
     paths["learning_curve"] = plot_learning_curve(

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import statistics
 import time
 from collections.abc import Sequence
@@ -53,6 +54,7 @@ from sb3_pwcq.experiment import (
     record_demonstrations,
     reference_steps,
     run_two_phase,
+    trial_from_row,
 )
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial
@@ -249,6 +251,42 @@ def write_trials(runs: Sequence[dict[str, Any]], path: Path) -> None:
         for run in runs:
             ids = {"name": run["name"], "env": run["env"], "seed": run["seed"], "demo_steps": run["demo_steps"]}
             all_rows.writerows({**ids, **row} for row in run["trials"])
+
+
+RUN_FIELDS = ["name", "env", "seed", "demo_steps", "total_env_steps", "wall_seconds"]
+
+
+def write_grid_data(runs: Sequence[dict[str, Any]], references: dict[str, dict[str, float]], out: Path) -> None:
+    """What the tables are made of, and nothing else: ``trials.csv``, ``runs.csv`` (one row per run: its env
+    steps and wall seconds) and ``references.json`` (each env's reference controllers' mean steps)."""
+    write_trials(runs, out / "trials.csv")
+    with replacing(out / "runs.csv") as temporary, temporary.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=RUN_FIELDS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(runs)
+    write_text_atomically(out / "references.json", json.dumps(references, indent=1) + "\n")
+
+
+def read_grid_data(folder: Path) -> tuple[list[dict[str, Any]], dict[str, dict[str, float]]]:
+    """The runs (with their trials) and references :func:`write_grid_data` wrote, as :func:`run_job` made them."""
+    trials: dict[tuple[str, str, int], list[dict[str, Any]]] = {}
+    with (folder / "trials.csv").open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            trials.setdefault((row["name"], row["env"], int(row["seed"])), []).append(trial_from_row(row).as_row())
+    with (folder / "runs.csv").open(newline="") as handle:
+        runs = [
+            {
+                "name": row["name"],
+                "env": row["env"],
+                "seed": int(row["seed"]),
+                "demo_steps": int(row["demo_steps"]),
+                "total_env_steps": int(row["total_env_steps"]),
+                "wall_seconds": float(row["wall_seconds"]),
+                "trials": trials[(row["name"], row["env"], int(row["seed"]))],
+            }
+            for row in csv.DictReader(handle)
+        ]
+    return runs, json.loads((folder / "references.json").read_text())
 
 
 def run_scores(runs: Sequence[dict[str, Any]]) -> stats.RunScores:
@@ -545,11 +583,10 @@ def write_outputs(args: argparse.Namespace, runs: list[dict], references: dict, 
     Everything but the wall-clock figures depends on the runs alone, not on the order they finished in."""
     runs = sorted(runs, key=lambda run: (run["name"], run["env"], run["seed"]))
     report = Report(runs, references, args.bootstrap_reps)
-    write_trials(runs, args.out / "trials.csv")
+    write_grid_data(runs, references, args.out)
     tables = [("figure2", list(args.algos), args.envs, "pwcqlb", True)]
     if args.ablations:
-        ablation_names = [n for n in ("pwcqlb", *ABLATIONS, "pwcq", "qhat") if any(r["name"] == n for r in runs)]
-        tables.append(("ablations", ablation_names, args.envs[:1], "pwcqlb", False))
+        tables.append(("ablations", ablation_names(runs), args.envs[:1], "pwcqlb", False))
     texts = [markdown_table(report, names, envs, reference, first) for _, names, envs, reference, first in tables]
     write_aggregate(report, tables, args.out / "aggregate.csv")
     plot_figure2(runs, args.algos, args.envs, references, args.out / "figure2.png")
@@ -563,6 +600,57 @@ def write_outputs(args: argparse.Namespace, runs: list[dict], references: dict, 
     write_text_atomically(args.out / "table.md", text)
     print(text)
     return fault_plotted
+
+
+def ablation_names(runs: Sequence[dict[str, Any]]) -> list[str]:
+    """The ablation table's rows that have runs: the preset, the ablations, then PWC-Q and Q̂ for scale."""
+    return [name for name in ("pwcqlb", *ABLATIONS, "pwcq", "qhat") if any(run["name"] == name for run in runs)]
+
+
+# ----------------------------------------------------------------------------- the docs' tables
+# ``benchmarks/tables.py`` makes them from the committed copy of a grid's data (``write_grid_data``):
+# ``sb3-pwcq reproduce --out results/figure2 --results docs/results`` copies it there and writes them.
+FIGURE2_DATA = "figure2"  #: the grid's folder in the docs' data
+
+
+def grid_report(data: Path) -> Report:
+    runs, references = read_grid_data(data / FIGURE2_DATA)
+    return Report(runs, references, stats.REPS)
+
+
+def figure2_table(data: Path, env: str = ENVS[0]) -> str:
+    return markdown_table(grid_report(data), ALGOS, [env], "pwcqlb", tested_first=True)
+
+
+def figure2_nonstationary_table(data: Path) -> str:
+    return figure2_table(data, ENVS[1])
+
+
+def ablations_table(data: Path) -> str:
+    report = grid_report(data)
+    return markdown_table(report, ablation_names(report.runs), ENVS[:1], "pwcqlb", tested_first=False)
+
+
+def headline_table(data: Path) -> str:
+    """The README's table: PWC-Q_LB against Q-learning and the reference controllers on both envs."""
+    report = grid_report(data)
+    header = "| | " + " | ".join(f"{env}: last-10 steps, IQM [95 % CI] | late trials at 200" for env in ENVS) + " |"
+    lines = [header, "|---|" + "---:|---:|" * len(ENVS)]
+    for controller, label in (("sub_optimal", "sub-optimal controller (the demonstrator)"), ("expert", "expert")):
+        lines.append(f"| {label} | " + " | ".join(f"{report.references[e][controller]:.1f} | —" for e in ENVS) + " |")
+    for name in ("q", "pwcqlb"):
+        cells = []
+        for env in ENVS:
+            summary = report.summary(name, env)
+            cells += [summary.iqm.format(1), f"{summary.late_timeouts} / {summary.late_trials}"]
+        lines.append(f"| {LABELS[name]} | " + " | ".join(cells) + " |")
+    p = [report.improvement("pwcqlb", "q", env) for env in ENVS]
+    lines.append(
+        "| P(PWC-Q_LB better than Q-learning) | "
+        + " | ".join(f"{i.steps.format(2)} | {i.timeouts.format(2)}" for i in p if i is not None)
+        + " |"
+    )
+    return "\n".join(lines) + "\n"
 
 
 STATISTICS_NOTE = (

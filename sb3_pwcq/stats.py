@@ -23,8 +23,12 @@ whatever else was computed before (the tables do not depend on the order runs fi
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+import contextlib
+import hashlib
+import json
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -118,17 +122,75 @@ def bootstrap(score_dict: Mapping[str, Any], func: Callable[..., Any], reps: int
         np.random.set_state(saved)
 
 
+class IntervalMemo:
+    """Intervals computed before, by what they were computed from: the bootstrap's kind, its replications,
+    seed and level, and the exact bytes of its inputs. A docs table is re-derived from its data in seconds
+    instead of minutes (a probability of improvement costs ~2,000 Mann–Whitney tests), and it cannot go
+    stale: changed data are new keys, computed afresh. :meth:`used` is what the tables needed, to be saved."""
+
+    def __init__(self, known: Mapping[str, Sequence[float]] | None = None) -> None:
+        self.known = {key: tuple(value) for key, value in (known or {}).items()}
+        self.used: dict[str, tuple[float, float, float]] = {}
+
+    @staticmethod
+    def key(kind: str, reps: int, *inputs: np.ndarray) -> str:
+        digest = hashlib.sha256(f"{kind}|{reps}|{SEED}|{CONFIDENCE}".encode())
+        for values in inputs:
+            values = np.ascontiguousarray(values, dtype=np.float64)
+            digest.update(f"|{values.shape}|".encode() + values.tobytes())
+        return digest.hexdigest()
+
+    def get(self, key: str, compute: Callable[[], Interval]) -> Interval:
+        if key not in self.known:
+            found = compute()
+            self.known[key] = (found.value, found.low, found.high)
+        self.used[key] = self.known[key]
+        return Interval(*self.used[key])
+
+
+_memo: IntervalMemo | None = None
+
+
+@contextlib.contextmanager
+def remembered_intervals(path: Path, save: str | None = None) -> Iterator[IntervalMemo]:
+    """Within the block, intervals come from the JSON file ``path`` when their inputs are the same (see
+    :class:`IntervalMemo`). ``save="add"`` then writes the file back with the intervals used added;
+    ``save="exactly"`` with only those (after regenerating every table: what no table uses goes)."""
+    global _memo
+    known = json.loads(Path(path).read_text()) if Path(path).exists() else {}
+    previous, _memo = _memo, IntervalMemo(known)
+    try:
+        yield _memo
+        if save is not None:
+            kept = _memo.used if save == "exactly" else {**known, **_memo.used}
+            Path(path).write_text(json.dumps(dict(sorted(kept.items())), indent=0) + "\n")
+    finally:
+        _memo = previous
+
+
+def _remembered(kind: str, reps: int, inputs: Sequence[np.ndarray], compute: Callable[[], Interval]) -> Interval:
+    return compute() if _memo is None else _memo.get(IntervalMemo.key(kind, reps, *inputs), compute)
+
+
 def interval(values: np.ndarray, aggregate: Callable[[np.ndarray], float], reps: int = REPS) -> Interval:
     """``aggregate`` over runs (an rliable metric) with its stratified-bootstrap CI."""
-    points, cis = bootstrap({"x": _column(values)}, lambda scores: np.array([aggregate(scores)]), reps)
-    return Interval(float(points["x"][0]), float(cis["x"][0][0]), float(cis["x"][1][0]))
+
+    def compute() -> Interval:
+        points, cis = bootstrap({"x": _column(values)}, lambda scores: np.array([aggregate(scores)]), reps)
+        return Interval(float(points["x"][0]), float(cis["x"][0][0]), float(cis["x"][1][0]))
+
+    return _remembered(f"interval:{aggregate.__name__}", reps, [values], compute)
 
 
 def probability_of_improvement(better: np.ndarray, worse: np.ndarray, reps: int = REPS) -> Interval:
     """P(a run of the first scores beats one of the second), higher scores better, with its CI."""
-    points, cis = bootstrap({"x,y": (_column(better), _column(worse))}, metrics.probability_of_improvement, reps)
-    low, high = np.ravel(cis["x,y"])
-    return Interval(float(points["x,y"]), float(low), float(high))
+
+    def compute() -> Interval:
+        points, cis = bootstrap({"x,y": (_column(better), _column(worse))}, metrics.probability_of_improvement, reps)
+        low, high = np.ravel(cis["x,y"])
+        return Interval(float(points["x,y"]), float(low), float(high))
+
+    return _remembered("probability_of_improvement", reps, [better, worse], compute)
 
 
 @dataclass(frozen=True)
