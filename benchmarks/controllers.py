@@ -14,15 +14,26 @@ the env's ``wheel_fault_after_episodes`` (100). A second table then splits each 
 there: mean steps before and after the fault, and the battery at the end of each part::
 
     python benchmarks/controllers.py --env OmniRobotGoToBallNonStationary-v0 --trials 150
+
+With ``--results docs/results`` the per-trial results go to ``docs/results/data/controllers-<env>.csv``
+(one row per controller and trial) and the table to ``docs/results/controllers-stationary.md`` (the
+first table and the ratio, :func:`stationary_table`) or ``docs/results/controllers-nonstationary.md``
+(the split at the fault, :func:`nonstationary_table`); ``python benchmarks/tables.py`` remakes them::
+
+    python benchmarks/controllers.py --results docs/results
+    python benchmarks/controllers.py --env OmniRobotGoToBallNonStationary-v0 --trials 150 --results docs/results
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from tables import write_table  # benchmarks/tables.py: the docs' generated tables
 
 import sb3_pwcq_envs
 from sb3_pwcq_envs.constants import SUCCESS_DISTANCE_CM
@@ -32,6 +43,12 @@ CONTROLLERS = {
     "ExpertController": sb3_pwcq_envs.ExpertController,
     "RushController (full speed)": sb3_pwcq_envs.RushController,
 }
+STATIONARY, NON_STATIONARY = "OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0"
+TABLES = {  # env id: (its table in the results folder, the function that makes it)
+    STATIONARY: ("controllers-stationary.md", "stationary_table"),
+    NON_STATIONARY: ("controllers-nonstationary.md", "nonstationary_table"),
+}
+COLUMNS = ["controller", "episode", "seed", "steps", "success", "knocked", "battery", "wheel_fault"]
 
 
 def run_trial(env: gym.Env, controller, seed: int) -> tuple[int, bool, bool, float]:
@@ -49,54 +66,151 @@ def run_trial(env: gym.Env, controller, seed: int) -> tuple[int, bool, bool, flo
     raise RuntimeError("episode did not end")
 
 
+def calibration_table(rows: list[dict]) -> str:
+    """Per controller over all its trials: steps, success, knocked away, faster than the expert (same seed)."""
+    expert = {r["seed"]: r["steps"] for r in rows if r["controller"] == "ExpertController"}
+    lines = [
+        "| controller | mean steps | std | min | max | success | ball knocked beyond 50 cm | faster than expert |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name in dict.fromkeys(r["controller"] for r in rows):
+        mine = [r for r in rows if r["controller"] == name]
+        steps = np.array([r["steps"] for r in mine])
+        success = np.mean([r["success"] for r in mine])
+        knocked = np.mean([r["knocked"] for r in mine])
+        faster = np.mean([r["steps"] < expert[r["seed"]] for r in mine])
+        lines.append(
+            f"| {name} | {steps.mean():.1f} | {steps.std():.1f} | {steps.min()} | {steps.max()} | "
+            f"{success:.0%} | {knocked:.0%} | {faster:.0%} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def fault_table(rows: list[dict]) -> str:
+    """Per controller: mean steps before and after the wheel fault, the battery at the end of each part."""
+    n = sum(not r["wheel_fault"] for r in rows if r["controller"] == rows[0]["controller"])
+    last = max(r["episode"] for r in rows)
+    lines = [
+        f"| controller | mean steps 1–{n} | battery after {n} | mean steps {n + 1}–{last} "
+        f"| success {n + 1}–{last} | battery after {last} |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for name in dict.fromkeys(r["controller"] for r in rows):
+        before = [r for r in rows if r["controller"] == name and not r["wheel_fault"]]
+        after = [r for r in rows if r["controller"] == name and r["wheel_fault"]]
+        lines.append(
+            f"| {name} | {np.mean([r['steps'] for r in before]):.1f} | {before[-1]['battery']:.3f} "
+            f"| {np.mean([r['steps'] for r in after]):.1f} | {np.mean([r['success'] for r in after]):.0%} "
+            f"| {after[-1]['battery']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def ratio_line(rows: list[dict]) -> str:
+    def mean_steps(name: str) -> float:
+        return float(np.mean([r["steps"] for r in rows if r["controller"] == name]))
+
+    ratio = mean_steps("SuboptimalController") / mean_steps("ExpertController")
+    return f"Sub-optimal / expert mean steps: {ratio:.2f} (paper: 152 / 48 = 3.2)."
+
+
+def data_file(env_id: str) -> str:
+    return f"controllers-{env_id}.csv"
+
+
+def write_rows(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as file:
+        writer = csv.DictWriter(file, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows({**r, **{key: int(r[key]) for key in ("success", "knocked", "wheel_fault")}} for r in rows)
+
+
+def read_rows(path: Path) -> list[dict]:
+    with path.open(newline="", encoding="utf-8") as file:
+        return [
+            {
+                "controller": r["controller"],
+                **{key: int(r[key]) for key in ("episode", "seed", "steps")},
+                **{key: r[key] == "1" for key in ("success", "knocked", "wheel_fault")},
+                "battery": float(r["battery"]),
+            }
+            for r in csv.DictReader(file)
+        ]
+
+
+def seeds_caption(rows: list[dict]) -> str:
+    seeds = [r["seed"] for r in rows if r["controller"] == rows[0]["controller"]]
+    return f"{len(seeds)} trials per controller, seeds {min(seeds)}..{max(seeds)}"
+
+
+def stationary_table(data: Path) -> str:
+    """The generated table of ``data/controllers-OmniRobotGoToBall-v0.csv``: caption, table, ratio."""
+    rows = read_rows(data / data_file(STATIONARY))
+    caption = f"{seeds_caption(rows)}, ball at 250 cm, random bearing, {STATIONARY}."
+    return f"{caption}\n\n{calibration_table(rows)}\n{ratio_line(rows)}\n"
+
+
+def nonstationary_table(data: Path) -> str:
+    """The generated table of ``data/controllers-OmniRobotGoToBallNonStationary-v0.csv``: the fault split."""
+    rows = read_rows(data / data_file(NON_STATIONARY))
+    fault = min(r["episode"] for r in rows if r["wheel_fault"])
+    caption = (
+        f"{seeds_caption(rows)} as consecutive episodes of one robot, never recharged, on {NON_STATIONARY}; "
+        f"the wheel fault from episode {fault}."
+    )
+    return f"{caption}\n\n{fault_table(rows)}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=100, help="seeded trials per controller")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first trial")
-    parser.add_argument("--env", default="OmniRobotGoToBall-v0", help="env id (each controller on its own instance)")
+    parser.add_argument("--env", default=STATIONARY, help="env id (each controller on its own instance)")
+    parser.add_argument(
+        "--results", type=Path, metavar="DIR", help="write DIR/data/controllers-<env>.csv and the env's table in DIR"
+    )
     args = parser.parse_args()
+    if args.results and args.env not in TABLES:
+        parser.error(f"--results: only for {' and '.join(TABLES)}, which have a table")
 
-    results = {}
+    rows = []
     start = time.perf_counter()
     for name, cls in CONTROLLERS.items():
         env = gym.make(args.env)
         controller = cls(env)
-        results[name] = [run_trial(env, controller, args.seed + i) for i in range(args.trials)]
         fault_after = env.unwrapped.wheel_fault_after_episodes
+        for i in range(args.trials):
+            steps, success, knocked, battery = run_trial(env, controller, args.seed + i)
+            wheel_fault = fault_after is not None and i >= fault_after  # this trial is the env's episode i + 1
+            rows.append(
+                {
+                    "controller": name,
+                    "episode": i + 1,
+                    "seed": args.seed + i,
+                    "steps": steps,
+                    "success": success,
+                    "knocked": knocked,
+                    "battery": battery,
+                    "wheel_fault": wheel_fault,
+                }
+            )
         env.close()
 
-    expert_steps = np.array([r[0] for r in results["ExpertController"]])
     print(
         f"{args.trials} trials per controller, seeds {args.seed}..{args.seed + args.trials - 1}, "
         f"ball at 250 cm, random bearing, {args.env} ({time.perf_counter() - start:.0f} s)\n"
     )
-    print("| controller | mean steps | std | min | max | success | ball knocked beyond 50 cm | faster than expert |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name, rows in results.items():
-        steps = np.array([r[0] for r in rows])
-        success = np.mean([r[1] for r in rows])
-        knocked = np.mean([r[2] for r in rows])
-        faster = np.mean(steps < expert_steps)
-        print(
-            f"| {name} | {steps.mean():.1f} | {steps.std():.1f} | {steps.min()} | {steps.max()} | "
-            f"{success:.0%} | {knocked:.0%} | {faster:.0%} |"
-        )
-    ratio = np.mean([r[0] for r in results["SuboptimalController"]]) / expert_steps.mean()
-    print(f"\nsub-optimal / expert mean steps: {ratio:.2f} (paper: 152 / 48 = 3.2)")
+    print(calibration_table(rows))
+    print(ratio_line(rows))
     if fault_after is not None and 0 < fault_after < args.trials:
         n, last = fault_after, args.trials
         print(f"\nbefore and after the wheel fault (episodes 1–{n} and {n + 1}–{last}, one robot, never recharged):\n")
-        print(
-            f"| controller | mean steps 1–{n} | battery after {n} | mean steps {n + 1}–{last} "
-            f"| success {n + 1}–{last} | battery after {last} |"
-        )
-        print("|---|---:|---:|---:|---:|---:|")
-        for name, rows in results.items():
-            before, after = rows[:n], rows[n:]
-            print(
-                f"| {name} | {np.mean([r[0] for r in before]):.1f} | {before[-1][3]:.3f} "
-                f"| {np.mean([r[0] for r in after]):.1f} | {np.mean([r[1] for r in after]):.0%} | {after[-1][3]:.3f} |"
-            )
+        print(fault_table(rows))
+    if args.results:
+        write_rows(args.results / "data" / data_file(args.env), rows)
+        name, function = TABLES[args.env]
+        print(f"wrote {write_table(name, f'benchmarks/controllers.py:{function}', args.results)}")
 
 
 if __name__ == "__main__":
