@@ -20,7 +20,12 @@ sub-optimal demonstrations, pretrain, measure; learn 150 episodes under the prot
 At the end, the protocol's outcome per setting with 95 % CIs and P(better than the first setting)
 (``option_sweep.py``'s table).
 
-    python benchmarks/diagnose_level.py [--seeds 100 ... 109] [--setting NAME=JSON ...] [--workers 2]
+With ``--results docs/results`` it also writes every report (and the seeds and settings) to
+``docs/results/data/diagnose-level.json`` and the measurement table, one column per setting, to
+``docs/results/diagnose-level.md`` (:func:`measurement_table`; ``python benchmarks/tables.py`` remakes it).
+
+    python benchmarks/diagnose_level.py [--seeds 100 ... 109] [--setting NAME=JSON ...] [--workers 2] \\
+        [--results docs/results]
 """
 
 from __future__ import annotations
@@ -29,11 +34,13 @@ import argparse
 import collections
 import json
 import statistics
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from option_sweep import TUNING_SEEDS, print_table  # benchmarks/option_sweep.py: the table with intervals
+from tables import write_table  # benchmarks/tables.py: the docs' generated tables
 
 from sb3_pwcq.experiment import ALGORITHMS, TwoPhaseConfig, record_demonstrations, reference_steps
 from sb3_pwcq.presets import load_preset
@@ -44,6 +51,7 @@ ENV = "OmniRobotGoToBall-v0"
 FLOOR = -99.5
 TRIALS = 20
 TRIAL_SEED = 1000  # the greedy trials' env seeds: 1000, 1001, ...
+DATA_FILE = "diagnose-level.json"  # in the results' data folder
 
 
 def parse_setting(text: str) -> tuple[str, dict]:
@@ -207,11 +215,99 @@ def diagnose(name: str, overrides: dict, seed: int) -> dict[str, Any]:
     }
 
 
+def _percent(share: float) -> str:
+    return f"{100 * share:.{1 if share < 0.1 else 0}f} %"
+
+
+def _number(value: float) -> str:
+    return f"{value:.1f}".replace("-", "−")
+
+
+def _measurements(mine: list[dict[str, Any]]) -> list[str]:
+    """One setting's column: the value of each row of :data:`ROWS`, from its per-seed reports."""
+    pretrained = [r["after pretraining"] for r in mine]
+    timeouts, cycles = sum(r["timeouts"] for r in mine), sum(r["two-cell cycles"] for r in mine)
+    stalls = sum(r["final timeouts by kind"].get("stall", 0) for r in mine)
+    midrun = sum(
+        (collections.Counter(r["mid-run traced trials after a protocol timeout"]) for r in mine),
+        start=collections.Counter(),
+    )
+    traced = sum(midrun.values())
+    late = sum(r["protocol timeouts after trial 10"] for r in mine)
+    alphas = [r["step sizes"]["greedy α (median)"] for r in mine]
+    alpha = f"{min(alphas):.2g}" if min(alphas) == max(alphas) else f"{min(alphas):.2g}–{max(alphas):.2g}"
+    moves = [r["local moves per explorative draw"] for r in mine]
+    return [
+        f"{_percent(statistics.mean(p['tried pairs at floor'] for p in pretrained))}; "
+        f"{_number(statistics.mean(p['best tried value (median of visited cells)'] for p in pretrained))}",
+        _number(statistics.mean(p["pretrained greedy steps"] for p in pretrained)),
+        f"{timeouts} / {TRIALS * len(mine)}, {cycles} ({stalls} stalls)",
+        f"{late}; cycle {midrun['two-cell cycle']}, stall {midrun['stall']}, other {midrun['other']} of {traced}",
+        alpha,
+        " / ".join(
+            _percent(statistics.mean(m.get(move, 0.0) for m in moves))
+            for move in ("speed +1 only", "rotation +1 toward ball only")
+        ),
+        f"{midrun['stall']} of {traced}",
+    ]
+
+
+ROWS = [  # (hypothesis, what is measured); the values are :func:`_measurements`
+    (
+        "(0) the supervised phase leaves a flat table at −100",
+        "tried pairs at ≤ −99.5 after pretraining; median best tried value of the visited cells (mean of the seeds)",
+    ),
+    ("", f"the pretrained table's greedy policy alone: mean steps of {TRIALS} trials per seed"),
+    (
+        "(a) the failures are two-cell limit cycles",
+        f"final tables, {TRIALS} greedy trials per seed: timeouts, of them two-cell cycles (and stalls)",
+    ),
+    (
+        "",
+        "mid-run: protocol trials after the 10th at 200 steps; the 10 greedy trials traced after each, "
+        "by kind (two-cell cycle, stall, other) of all traced",
+    ),
+    (
+        "(b) the decaying α freezes the demonstrated pairs",
+        "the greedy action's α in the visited cells (median; its range over the seeds)",
+    ),
+    (
+        "(c) one-step improvements are drawn too rarely",
+        "share of explorative draws that are “one speed step up, nothing else” / “one rotation step faster, "
+        "nothing else” (mean of the seeds)",
+    ),
+    (
+        "(d) the time-limit bootstrap",
+        "stalls (a held action that never leaves its cell) among the mid-run traced trials",
+    ),
+]
+
+
+def measurement_table(data: Path) -> str:
+    """The diagnosis table from ``data/diagnose-level.json``: one row per measurement, one column per setting."""
+    saved = json.loads((data / DATA_FILE).read_text(encoding="utf-8"))
+    names, seeds = list(saved["settings"]), saved["seeds"]
+    columns = [_measurements([r for r in saved["reports"] if r["setting"] == name]) for name in names]
+    lines = [
+        f"PWC-Q_LB on {saved['env']}, seeds {', '.join(map(str, seeds))}; each setting is the robot preset with "
+        f"its overrides (`{DATA_FILE}`).",
+        "",
+        "| hypothesis | measurement | " + " | ".join(names) + " |",
+        "|---|---|" + "---:|" * len(names),
+    ]
+    for i, (hypothesis, measurement) in enumerate(ROWS):
+        lines.append(f"| {hypothesis} | {measurement} | " + " | ".join(column[i] for column in columns) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=list(TUNING_SEEDS))
     parser.add_argument("--setting", type=parse_setting, action="append", metavar="NAME=JSON")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--results", type=Path, metavar="DIR", help=f"write DIR/data/{DATA_FILE} and the table DIR/diagnose-level.md"
+    )
     args = parser.parse_args()
     settings = args.setting or [("paper", {})]
     jobs = [(name, overrides, seed) for name, overrides in settings for seed in args.seeds]
@@ -243,6 +339,15 @@ def main() -> None:
     print()
     curves = {(r["setting"], r["seed"]): r["protocol steps"] for r in reports}
     print_table(f"the protocol's trials on {ENV}", [name for name, _ in settings], args.seeds, curves, references)
+    if args.results:
+        saved = {"env": ENV, "seeds": args.seeds, "settings": dict(settings), "reports": reports}
+        (args.results / "data").mkdir(parents=True, exist_ok=True)
+        (args.results / "data" / DATA_FILE).write_text(
+            json.dumps(saved, ensure_ascii=False, indent=1) + "\n", encoding="utf-8"
+        )
+        print(
+            f"wrote {write_table('diagnose-level.md', 'benchmarks/diagnose_level.py:measurement_table', args.results)}"
+        )
 
 
 if __name__ == "__main__":
