@@ -28,6 +28,8 @@ import numpy as np
 from gymnasium import spaces
 
 BinsSpec = Sequence[int | Sequence[float]]
+#: action spaces up to this size keep one precomputed env action per table index
+MAX_CACHED_ACTIONS = 1 << 16
 
 
 def gym_action(action: Any) -> Any:
@@ -121,8 +123,17 @@ class StateGrid:
             return np.asarray(observations, dtype=np.int64).reshape(-1).tolist()
         if not self.edges:
             return self.cells(observations).tolist()
+        rows = np.asarray(observations).reshape(-1, len(self.shape)).tolist()
+        if len(self.shape) == 2:  # the robot's (distance, angle): unrolled, the per-step path
+            (edges0, edges1), size1 = self._inner_edge_lists, self.shape[1]
+            cells = []
+            for value0, value1 in rows:
+                if not (math.isfinite(value0) and math.isfinite(value1)):
+                    self.cells(np.array([[value0, value1]]))  # raises the NaN/inf error with the whole observation
+                cells.append(bisect.bisect_right(edges0, value0) * size1 + bisect.bisect_right(edges1, value1))
+            return cells
         cells = []
-        for row in np.asarray(observations).reshape(-1, len(self.shape)).tolist():
+        for row in rows:
             cell = 0
             for value, edges, size in zip(row, self._inner_edge_lists, self.shape, strict=True):
                 if not math.isfinite(value):
@@ -205,6 +216,15 @@ class ActionCodec:
         # One row per table index: the per-actuator indices (0-based), precomputed so decoding is a lookup.
         self.actuator_table = np.stack(np.unravel_index(np.arange(self.n_actions), self.nvec), axis=1)
         self._env_table = self.actuator_table + self.start
+        #: each index's env action as a one-row batch, copied out by the per-step path (not for huge spaces)
+        self._env_rows = (
+            None
+            if self.n_actions > MAX_CACHED_ACTIONS
+            else [
+                self._env_table[i : i + 1] if self.multi else self._env_table[i : i + 1, 0]
+                for i in range(self.n_actions)
+            ]
+        )
         self.is_identity = not self.multi and int(self.start[0]) == 0
 
     def to_env(self, indices: np.ndarray) -> np.ndarray:
@@ -216,6 +236,10 @@ class ActionCodec:
         """As :meth:`to_env`, from a list of indices (the per-step loop's fast path)."""
         if self.is_identity:
             return np.array(indices, dtype=np.int64)
+        if (
+            len(indices) == 1 and self._env_rows is not None
+        ):  # one env: a copy of the precomputed row, not a fancy index
+            return self._env_rows[indices[0]].copy()
         return self.to_env(np.array(indices, dtype=np.int64))
 
     def to_index(self, env_actions: np.ndarray) -> np.ndarray:

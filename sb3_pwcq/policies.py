@@ -28,6 +28,8 @@ among tied maxima are much of what the learner explores).
 
 from __future__ import annotations
 
+import bisect
+from array import array
 from typing import Any
 
 import numpy as np
@@ -40,7 +42,8 @@ from sb3_pwcq.grid import ActionCodec, BinsSpec, StateGrid
 
 TIE_BREAKS = ("first", "most_visited")
 UNINFORMED_ACTIONS = ("greedy", "demonstrated")
-#: rows up to this many actions are scanned in Python when drawing among tied maxima
+#: rows up to this many actions are scanned in Python when drawing among tied maxima; longer rows keep their
+#: maximal actions in an ordered array instead (a draw is then an index, a maximal entry going down a deletion)
 SMALL_ROW = 32
 
 
@@ -131,6 +134,9 @@ class TabularPolicy(BasePolicy):
         self.row_greedy: list[int] = greedy.tolist()
         self.row_max: list[float] = best.tolist()
         self.row_ties: list[int] = (self.q_values == best[:, None]).sum(axis=1).tolist()
+        #: a long row's maximal actions in increasing order, kept exact by ``write`` once built (None: not built)
+        self._tied: list[array | None] = [None] * len(greedy)
+        self._long_rows = self.codec.n_actions > SMALL_ROW
         self._refresh_demonstrated()
 
     def _refresh_demonstrated(self) -> None:
@@ -148,6 +154,14 @@ class TabularPolicy(BasePolicy):
         greedy = int(row.argmax())
         self.row_greedy[cell], self.row_max[cell] = greedy, row.item(greedy)
         self.row_ties[cell] = int(np.count_nonzero(row == self.row_max[cell]))
+        self._tied[cell] = None
+
+    def _tied_actions(self, cell: int) -> array:
+        """The maximal actions of ``cell`` in increasing order (a long row's; built when first needed)."""
+        tied = self._tied[cell]
+        if tied is None:
+            tied = self._tied[cell] = array("q", np.flatnonzero(self.q_values[cell] == self.row_max[cell]).tolist())
+        return tied
 
     def write(self, cell: int, action: int, value: float) -> None:
         """Set ``Q(cell, action)`` and keep the row's cache exact."""
@@ -156,12 +170,22 @@ class TabularPolicy(BasePolicy):
         best = self.row_max[cell]
         if value > best:
             self.row_max[cell], self.row_greedy[cell], self.row_ties[cell] = value, action, 1
+            self._tied[cell] = None
         elif value == best:
             if old != best:
                 self.row_ties[cell] += 1
                 self.row_greedy[cell] = min(self.row_greedy[cell], action)
+                if (tied := self._tied[cell]) is not None:
+                    bisect.insort(tied, action)
         elif old == best:  # a maximal entry went down
-            if self.row_ties[cell] == 1 or action == self.row_greedy[cell]:
+            if self.row_ties[cell] == 1:
+                self._rescan(cell)
+            elif self._long_rows:  # the others keep the maximum: drop this one from the ordered maximal actions
+                tied = self._tied_actions(cell)
+                if len(tied) == self.row_ties[cell]:  # built before this write: it still lists the action
+                    del tied[bisect.bisect_left(tied, action)]
+                self.row_greedy[cell], self.row_ties[cell] = tied[0], len(tied)
+            elif action == self.row_greedy[cell]:
                 self._rescan(cell)
             else:
                 self.row_ties[cell] -= 1
@@ -172,8 +196,10 @@ class TabularPolicy(BasePolicy):
         if n_ties == 1:
             return self.row_greedy[cell]
         pick = int(rng.integers(n_ties))
-        if self.codec.n_actions > SMALL_ROW:
-            return int(np.flatnonzero(self.q_values[cell] == self.row_max[cell])[pick])
+        if n_ties == self.codec.n_actions:  # every action is maximal: the pick-th of them is action pick
+            return pick
+        if self._long_rows:
+            return self._tied_actions(cell)[pick]
         best = self.row_max[cell]  # a short row: scanning a list beats numpy's call overhead
         for action, value in enumerate(self.q_values[cell].tolist()):
             if value == best:

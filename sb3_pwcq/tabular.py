@@ -376,12 +376,13 @@ class TabularAlgorithm(BaseAlgorithm):
         """One application of the rule to ``Q(cell, action)`` toward ``target``."""
         policy = self.policy
         q = policy.q_values.item(cell, action)
-        n = policy.visits.item(cell, action)
+        visits = policy.visits
+        n = visits.item(cell, action)
         alpha = self._current_lr
         if self.visit_decay and self.rule.uses_step_size:
             alpha /= (1.0 + n) ** self.visit_decay
         policy.write(cell, action, target if n == 0 and self._replace_first else self.rule(q, target, alpha))
-        policy.visits[cell, action] = n + 1
+        visits[cell, action] = n + 1
         self._n_updates += 1
         self._log_updates += 1
         self._log_td_sum += abs(target - q)
@@ -472,30 +473,42 @@ class TabularAlgorithm(BaseAlgorithm):
         return self
 
     def _collect_step(self, callback: BaseCallback) -> bool:
-        """One env step of every sub-env: choose, step, update; returns the callback's verdict."""
-        collector, cells, policy, rng = self.collector, self._last_cells, self.policy, self._rng
-        for i in range(self.n_envs):
-            if collector.held[i] < 0:
+        """One env step of every sub-env: choose, step, update; returns the callback's verdict.
+
+        Every env step pays for this function, so it binds what it uses once and calls the VecEnv's
+        ``step_async``/``step_wait`` itself (what ``VecEnv.step`` does)."""
+        collector, cells, policy, rng, env = self.collector, self._last_cells, self.policy, self._rng, self.env
+        held, n_envs = collector.held, self.n_envs
+        for i in range(n_envs):
+            if held[i] < 0:
                 greedy = policy.sample_greedy(cells[i], rng)
                 collector.begin(i, cells[i], self.explorer.choose(greedy, self.exploration_rate, rng))
-        actions = self.policy.codec.to_env_from_list(collector.held)
-        new_obs, rewards, dones, infos = self.env.step(actions)
+        actions = policy.codec.to_env_from_list(held)
+        env.step_async(actions)
+        new_obs, rewards, dones, infos = env.step_wait()
         try:
-            next_cells = self.policy.grid.cell_list(new_obs)
+            next_cells = policy.grid.cell_list(new_obs)
         except ValueError:  # a sensor fault: the env moved on, so the next learn() must start afresh
             self._last_obs = None
             self.collector.reset()
             raise
-        for i, (reward, done) in enumerate(zip(rewards.tolist(), dones.tolist(), strict=True)):
-            self._observe(i, next_cells[i], reward, done, infos[i])
+        observe = self._observe
+        if n_envs == 1:
+            done = bool(dones[0])
+            observe(0, next_cells[0], rewards.item(0), done, infos[0])
             self._episode_num += done
-        self.num_timesteps += self.n_envs
+        else:
+            for i, (reward, done) in enumerate(zip(rewards.tolist(), dones.tolist(), strict=True)):
+                observe(i, next_cells[i], reward, done, infos[i])
+                self._episode_num += done
+        self.num_timesteps += n_envs
         self._last_obs, self._last_cells, self._last_episode_starts = new_obs, next_cells, dones
         self._update_info_buffer(infos, dones)
-        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
-        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        # BaseAlgorithm._update_current_progress_remaining's formula, inline
+        self._current_progress_remaining = progress = 1.0 - float(self.num_timesteps) / float(self._total_timesteps)
+        self.exploration_rate = self.exploration_schedule(progress)
         if self._lr_varies:
-            self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
+            self._current_lr = float(self.lr_schedule(progress))
         callback.update_locals(
             {"actions": actions, "new_obs": new_obs, "rewards": rewards, "dones": dones, "infos": infos}
         )

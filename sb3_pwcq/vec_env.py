@@ -1,29 +1,123 @@
 """The VecEnv a tabular algorithm wraps a plain env in.
 
 SB3's :class:`~stable_baselines3.common.vec_env.DummyVecEnv` hands out its observation buffer through
-``copy.deepcopy`` of an ``OrderedDict`` of arrays on every step: for a tabular learner on a cheap env, a
-visible share of a step (``python benchmarks/throughput.py`` shows both VecEnvs under the same bare loop).
-The buffers are numpy arrays that ``DummyVecEnv`` allocates itself, so copying each array is the same copy,
-done directly. This overrides one private method of SB3's (``_obs_from_buf``); all else is ``DummyVecEnv``.
+``copy.deepcopy`` of an ``OrderedDict`` of arrays, and its infos through ``copy.deepcopy`` of the list of
+info dicts, on every step: for a tabular learner, a visible share of a step (``python
+benchmarks/throughput.py`` shows both VecEnvs under the same bare loop; on the robot the infos' deepcopy was
+the largest single item of the learner's overhead). :class:`ArrayCopyDummyVecEnv` makes the same copies,
+done directly:
+
+- the observation buffers are numpy arrays that ``DummyVecEnv`` allocates itself, so copying each array
+  is the copy ``deepcopy`` makes;
+- an info dict whose keys and values are immutable scalars, numpy arrays of a plain dtype and flat dicts of
+  scalars (``Monitor``'s ``"episode"``) — what gymnasium's and this package's envs return — is copied as
+  ``deepcopy`` would copy it: a new list of new dicts, each array copied, each scalar shared (``deepcopy``
+  shares immutable objects too). Anything else, or one object reached twice (``deepcopy`` would keep the
+  aliasing), goes through ``deepcopy`` itself. So the copy is exact for every env; nothing is assumed about
+  whether an env reuses its dicts.
+
+``step_wait`` is ``DummyVecEnv``'s, statement for statement, with these copies and the loop's attribute
+look-ups bound once. All else is ``DummyVecEnv``.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
+from copy import deepcopy
+from typing import Any
 
+import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 from stable_baselines3.common.vec_env.patch_gym import _patch_env
 from stable_baselines3.common.vec_env.util import dict_to_obs
 
+#: immutable types: ``deepcopy`` returns these objects themselves (numpy scalars get an equal copy)
+_SCALARS = frozenset(
+    {bool, int, float, complex, str, bytes, type(None), np.bool_, np.float16, np.float32, np.float64}
+    | {np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64}
+)
+
+
+def _copy_value(value: Any, seen: set[int]) -> Any:
+    """``value`` as ``deepcopy`` copies it, or the sentinel ``_COPY_ALL`` for what needs ``deepcopy`` itself."""
+    kind = type(value)
+    if kind in _SCALARS:
+        return value
+    if id(value) in seen:  # reached twice: deepcopy would alias the two copies
+        return _COPY_ALL
+    seen.add(id(value))
+    if kind is np.ndarray and not value.dtype.hasobject:
+        return value.copy(order="K")  # what ndarray.__deepcopy__ does for a plain dtype
+    if kind is dict and all(type(k) in _SCALARS and type(v) in _SCALARS for k, v in value.items()):
+        return dict(value)
+    return _COPY_ALL
+
+
+_COPY_ALL = object()
+
+
+def copy_infos(infos: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``copy.deepcopy(infos)``, without ``deepcopy``'s generic machinery for the usual info dicts."""
+    seen: set[int] = set()
+    copies = []
+    for info in infos:
+        if type(info) is not dict:
+            return deepcopy(infos)
+        copy = info.copy()  # the scalars are shared, as deepcopy shares them; the rest is replaced below
+        for key, value in info.items():
+            if type(key) not in _SCALARS:
+                return deepcopy(infos)
+            if type(value) not in _SCALARS:
+                value = _copy_value(value, seen)
+                if value is _COPY_ALL:
+                    return deepcopy(infos)
+                copy[key] = value
+        copies.append(copy)
+    return copies
+
 
 class ArrayCopyDummyVecEnv(DummyVecEnv):
-    """A ``DummyVecEnv`` that copies its observation buffers with ``ndarray.copy`` instead of ``deepcopy``."""
+    """A ``DummyVecEnv`` that copies its observation buffers with ``ndarray.copy`` and its infos with
+    :func:`copy_infos`, the copies ``deepcopy`` makes."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # an unstructured space has one buffer, under the key None: it is the observation
+        structured = isinstance(self.observation_space, spaces.Dict | spaces.Tuple)
+        self._single_buffer = None if structured else self.buf_obs[None]
+
+    def step_wait(self) -> VecEnvStepReturn:
+        envs, actions, buf_rews, buf_dones, buf_infos = (
+            self.envs,
+            self.actions,
+            self.buf_rews,
+            self.buf_dones,
+            self.buf_infos,
+        )
+        for env_idx in range(self.num_envs):
+            obs, buf_rews[env_idx], terminated, truncated, buf_infos[env_idx] = envs[env_idx].step(actions[env_idx])
+            buf_dones[env_idx] = terminated or truncated
+            buf_infos[env_idx]["TimeLimit.truncated"] = truncated and not terminated
+            if buf_dones[env_idx]:
+                buf_infos[env_idx]["terminal_observation"] = obs
+                obs, self.reset_infos[env_idx] = envs[env_idx].reset()
+            self._save_obs(env_idx, obs)
+        return self._obs_from_buf(), buf_rews.copy(), buf_dones.copy(), copy_infos(buf_infos)
+
+    def _save_obs(self, env_idx: int, obs: VecEnvObs) -> None:
+        if self._single_buffer is None:
+            super()._save_obs(env_idx, obs)
+        else:
+            self._single_buffer[env_idx] = obs
 
     def _obs_from_buf(self) -> VecEnvObs:
+        if self._single_buffer is not None:
+            return self._single_buffer.copy()
         copies = OrderedDict((key, buffer.copy()) for key, buffer in self.buf_obs.items())
         return dict_to_obs(self.observation_space, copies)
 
