@@ -23,7 +23,8 @@ trial does changes), and so is the greedy policy between them.
    How many distinct next cells, and the spread of the steps held. If aliasing's spread is the larger, what
    the cell hides (where the robot is in it) decides a held action's outcome more than the noise does.
 
-    python benchmarks/diagnose_timeouts.py [--seeds 100 ... 109] [--setting NAME=JSON ...] [--workers 2]
+    python benchmarks/diagnose_timeouts.py [--seeds 100 ... 109] [--setting NAME=JSON ...] [--workers 2] \
+        [--json docs/results/data/diagnose-timeouts.json]
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import argparse
 import collections
 import json
 import statistics
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -239,48 +241,7 @@ def compare(timeouts: list[float], finished: list[float]) -> str:
 
 
 def report(settings: list[tuple[str, dict]], runs: list[dict], aliasing_rows: list[dict], references: dict) -> None:
-    for name, _ in settings:
-        mine = [run for run in runs if run["setting"] == name]
-        trials = [t for run in mine for t in late(run)]
-        timeouts = [t for t in trials if t["steps"] >= TIME_LIMIT]
-        finished = [t for t in trials if t["steps"] < TIME_LIMIT]
-        kinds = collections.Counter(t["kind"] for t in timeouts)
-        behind = sum(t["ball behind"] for t in timeouts)
-        print(f"## {name}: {len(timeouts)} of {len(trials)} late trials at {TIME_LIMIT}\n")
-        print(
-            f"1. kinds: {dict(kinds.most_common())}; ball behind the robot at the start: {behind} of {len(timeouts)}"
-            f" (of the finished late trials: {sum(t['ball behind'] for t in finished)} of {len(finished)})"
-        )
-        for kind in kinds:
-            shares = [t["uninformed share"] for t in timeouts if t["kind"] == kind]
-            print(f"   {kind}: steps in cells without evidence {statistics.mean(shares):.0%} (mean)")
-        reach = collections.defaultdict(list)
-        for run in mine:
-            for ring, share in run["reach"].items():
-                reach[int(ring)].append(share)
-        print(
-            "   demonstrated cells informed after pretraining, per ring (0: < 50 cm): "
-            + ", ".join(f"{ring}: {statistics.mean(v):.0%}" for ring, v in sorted(reach.items()))
-        )
-        print(
-            f"2. churn (share of the path's cells whose greedy action changed since the last trial): timeouts "
-            f"{statistics.mean(t['churn'] for t in timeouts) if timeouts else float('nan'):.2f}, finished "
-            f"{statistics.mean(t['churn'] for t in finished):.2f}; "
-            + compare([t["churn"] for t in timeouts], [t["churn"] for t in finished])
-        )
-        print(
-            f"3. steps on actions updated ≤ {RARE} times: timeouts "
-            f"{statistics.mean(t['rare share'] for t in timeouts) if timeouts else float('nan'):.0%}, finished "
-            f"{statistics.mean(t['rare share'] for t in finished):.0%}; "
-            + compare([t["rare share"] for t in timeouts], [t["rare share"] for t in finished])
-        )
-        support = [n for run in mine for n in run["final greedy updates"]]
-        print(
-            f"   final tables: updates behind the greedy action of the cells the last trials crossed: median "
-            f"{statistics.median(support):.0f}, ≤ {RARE} in {np.mean(np.array(support) <= RARE):.0%}"
-        )
-        print("   tail actions of the timeouts: " + json.dumps([t["tail action"] for t in timeouts[:6]]))
-        print()
+    print(diagnosis_markdown(runs))
     if aliasing_rows:
         print("4. aliasing against noise: the demonstrator's action held from the cells the timeouts crossed most")
         print("| cell (ring, sector) | action | condition | next cells | most common share | steps held median (IQR) |")
@@ -298,6 +259,77 @@ def report(settings: list[tuple[str, dict]], runs: list[dict], aliasing_rows: li
     print_table(
         f"the protocol on {ENV}", [name for name, _ in settings], sorted({r["seed"] for r in runs}), curves, references
     )
+
+
+KINDS = ("two-cell cycle", "stall", "wander without evidence", "circling at the ball", "other")
+
+
+def mean_of(pick: list[dict], key: str, percent: bool) -> str:
+    mean = statistics.mean(t[key] for t in pick)
+    return f"{mean:.0%}" if percent else f"{mean:.2f}"
+
+
+def versus(timeouts: list[dict], finished: list[dict], key: str, percent: bool) -> str:
+    """``key``'s mean over the timeouts / over the finished trials; P(a timeout's is higher) with its CI."""
+    if len(timeouts) < 2:
+        return "—"
+    p = stats.probability_of_improvement(np.array([t[key] for t in timeouts]), np.array([t[key] for t in finished]))
+    return f"{mean_of(timeouts, key, percent)} / {mean_of(finished, key, percent)}; {p.format(2)}"
+
+
+def diagnosis_column(mine: list[dict]) -> list[str]:
+    """One setting's measurements 1–3, in the order of :data:`DIAGNOSIS_ROWS`."""
+    trials = [t for run in mine for t in late(run)]
+    timeouts = [t for t in trials if t["steps"] >= TIME_LIMIT]
+    finished = [t for t in trials if t["steps"] < TIME_LIMIT]
+    kinds = collections.Counter(t["kind"] for t in timeouts)
+    wanderers = [t["uninformed share"] for t in timeouts if t["kind"] == "wander without evidence"]
+    reach = collections.defaultdict(list)
+    for run in mine:
+        for ring, share in run["reach"].items():
+            reach[int(ring)].append(share)
+    support = np.array([n for run in mine for n in run["final greedy updates"]])
+    behind = sum(t["ball behind"] for t in timeouts), sum(t["ball behind"] for t in finished)
+    return [
+        f"{len(timeouts)} of {len(trials)}",
+        " / ".join(str(kinds.get(kind, 0)) for kind in KINDS),
+        f"{behind[0]} of {len(timeouts)} / {behind[1]} of {len(finished)}",
+        f"{statistics.mean(wanderers):.0%}" if wanderers else "—",
+        ", ".join(f"{statistics.mean(v):.0%}" for _, v in sorted(reach.items())),
+        versus(timeouts, finished, "churn", percent=False),
+        versus(timeouts, finished, "rare share", percent=True),
+        f"median {statistics.median(support):.0f}, ≤ {RARE} in {np.mean(support <= RARE):.0%}",
+    ]
+
+
+DIAGNOSIS_ROWS = (
+    f"late trials at {TIME_LIMIT}",
+    "how they fail (last 50 steps): " + " / ".join(KINDS),
+    "ball behind the robot at the start (\\|angle\\| > 90°): timeouts / finished late trials",
+    "steps of a timeout in cells whose every value is still −100 (the wanderers)",
+    "demonstrated cells lifted above −100 by pretraining, by ring 0–4 (< 50, 50–100, 100–200, 200–350, 350–600 cm)",
+    "churn: share of a trial's cells whose greedy action changed since the last trial, timeouts / finished; "
+    "P(a timeout's is higher)",
+    f"winner's curse: share of a trial's steps on actions updated ≤ {RARE} times, timeouts / finished; "
+    "P(a timeout's is higher)",
+    "final tables: updates behind the greedy action of the cells the last trials cross",
+)
+
+
+def diagnosis_table(data: Path) -> str:
+    """The docs' table (``benchmarks/tables.py``) of measurements 1–3 per setting, from the committed
+    ``--json`` traces (``data/diagnose-timeouts.json``); (4) is printed by the command itself."""
+    return diagnosis_markdown(json.loads((data / "diagnose-timeouts.json").read_text()))
+
+
+def diagnosis_markdown(runs: list[dict]) -> str:
+    """Measurements 1–3: a row per measurement, a column per setting (in the order the runs name them)."""
+    names = list(dict.fromkeys(run["setting"] for run in runs))
+    columns = {name: diagnosis_column([run for run in runs if run["setting"] == name]) for name in names}
+    lines = [f"Seeds {sorted({run['seed'] for run in runs})}.", ""]
+    lines += ["| measurement | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    lines += [f"| {row} | " + " | ".join(columns[n][i] for n in names) + " |" for i, row in enumerate(DIAGNOSIS_ROWS)]
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:

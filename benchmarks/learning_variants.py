@@ -2,7 +2,7 @@
 
 Each variant is a small subclass of :class:`sb3_pwcq.PWCQLB` defined here (the package is untouched), run
 through the unchanged two-phase protocol beside the recommended configuration, on the same recordings and
-seeds. Each one tests a hypothesis of the README's "Closing the gap to the expert":
+seeds. Each one tests a hypothesis of the docs' "Closing the gap to the expert" (docs/learning_level.md):
 
 - ``episode-replay``: after each learning episode, its segments are applied once more, latest first, so the
   value of reaching the ball travels back along the whole episode at once (Lin's experience replay, backward).
@@ -95,7 +95,7 @@ def with_demo_learning_rate(alpha: float) -> type[PWCQLB]:
     return DemoLearningRate
 
 
-REVERSE_10 = {"demo_replay_order": "reverse", "demo_epochs": 10}  # the README's reverse-replay ablation
+REVERSE_10 = {"demo_replay_order": "reverse", "demo_epochs": 10}  # the Figure 2 grid's reverse-replay ablation
 VARIANTS: dict[str, tuple[type[PWCQLB], dict]] = {
     "recommended (the preset)": (PWCQLB, {}),
     "episode-replay": (EpisodeReplay, {}),

@@ -9,9 +9,9 @@ trials after trial 10 that hit 200 steps and their rate, the gap closed between 
 expert controllers, and the probability that the setting does better than the first one, for steps and for
 timeouts (decided only when its CI excludes 0.5). Each seed's last-10 mean is listed too.
 
-Tune on seeds the README does not report (the default 100–109); report on 0–19.
+Tune on seeds the docs do not report (the default 100–109); report on 0–19.
 
-    python benchmarks/option_sweep.py --settings benchmarks/settings/learning_level.json  # the README's table
+    python benchmarks/option_sweep.py --settings benchmarks/settings/learning_level.json --curves docs/results/data/learning-level.json  # the docs' table
     python benchmarks/option_sweep.py --from-curves CURVES.json --against NAME  # re-table saved runs
     python benchmarks/option_sweep.py --setting paper='{}' \\
         --setting reverse10='{"demo_replay_order": "reverse", "demo_epochs": 10}' [--algo pwcqlb] \\

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import json
 import re
 import sys
 from collections.abc import Callable
@@ -108,6 +109,29 @@ def stale(results: Path = RESULTS, readme: Path = README) -> list[str]:
     if with_readme_blocks(text, results) != text:
         out.append(readme.name)
     return out
+
+
+# ----------------------------------------------------------------------------- tables whose runs were not kept
+# The deep runs take 2–65 min each here and their per-run files were not kept; what remains is the table their
+# script printed, as data (``{"recorded": the command, "columns": [...], "rows": [[...]]}``). Rerunning that
+# command (and pointing these at its output) is what turns them back into tables of runs.
+def recorded_table(path: Path) -> str:
+    saved = json.loads(path.read_text(encoding="utf-8"))
+    lines = ["| " + " | ".join(saved["columns"]) + " |", "|" + "---|" * len(saved["columns"])]
+    lines += ["| " + " | ".join(row) + " |" for row in saved["rows"]]
+    return "\n".join([*lines, "", f"Recorded: {saved['recorded']}."]) + "\n"
+
+
+def deep_baselines_table(data: Path) -> str:
+    return recorded_table(data / "deep-baselines.json")
+
+
+def pwc_dqn_mountaincar_table(data: Path) -> str:
+    return recorded_table(data / "pwc-dqn-mountaincar.json")
+
+
+def pwc_dqn_robot_table(data: Path) -> str:
+    return recorded_table(data / "pwc-dqn-robot.json")
 
 
 def main(argv: list[str] | None = None) -> int:

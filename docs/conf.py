@@ -26,7 +26,7 @@ extensions = [
     "myst_parser",  # the README (Markdown) is rendered as one of the pages, and the results link into it
 ]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "results"]  # generated tables: included by the pages, not pages
+exclude_patterns = ["_build", "results", "_include"]  # generated tables and page parts: included, not pages
 root_doc = "index"
 
 # -- autodoc: the docstrings are reST with ``:param x:`` field lists (no napoleon needed)

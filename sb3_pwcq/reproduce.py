@@ -109,7 +109,7 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "pwcqlb-demonstrated": ("pwcqlb", {"hyperparameters": {"policy_kwargs": {"uninformed_action": "demonstrated"}}}),
 }
 TIME_LIMIT = 200
-REPORTED_SEEDS = range(20)  #: the README reports seeds 0-19; tuning uses seeds from 100 on
+REPORTED_SEEDS = range(20)  #: the docs report seeds 0-19; tuning uses seeds from 100 on
 LATE_EPISODE = 50  # "hit 200 steps after trial 50": after learning episode 50
 
 
@@ -636,7 +636,10 @@ def headline_table(data: Path) -> str:
     report = grid_report(data)
     header = "| | " + " | ".join(f"{env}: last-10 steps, IQM [95 % CI] | late trials at 200" for env in ENVS) + " |"
     lines = [header, "|---|" + "---:|---:|" * len(ENVS)]
-    for controller, label in (("sub_optimal", "sub-optimal controller (the demonstrator)"), ("expert", "expert")):
+    for controller, label in (
+        ("sub_optimal", "sub-optimal controller (the demonstrator)"),
+        ("expert", "expert controller"),
+    ):
         lines.append(f"| {label} | " + " | ".join(f"{report.references[e][controller]:.1f} | —" for e in ENVS) + " |")
     for name in ("q", "pwcqlb"):
         cells = []
@@ -646,7 +649,7 @@ def headline_table(data: Path) -> str:
         lines.append(f"| {LABELS[name]} | " + " | ".join(cells) + " |")
     p = [report.improvement("pwcqlb", "q", env) for env in ENVS]
     lines.append(
-        "| P(PWC-Q_LB better than Q-learning) | "
+        "| P(PWC-Q_LB better than Q-learning): steps / late timeouts | "
         + " | ".join(f"{i.steps.format(2)} | {i.timeouts.format(2)}" for i in p if i is not None)
         + " |"
     )
