@@ -157,12 +157,15 @@ def remembered_intervals(path: Path, save: str | None = None) -> Iterator[Interv
     :class:`IntervalMemo`). ``save="add"`` then writes the file back with the intervals used added;
     ``save="exactly"`` with only those (after regenerating every table: what no table uses goes)."""
     global _memo
-    known = json.loads(Path(path).read_text()) if Path(path).exists() else {}
-    previous, _memo = _memo, IntervalMemo(known)
+
+    def read() -> dict[str, list[float]]:
+        return json.loads(Path(path).read_text()) if Path(path).exists() else {}
+
+    previous, _memo = _memo, IntervalMemo(read())
     try:
         yield _memo
-        if save is not None:
-            kept = _memo.used if save == "exactly" else {**known, **_memo.used}
+        if save is not None:  # "add" reads the file again: another table may have been written meanwhile
+            kept = _memo.used if save == "exactly" else {**read(), **_memo.used}
             Path(path).write_text(json.dumps(dict(sorted(kept.items())), indent=0) + "\n")
     finally:
         _memo = previous
