@@ -7,7 +7,6 @@ import os
 import re
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 from types import SimpleNamespace
@@ -32,9 +31,6 @@ ROBOT = "OmniRobotGoToBall-v0"
 CHAIN = "TestChainNoSuccess-v0"  #: an env that gives no info["is_success"]
 if CHAIN not in gym.registry:
     gym.register(id=CHAIN, entry_point=Chain, max_episode_steps=10)
-MAX_CHECK_SECONDS = 1.0  # measured: 1-60 ms from main() to the error (the robot's env and model are built)
-
-
 class ChainWithSuccess(gym.Wrapper):
     """:class:`Chain`, saying ``is_success`` at every step (True on reaching its terminal state)."""
 
@@ -113,11 +109,11 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
 
 
 def expect_usage_error(capfd: pytest.CaptureFixture, argv: list[str], *named: str) -> str:
-    """``main(argv)`` exits with status 2 and one line on stderr naming ``named``, before any work, fast."""
-    start = time.perf_counter()
+    """``main(argv)`` exits with status 2 and one line on stderr naming ``named``, before any work (the
+    ``no_work`` fixture makes any recording, training or evaluation raise). No wall-clock bound: on a loaded
+    machine the check's 1–60 ms became 1.6 s."""
     with pytest.raises(SystemExit, match=r"^2$") as exit_info:  # str(SystemExit(2)) is its code
         main(argv)
-    elapsed = time.perf_counter() - start
     err = capfd.readouterr().err
     prog = "sb3-pwcq " + argv[0] if argv and argv[0] in ("train", "evaluate", "show", "reproduce") else "sb3-pwcq"
     assert exit_info.value.code == 2, err
@@ -125,7 +121,6 @@ def expect_usage_error(capfd: pytest.CaptureFixture, argv: list[str], *named: st
     assert "Traceback" not in err
     for text in named:
         assert text in err, (text, err)
-    assert elapsed < MAX_CHECK_SECONDS, elapsed
     return err
 
 
