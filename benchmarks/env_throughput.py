@@ -9,19 +9,25 @@ Measured side by side in one run, each as the median of several repeats:
    observation needs; nothing else.
 
 Also one 320x240 ``rgb_array`` frame with the tiny renderer, and one ``reset()`` (which rebuilds the scene).
-Reproduce with::
+``--results docs/results`` also writes the numbers to ``docs/results/data/env-throughput.json`` and the docs'
+table ``docs/results/env-throughput.md``. Reproduce with::
 
-    python benchmarks/env_throughput.py
+    python benchmarks/env_throughput.py [--repeats 15] [--results docs/results]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import platform
 import statistics
 import time
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from tables import write_table  # benchmarks/tables.py: the docs' generated tables
 
 import sb3_pwcq_envs  # noqa: F401  (registers the ids)
 from sb3_pwcq_envs.physics import Physics
@@ -93,39 +99,70 @@ def time_reset(repeats: int) -> float:
     return statistics.median(times)
 
 
+def env_table(data: Path) -> str:
+    """The env's throughput (``env-throughput.md``) from ``env-throughput.json``."""
+    result = json.loads((data / "env-throughput.json").read_text())
+    bare = statistics.median(result["rates"]["bare pybullet work"])
+    lines = [
+        f"{result['substeps']} substeps of {result['substep_ms']:.0f} ms per 40 ms control step; median of "
+        f"{result['repeats']} interleaved repeats of {result['steps']:,} control steps, a new episode every 200; "
+        f"{result['date']}, {result['processor']}, Python {result['python']}.",
+        "",
+        "| what | control steps/s | ratio to bare |",
+        "|---|---:|---:|",
+    ]
+    for name, values in result["rates"].items():
+        median = statistics.median(values)
+        lines.append(f"| {name} | {median:,.0f} | {median / bare:.2f} |")
+    lines += [
+        "",
+        f"One 320 x 240 `rgb_array` frame (ER_TINY_RENDERER): {result['frame_seconds'] * 1000:.1f} ms (median of "
+        f"{result['frames']}); one `reset()` (`resetSimulation` and rebuild): {result['reset_seconds'] * 1000:.1f} ms "
+        f"(median of {result['resets']}).",
+    ]
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000, help="control steps per repeat")
     parser.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported")
     parser.add_argument("--frames", type=int, default=20, help="frames to time")
     parser.add_argument("--resets", type=int, default=100, help="resets to time")
+    parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
     args = parser.parse_args()
 
     wrapped = gym.make("OmniRobotGoToBall-v0")
     raw = gym.make("OmniRobotGoToBall-v0").unwrapped
     substeps = raw.n_substeps
-    rates: dict[str, list[float]] = {"bare": [], "env (gym.make)": [], "env (unwrapped)": []}
+    rates: dict[str, list[float]] = {"bare pybullet work": [], "env (`gym.make`, with its wrappers)": []}
+    rates["env (unwrapped)"] = []
     for _ in range(args.repeats):  # interleaved, so machine load affects all alike
-        rates["bare"].append(time_bare(substeps, args.steps))
-        rates["env (gym.make)"].append(time_env(wrapped, args.steps))
+        rates["bare pybullet work"].append(time_bare(substeps, args.steps))
+        rates["env (`gym.make`, with its wrappers)"].append(time_env(wrapped, args.steps))
         rates["env (unwrapped)"].append(time_env(raw, args.steps))
+    result: dict[str, Any] = {
+        "date": time.strftime("%Y-%m-%d"),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "substeps": substeps,
+        "substep_ms": raw.substep_dt * 1000,
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "rates": rates,
+        "frames": args.frames,
+        "frame_seconds": time_frame(args.frames),
+        "resets": args.resets,
+        "reset_seconds": time_reset(args.resets),
+    }
     wrapped.close()
     raw.close()
-    bare = statistics.median(rates["bare"])
-
-    print(
-        f"{substeps} substeps of {raw.substep_dt * 1000:.0f} ms per 40 ms control step; "
-        f"median of {args.repeats} repeats of {args.steps} steps\n"
-    )
-    print("| what | control steps/s | ratio to bare |")
-    print("|---|---|---|")
-    for name, values in rates.items():
-        median = statistics.median(values)
-        print(f"| {name} | {median:,.0f} | {median / bare:.2f} |")
-    frame = time_frame(args.frames)
-    print(f"\nrgb_array frame 320x240 (ER_TINY_RENDERER): {frame * 1000:.1f} ms (median of {args.frames})")
-    reset = time_reset(args.resets)
-    print(f"reset() (resetSimulation and rebuild): {reset * 1000:.1f} ms (median of {args.resets})")
+    data = args.results / "data" if args.results is not None else Path("/tmp/env-throughput-data")
+    data.mkdir(parents=True, exist_ok=True)
+    (data / "env-throughput.json").write_text(json.dumps(result, indent=1) + "\n")
+    print(env_table(data))
+    if args.results is not None:
+        print(f"wrote {write_table('env-throughput.md', 'benchmarks/env_throughput.py:env_table', args.results)}")
 
 
 if __name__ == "__main__":

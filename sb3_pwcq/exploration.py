@@ -21,6 +21,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sb3_pwcq.grid import MAX_CACHED_ACTIONS
+
 
 def _per_actuator(value, n_actuators: int, name: str) -> list:
     if isinstance(value, Sequence) and not isinstance(value, str):
@@ -66,17 +68,29 @@ class EpsilonGreedy:
                 raise ValueError(f"exploration_delta={delta!r}: each δ must be an int ≥ 0 (index units).")
         self.delta = [int(d) for d in deltas]
         self._strides = [int(s) for s in np.cumprod([1, *self.nvec[::-1]])[-2::-1]]
+        # per draw, in the per-step path: each table index's per-actuator indices as a list (a row of
+        # ``actuator_table``; not kept for huge spaces), and each actuator's window parameters
+        self._centers = np.asarray(actuator_table).tolist() if self.n_actions <= MAX_CACHED_ACTIONS else None
+        self._windows = [
+            (stride, n, d, c, 2 * d + 1 >= n)
+            for stride, n, d, c in zip(self._strides, self.nvec, self.delta, self.circular, strict=True)
+        ]
 
     def explore(self, greedy: int, rng: np.random.Generator) -> int:
         """An explorative table index around ``greedy`` (the coin has already been flipped)."""
         if self.delta is None:
             return int(rng.integers(self.n_actions))
-        centers = self.actuator_table[greedy].tolist()
+        centers = self._centers[greedy] if self._centers is not None else self.actuator_table[greedy].tolist()
         if self.actuators == "one":
             return self._move_one(greedy, centers, rng)
         index = 0
-        for actuator, center in enumerate(centers):
-            index += self._strides[actuator] * self._draw(actuator, center, rng)
+        for (stride, n, delta, circular, spans), center in zip(self._windows, centers, strict=True):  # _draw, inline
+            if spans:
+                index += stride * int(rng.integers(n))
+            elif circular:
+                index += stride * ((center + int(rng.integers(-delta, delta + 1))) % n)
+            else:
+                index += stride * int(rng.integers(max(0, center - delta), min(n - 1, center + delta) + 1))
         return index
 
     def _move_one(self, greedy: int, centers: list[int], rng: np.random.Generator) -> int:

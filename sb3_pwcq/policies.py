@@ -45,6 +45,8 @@ UNINFORMED_ACTIONS = ("greedy", "demonstrated")
 #: rows up to this many actions are scanned in Python when drawing among tied maxima; longer rows keep their
 #: maximal actions in an ordered array instead (a draw is then an index, a maximal entry going down a deletion)
 SMALL_ROW = 32
+#: batches up to this many observations are mapped to cells with the grid's list lookup (same cells, no numpy calls)
+SMALL_BATCH = 8
 
 
 class TabularPolicy(BasePolicy):
@@ -253,7 +255,10 @@ class TabularPolicy(BasePolicy):
             )
         obs = np.asarray(observation)
         vectorized = is_vectorized_observation(obs, self.observation_space)
-        return self.grid.cells(obs if vectorized else obs[None]), vectorized
+        batch = obs if vectorized else obs[None]
+        if len(batch) <= SMALL_BATCH:  # a few observations (a greedy episode's one): the per-step path's lookup
+            return np.array(self.grid.cell_list(batch), dtype=np.int64), vectorized
+        return self.grid.cells(batch), vectorized
 
     def greedy_indices(self, cells: np.ndarray) -> np.ndarray:
         """Greedy table action index of each cell (ties broken by ``tie_break``; cells without evidence as
@@ -287,9 +292,15 @@ class TabularPolicy(BasePolicy):
     def most_visited_greedy(self, cell: int) -> int:
         """Among the maximal actions of ``cell`` (within ``tie_tolerance``), the one updated most often (the
         first of those)."""
-        if self.row_ties[cell] == 1 and not self.tie_tolerance:
+        n_ties = self.row_ties[cell]
+        if n_ties == 1 and not self.tie_tolerance:
             return self.row_greedy[cell]
-        tied = np.flatnonzero(self.q_values[cell] >= self.row_max[cell] - self.tie_tolerance)
+        if self._long_rows and not self.tie_tolerance:  # exact ties: the ordered maximal actions are kept
+            if n_ties == self.codec.n_actions:
+                return int(np.argmax(self.visits[cell]))
+            tied = np.frombuffer(self._tied_actions(cell), dtype=np.int64)
+        else:
+            tied = np.flatnonzero(self.q_values[cell] >= self.row_max[cell] - self.tie_tolerance)
         return int(tied[np.argmax(self.visits[cell, tied])])
 
     def env_actions(self, indices: np.ndarray, vectorized: bool) -> np.ndarray:

@@ -69,6 +69,9 @@ def copy_infos(infos: list[dict[str, Any]]) -> list[dict[str, Any]]:
         if type(info) is not dict:
             return deepcopy(infos)
         copy = info.copy()  # the scalars are shared, as deepcopy shares them; the rest is replaced below
+        copies.append(copy)
+        if _SCALARS.issuperset(map(type, info.values())) and _SCALARS.issuperset(map(type, info)):
+            continue  # scalars only (most steps): checked in C, without a Python loop
         for key, value in info.items():
             if type(key) not in _SCALARS:
                 return deepcopy(infos)
@@ -77,7 +80,6 @@ def copy_infos(infos: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 if value is _COPY_ALL:
                     return deepcopy(infos)
                 copy[key] = value
-        copies.append(copy)
     return copies
 
 
@@ -101,9 +103,9 @@ class ArrayCopyDummyVecEnv(DummyVecEnv):
         )
         for env_idx in range(self.num_envs):
             obs, buf_rews[env_idx], terminated, truncated, buf_infos[env_idx] = envs[env_idx].step(actions[env_idx])
-            buf_dones[env_idx] = terminated or truncated
+            buf_dones[env_idx] = done = terminated or truncated  # the flag stored is done's truth value
             buf_infos[env_idx]["TimeLimit.truncated"] = truncated and not terminated
-            if buf_dones[env_idx]:
+            if done:
                 buf_infos[env_idx]["terminal_observation"] = obs
                 obs, self.reset_infos[env_idx] = envs[env_idx].reset()
             self._save_obs(env_idx, obs)
