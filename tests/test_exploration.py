@@ -117,6 +117,14 @@ def test_one_actuator_never_picks_an_actuator_with_a_single_value() -> None:
     assert (still == [1, 0]).all()  # nothing can move (δ = 0, one value): the greedy action itself
 
 
+def test_one_actuator_moves_a_two_valued_actuator_as_often_as_the_others() -> None:
+    # an actuator with two values can move (to its other value): "one" picks it as often as the other one
+    sample = draws([1, 1], (0, 2), n=2000, nvec=[2, 5], circular=(False, False), actuators="one")
+    moved = sample[:, 0] != 0
+    assert set(sample[moved, 0].tolist()) == {1} and (sample[moved, 1] == 2).all()
+    assert 0.45 < moved.mean() < 0.55
+
+
 def test_unknown_actuators_mode_is_refused() -> None:
     codec = ActionCodec(spaces.MultiDiscrete(NVEC))
     with pytest.raises(ValueError, match="exploration_actuators='some'"):

@@ -84,6 +84,9 @@ def test_nan_or_inf_observation_raises(bad: float) -> None:
         (ROBOT_OBS, [[0, 100, 50], 24], ValueError, "strictly increasing"),
         (ROBOT_OBS, [[0], 24], ValueError, "at least 2"),
         (spaces.Box(-np.inf, np.inf, shape=(1,)), [4], ValueError, "infinite bounds"),
+        # one infinite bound is enough to forbid uniform cells (a mutant that asked for both survived)
+        (spaces.Box(np.zeros(1), np.full(1, np.inf)), [4], ValueError, "infinite bounds"),
+        (spaces.Box(np.full(1, -np.inf), np.zeros(1)), [4], ValueError, "infinite bounds"),
         (spaces.Box(0, 1, shape=(2, 2)), [2, 2], TypeError, "1-D Box"),
         (spaces.Discrete(3), [3], ValueError, "already discrete"),
         (spaces.Dict({"a": spaces.Discrete(2)}), None, TypeError, "FlattenObservation"),
