@@ -18,7 +18,9 @@ Bars (issue #20): every algorithm ≥ 0.8× the bare ArrayCopy-stack loop; (issu
 ``--env OmniRobotGoToBall-v0``: each algorithm's ``learn(steps)`` on ``gym.make(env)`` (the preset's
 hyperparameters) against a bare loop stepping ``gym.make(env)`` with random actions; each algorithm is
 paired with its own bare measurement (taken just before or after it, alternately), and its ratio is the
-median of the pairs' ratios. Bar (issue #20): every algorithm ≥ 0.92×.
+median of the pairs' ratios. Bar (issue #20): every algorithm ≥ 0.92×. ``--physics-split`` instead times
+what the env itself takes per step (its ``step`` and ``reset``) inside and outside, in both loops: the
+learner's actions do not cost the physics what random ones do.
 
 ``--profile ALGO`` instead runs cProfile over one run and splits its time into physics (the env itself:
 pybullet and the env's own Python), env wrappers (gymnasium's and SB3's ``Monitor``), VecEnv, learner,
@@ -31,6 +33,7 @@ the demonstrations, then learning with an exploitation trial every 5 episodes; o
 
     python benchmarks/throughput.py [--steps 100000] [--repeats 5] [--dqn-steps 5000]
     python benchmarks/throughput.py --env OmniRobotGoToBall-v0 [--steps 20000] [--repeats 3]
+    python benchmarks/throughput.py --env OmniRobotGoToBall-v0 --physics-split [--steps 20000]
     python benchmarks/throughput.py --env OmniRobotGoToBall-v0 --profile PWCQLB [--episodes 50] [--top 15]
 """
 
@@ -219,6 +222,52 @@ def measure_robot(steps: int, repeats: int) -> dict[str, Any]:
     return {**machine(), "env": ROBOT, "steps": steps, "repeats": repeats, "samples": samples}
 
 
+def timing_env_calls(env: gym.Env) -> list[float]:
+    """Make ``env.unwrapped``'s ``step`` and ``reset`` add their seconds to the returned one-item list (an
+    instance attribute shadows the method, so every wrapper's call goes through it)."""
+    unwrapped, seconds = env.unwrapped, [0.0]
+    for name in ("step", "reset"):
+        method = getattr(unwrapped, name)
+
+        def timed(*args: Any, _method: Callable[..., Any] = method, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return _method(*args, **kwargs)
+            finally:
+                seconds[0] += time.perf_counter() - start
+
+        setattr(unwrapped, name, timed)
+    return seconds
+
+
+def split_robot(steps: int) -> dict[str, dict[str, float]]:
+    """A diagnosis, apart from the bar's timings (the timers cost both sides alike): µs per step inside the env
+    (its Python and pybullet) and outside it, for the bare loop and each algorithm's learn()."""
+    out = {}
+    for name, algo_class in {"bare env loop": None, **ALGORITHMS}.items():
+        env = make_env(ROBOT)
+        inside = timing_env_calls(env)
+        if algo_class is None:
+            env.reset(seed=0)
+            env.action_space.seed(0)
+            start = time.perf_counter()
+            for _ in range(steps):
+                _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+                if terminated or truncated:
+                    env.reset()
+        else:
+            model = algo_class(env, seed=0)
+            inside[0] = 0.0  # the constructor's reset is not part of the loop
+            start = time.perf_counter()
+            model.learn(total_timesteps=steps)
+        total = time.perf_counter() - start
+        out[name] = {"env_us": inside[0] / steps * 1e6, "outside_us": (total - inside[0]) / steps * 1e6}
+        print(
+            f"  {name}: {out[name]['env_us']:.0f} µs/step in the env, {out[name]['outside_us']:.0f} outside", flush=True
+        )
+    return out
+
+
 def robot_table(data: Path) -> str:
     """The robot table (``throughput-robot.md``) from ``throughput-robot.json``."""
     result = json.loads((data / "throughput-robot.json").read_text())
@@ -236,6 +285,26 @@ def robot_table(data: Path) -> str:
         lines.append(
             f"| {name} | {statistics.median(pairs['learn']):,.0f} | {statistics.median(pairs['bare']):,.0f} "
             f"| {ratio:.2f} | ≥ {ROBOT_BAR}: {verdict} |"
+        )
+    split_file = data / "throughput-robot-split.json"
+    if split_file.exists():
+        lines += ["", robot_split_markdown(json.loads(split_file.read_text()))]
+    return "\n".join(lines)
+
+
+def robot_split_markdown(result: dict[str, Any]) -> str:
+    """Where a step's time goes, inside the env and outside it (``--physics-split``)."""
+    lines = [
+        f"Diagnosis (`--physics-split`, one timed run each of {result['steps']:,} steps, apart from the pairs above;"
+        f" {result['date']}): µs per step inside the env (its Python and pybullet, `step` and `reset`) and "
+        "outside it (wrappers, VecEnv, learner; for the bare loop its wrappers and the random action).",
+        "",
+        "| loop | in the env (µs/step) | outside (µs/step) | outside ÷ in the env |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, row in result["split"].items():
+        lines.append(
+            f"| {name} | {row['env_us']:.0f} | {row['outside_us']:.0f} | {row['outside_us'] / row['env_us']:.2f} |"
         )
     return "\n".join(lines)
 
@@ -368,6 +437,7 @@ def main() -> None:
     parser.add_argument("--profile", choices=sorted(ALGORITHMS), default=None, help="profile this algorithm instead")
     parser.add_argument("--episodes", type=int, default=50, help="with --profile on the robot: learning episodes")
     parser.add_argument("--top", type=int, default=15, help="with --profile: functions listed")
+    parser.add_argument("--physics-split", action="store_true", help="robot: time inside and outside the env instead")
     parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
     args = parser.parse_args()
     robot = args.env == ROBOT
@@ -375,6 +445,13 @@ def main() -> None:
     repeats = args.repeats or (3 if robot else 5)
     if args.profile:
         profile(args.profile, args.env, steps, args.episodes, args.top, args.results)
+        return
+    if robot and args.physics_split:
+        split = {**machine(), "steps": steps, "split": split_robot(steps)}
+        print(robot_split_markdown(split))
+        if args.results is not None:
+            (args.results / "data" / "throughput-robot-split.json").write_text(json.dumps(split, indent=1) + "\n")
+            print(f"wrote {write_table('throughput-robot.md', 'benchmarks/throughput.py:robot_table', args.results)}")
         return
     if robot:
         result, name, table = measure_robot(steps, repeats), "throughput-robot", robot_table
