@@ -160,6 +160,27 @@ def test_the_documented_defaults() -> None:
     assert learn["log_interval"].default == 100 and learn["total_timesteps"].default == 100_000
 
 
+def test_a_callback_that_stops_learn_still_ends_the_training_and_returns_the_model() -> None:
+    """learn() without total_timesteps plans its default 100_000 steps as it runs (not only as its signature
+    reads: mutmut's trampolines show the unmutated signature), and a stop from the callback leaves the loop
+    through the usual ending: the last logs, on_training_end, the model returned."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StopAtOnce(BaseCallback):
+        ended = False
+
+        def _on_step(self) -> bool:
+            return False
+
+        def _on_training_end(self) -> None:
+            self.ended = True
+
+    model, stop = QLearning(Chain(), seed=0), StopAtOnce()
+    assert model.learn(callback=stop) is model
+    assert model._total_timesteps == 100_000 and model.num_timesteps == 1 and stop.ended
+    assert model.logger.name_to_value["train/n_updates"] == model._n_updates
+
+
 def test_visit_decay_default_divides_alpha_by_visits_to_the_08() -> None:
     # α = .5 / (1 + n)^.8: the third update of Q(1,0) (n = 2) uses .5 / 3^.8
     model = QLearning(Chain(), gamma=0.9, **NO_EXPLORATION)
