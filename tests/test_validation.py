@@ -54,7 +54,7 @@ def test_the_boundaries_of_the_ranges_are_accepted() -> None:
 
 
 def test_qhat_without_an_optimistic_start() -> None:
-    with pytest.raises(ValueError, match="optimistic start"):
+    with pytest.raises(ValueError, match=r"^QHat \(Heger's minimax rule\) .* optimistic start"):  # names the class
         QHat(Chain())
 
 
