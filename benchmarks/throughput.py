@@ -276,15 +276,16 @@ def robot_table(data: Path) -> str:
         f"`gym.make` stepped with random actions, each paired with its own bare measurement; median of "
         f"{result['repeats']} pairs; {result['date']}, {result['processor']}, Python {result['python']}.",
         "",
-        "| algorithm | learn() steps/s | bare env loop steps/s | × bare env loop | bar |",
-        "|---|---:|---:|---:|---|",
+        "| algorithm | learn() steps/s | bare env loop steps/s | × bare env loop | the pairs' ratios | bar |",
+        "|---|---:|---:|---:|---:|---|",
     ]
     for name, pairs in result["samples"].items():
-        ratio = statistics.median(learn / bare for learn, bare in zip(pairs["learn"], pairs["bare"], strict=True))
+        ratios = sorted(learn / bare for learn, bare in zip(pairs["learn"], pairs["bare"], strict=True))
+        ratio = statistics.median(ratios)
         verdict = "met" if ratio >= ROBOT_BAR else "missed"
         lines.append(
             f"| {name} | {statistics.median(pairs['learn']):,.0f} | {statistics.median(pairs['bare']):,.0f} "
-            f"| {ratio:.2f} | ≥ {ROBOT_BAR}: {verdict} |"
+            f"| {ratio:.3f} | {', '.join(f'{r:.2f}' for r in ratios)} | ≥ {ROBOT_BAR}: {verdict} |"
         )
     split_file = data / "throughput-robot-split.json"
     if split_file.exists():
@@ -299,12 +300,16 @@ def robot_split_markdown(result: dict[str, Any]) -> str:
         f" {result['date']}): µs per step inside the env (its Python and pybullet, `step` and `reset`) and "
         "outside it (wrappers, VecEnv, learner; for the bare loop its wrappers and the random action).",
         "",
-        "| loop | in the env (µs/step) | outside (µs/step) | outside ÷ in the env |",
-        "|---|---:|---:|---:|",
+        "| loop | in the env (µs/step) | outside (µs/step) | outside ÷ in the env | × bare, at this loop's physics |",
+        "|---|---:|---:|---:|---:|",
     ]
+    bare_outside = result["split"]["bare env loop"]["outside_us"]
     for name, row in result["split"].items():
+        # the ratio the pairs would show if the physics cost this loop's time in both: (env + bare's rest) / total
+        implied = (row["env_us"] + bare_outside) / (row["env_us"] + row["outside_us"])
         lines.append(
-            f"| {name} | {row['env_us']:.0f} | {row['outside_us']:.0f} | {row['outside_us'] / row['env_us']:.2f} |"
+            f"| {name} | {row['env_us']:.0f} | {row['outside_us']:.0f} | {row['outside_us'] / row['env_us']:.2f} "
+            f"| {implied:.2f} |"
         )
     return "\n".join(lines)
 

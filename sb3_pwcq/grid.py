@@ -236,9 +236,7 @@ class ActionCodec:
         """As :meth:`to_env`, from a list of indices (the per-step loop's fast path)."""
         if self.is_identity:
             return np.array(indices, dtype=np.int64)
-        if (
-            len(indices) == 1 and self._env_rows is not None
-        ):  # one env: a copy of the precomputed row, not a fancy index
+        if len(indices) == 1 and self._env_rows is not None:  # one env: a copy of its row, not a fancy index
             return self._env_rows[indices[0]].copy()
         return self.to_env(np.array(indices, dtype=np.int64))
 

@@ -6,8 +6,10 @@ touches torch and nothing is copied.
 
 Each row's maximum, first maximal action and number of maximal actions are cached (``row_max``,
 ``row_greedy``, ``row_ties``) and kept exact by :meth:`TabularPolicy.write`, so choosing an action and
-bootstrapping cost a list lookup instead of a reduction over the row (1296 actions on the robot). All
-writes go through ``write`` or ``set_q_values``; that is why ``model.q_table`` is a read-only view.
+bootstrapping cost a list lookup instead of a reduction over the row (1296 actions on the robot). A long row
+also keeps, once a draw among its tied maxima needs them, its maximal actions in increasing order, so that
+draw is an index rather than a scan of the row. All writes go through ``write`` or ``set_q_values``; that is
+why ``model.q_table`` is a read-only view.
 
 Ties: while learning, a greedy choice among equal maxima is drawn uniformly from them (with the
 algorithm's seeded generator): with a flat start and sparse rewards, always taking the first index would
@@ -298,7 +300,7 @@ class TabularPolicy(BasePolicy):
         if self._long_rows and not self.tie_tolerance:  # exact ties: the ordered maximal actions are kept
             if n_ties == self.codec.n_actions:
                 return int(np.argmax(self.visits[cell]))
-            tied = np.frombuffer(self._tied_actions(cell), dtype=np.int64)
+            tied = np.array(self._tied_actions(cell), dtype=np.int64)  # a copy: the array may shrink later
         else:
             tied = np.flatnonzero(self.q_values[cell] >= self.row_max[cell] - self.tie_tolerance)
         return int(tied[np.argmax(self.visits[cell, tied])])
