@@ -89,6 +89,7 @@ def test_nan_or_inf_observation_raises(bad: float) -> None:
         (spaces.Box(np.full(1, -np.inf), np.zeros(1)), [4], ValueError, "infinite bounds"),
         (spaces.Box(0, 1, shape=(2, 2)), [2, 2], TypeError, "1-D Box"),
         (spaces.Discrete(3), [3], ValueError, "already discrete"),
+        (spaces.MultiBinary(3), [2, 2, 2], ValueError, r"space MultiBinary\(3\) is already discrete"),
         (spaces.Dict({"a": spaces.Discrete(2)}), None, TypeError, "FlattenObservation"),
     ],
 )
