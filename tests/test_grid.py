@@ -103,6 +103,11 @@ def test_a_2d_multidiscrete_observation_is_refused_and_named() -> None:
         StateGrid(spaces.MultiDiscrete([[2, 3], [4, 5]]), None)
 
 
+def test_a_box_action_space_is_refused_and_named() -> None:
+    with pytest.raises(TypeError, match=r"^Unsupported action space Box\(.*DiscretizeAction"):
+        ActionCodec(spaces.Box(-1.0, 1.0, shape=(2,)))
+
+
 def test_infinite_box_with_explicit_edges_is_fine() -> None:
     grid = StateGrid(spaces.Box(-np.inf, np.inf, shape=(1,)), [[-1.0, 0.0, 1.0]])
     assert grid.cells(np.array([[-5.0], [0.5], [1e9]])).tolist() == [0, 1, 1]
