@@ -5,7 +5,7 @@ archive``, ``envs/sb3_pwcq_envs/`` moved to the top as mutmut needs): every muta
 maps the tests to the functions they reach), then a seeded sample of the other modules' and of ``ENV_FUNCTIONS``';
 each runs the fast tests that reach its function. The named bugs of ``mutation.toml`` are planted by hand in a
 second copy, beside it, each against the same tests. Survivors in its ``EQUIVALENT`` are left out of the score.
-Usage (not in CI: ~40 min on the shared 2-core machine)::
+Usage (not in CI: about an hour on the shared 2-core machine)::
 
     python benchmarks/mutation.py               # rules.py + a sample of 120 (--seed 0), the named bugs
     python benchmarks/mutation.py --sample 0    # every mutant (hours)
@@ -124,34 +124,34 @@ def judge(data: dict) -> dict:
 
 
 def write(data: dict) -> None:
-    """The data file, its table, and each survivor for judging."""
+    """The data file and its table (which lists the survivors to judge)."""
     (DATA / "mutation.json").write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
     from tables import write_table  # a neighbour: python benchmarks/mutation.py has benchmarks/ on sys.path
     print(write_table("mutation.md", "benchmarks/mutation.py:score_table").read_text())
-    for m, x in data["details"].items():
-        print(f"{data['mutants'][m]}: {m}\n  - {x['original']}\n  + {x['planted']}\n  {x['equivalent'] or 'REAL'}")
 
 
 def score_table(data: Path) -> str:
-    """The score and the named bugs' outcome, from ``data / "mutation.json"``."""
+    """The score, the named bugs' outcome and the mutants no test caught, from ``data / "mutation.json"``."""
     d = json.loads((data / "mutation.json").read_text(encoding="utf-8"))
-    status = list(d["mutants"].values())
-    killed, timeouts = status.count("killed"), status.count("timeout")
-    equivalent = sum(bool(x["equivalent"]) for x in d["details"].values())
-    scored = len(status) - equivalent
+    status, bar = list(d["mutants"].values()), "\\|"  # bar: a "|" inside a table cell
+    caught = status.count("killed") + status.count("timeout")
+    scored = len(status) - sum(bool(x["equivalent"]) for x in d["details"].values())
     rows = [
         f"{d['tool']} on {d['rev']}: the {d['rules_mutants']} mutants of `rules.py` and a sample of {d['sample']} "
         f"(`--seed {d['seed']}`) of the {d['population']} others; {d['wall_seconds'] / 60:.1f} min\n",
         "| mutants | killed | timeouts | equivalent | surviving | score (caught / non-equivalent) |",
         "|---:|---:|---:|---:|---:|---:|",
-        f"| {len(status)} | {killed} | {timeouts} | {equivalent} | {scored - killed - timeouts} "
-        f"| {killed + timeouts} / {scored} = {100 * (killed + timeouts) / max(1, scored):.1f} % |",
+        f"| {len(status)} | {status.count('killed')} | {status.count('timeout')} | {len(status) - scored} "
+        f"| {scored - caught} | {caught} / {scored} = {100 * caught / max(1, scored):.1f} % |",
         "\n| named bug | what it models | outcome |",
         "|---|---|---|",
+        *(f"| `{n['name']}` | {n['models'].replace('|', bar)} | {n['status']} by `{n['killed_by'] or '?'}` |"
+          for n in d["named"]),
+        "\n| mutant no test caught | mutmut planted | equivalent because |",
+        "|---|---|---|",
+        *(f"| `{m}` | `{x['planted'].replace('|', bar)}` | {x['equivalent'].replace('|', bar) or '(not equivalent)'} |"
+          for m, x in d["details"].items()),
     ]
-    for n in d["named"]:
-        outcome = f"{n['status']} by `{n['killed_by']}`" if n["killed_by"] else n["status"]
-        rows.append(f"| `{n['name']}` | {n['models']} | {outcome} |")
     return "\n".join(rows) + "\n"
 
 
