@@ -70,6 +70,8 @@ GAMMA, ALPHA, EPSILON = 0.99, 0.1, 0.1
 ALGORITHMS: dict[str, type[TabularAlgorithm]] = {cls.__name__: cls for cls in (QLearning, QHat, QLB, PWCQ, PWCQLB)}
 FROZEN_LAKE_BAR, ROBOT_BAR, DQN_BAR = 0.8, 0.92, 20.0
 FROZEN_LAKE_REFERENCE = "bare ArrayCopy-stack loop"
+#: class name → the CLI's name, of the five only (other modules may register variants of the same classes)
+CLI_NAMES = {EXPERIMENT_ALGORITHMS[name].__name__: name for name in ("q", "qhat", "qlb", "pwcq", "pwcqlb")}
 
 
 def make_env(env_id: str) -> gym.Env:
@@ -386,8 +388,7 @@ def profiled_run(algo_name: str, env_id: str, steps: int, episodes: int) -> tupl
         run: Callable[[], Any] = lambda: model.learn(total_timesteps=steps)  # noqa: E731
         what = f"{algo_name}.learn({steps:,}) on {env_id} 8x8"
     else:
-        cli_name = {cls.__name__: name for name, cls in EXPERIMENT_ALGORITHMS.items()}[algo_name]
-        config = TwoPhaseConfig(algo=cli_name, env_id=env_id, seed=0, episodes=episodes)
+        config = TwoPhaseConfig(algo=CLI_NAMES[algo_name], env_id=env_id, seed=0, episodes=episodes)
         demonstrations = record_demonstrations(config)  # recorded beforehand, as the grid does
         references = {"sub_optimal": 0.0, "expert": 0.0}  # measured once per grid, not per run
         run = lambda: run_two_phase(config, demonstrations, references)  # noqa: E731
