@@ -23,6 +23,18 @@ TABLE_ROW = re.compile(r"^\s*\|.*\|\s*$")
 INCLUDE = re.compile(r"```\{include\}\s+(\S+)|\.\. include:: (\S+)")
 
 
+@pytest.fixture(autouse=True)
+def algorithms_left_as_found():
+    """Rendering imports the benchmark scripts; ``learning_variants.py`` registers its variants in
+    :data:`sb3_pwcq.experiment.ALGORITHMS` (its workers need them), which no other test may see."""
+    from sb3_pwcq.experiment import ALGORITHMS
+
+    before = dict(ALGORITHMS)
+    yield
+    ALGORITHMS.clear()
+    ALGORITHMS.update(before)
+
+
 def test_every_table_is_what_its_data_give() -> None:
     assert tables.tables(), "no generated table in docs/results/"
     assert tables.stale() == [], "python benchmarks/tables.py rewrites them from their data"
