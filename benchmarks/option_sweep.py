@@ -11,7 +11,8 @@ timeouts (decided only when its CI excludes 0.5). Each seed's last-10 mean is li
 
 Tune on seeds the docs do not report (the default 100–109); report on 0–19.
 
-    python benchmarks/option_sweep.py --settings benchmarks/settings/learning_level.json --curves docs/results/data/learning-level.json  # the docs' table
+    python benchmarks/option_sweep.py --settings benchmarks/settings/learning_level.json \\
+        --curves docs/results/data/learning-level.json  # the docs' table
     python benchmarks/option_sweep.py --from-curves CURVES.json --against NAME  # re-table saved runs
     python benchmarks/option_sweep.py --setting paper='{}' \\
         --setting reverse10='{"demo_replay_order": "reverse", "demo_epochs": 10}' [--algo pwcqlb] \\

@@ -31,6 +31,8 @@ ROBOT = "OmniRobotGoToBall-v0"
 CHAIN = "TestChainNoSuccess-v0"  #: an env that gives no info["is_success"]
 if CHAIN not in gym.registry:
     gym.register(id=CHAIN, entry_point=Chain, max_episode_steps=10)
+
+
 class ChainWithSuccess(gym.Wrapper):
     """:class:`Chain`, saying ``is_success`` at every step (True on reaching its terminal state)."""
 
