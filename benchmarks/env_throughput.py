@@ -27,7 +27,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from tables import write_table  # benchmarks/tables.py: the docs' generated tables
+from tables import publish  # benchmarks/tables.py: the docs' generated tables
 
 import sb3_pwcq_envs  # noqa: F401  (registers the ids)
 from sb3_pwcq_envs.physics import Physics
@@ -157,12 +157,8 @@ def main() -> None:
     }
     wrapped.close()
     raw.close()
-    data = args.results / "data" if args.results is not None else Path("/tmp/env-throughput-data")
-    data.mkdir(parents=True, exist_ok=True)
-    (data / "env-throughput.json").write_text(json.dumps(result, indent=1) + "\n")
-    print(env_table(data))
-    if args.results is not None:
-        print(f"wrote {write_table('env-throughput.md', 'benchmarks/env_throughput.py:env_table', args.results)}")
+    generator = "benchmarks/env_throughput.py:env_table"
+    print(publish(result, "env-throughput.json", "env-throughput.md", generator, args.results))
 
 
 if __name__ == "__main__":

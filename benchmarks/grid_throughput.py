@@ -31,7 +31,7 @@ from typing import Any
 
 import gymnasium as gym
 from env_throughput import time_env
-from tables import write_table  # benchmarks/tables.py: the docs' generated tables
+from tables import publish  # benchmarks/tables.py: the docs' generated tables
 from throughput import machine
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
@@ -135,12 +135,8 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         result = run_grid(args, args.out or Path(folder))
-    data = args.results / "data" if args.results is not None else Path(tempfile.mkdtemp())
-    data.mkdir(parents=True, exist_ok=True)
-    (data / "grid-throughput.json").write_text(json.dumps(result, indent=1) + "\n")
-    print(grid_table(data))
-    if args.results is not None:
-        print(f"wrote {write_table('grid-throughput.md', 'benchmarks/grid_throughput.py:grid_table', args.results)}")
+    generator = "benchmarks/grid_throughput.py:grid_table"
+    print(publish(result, "grid-throughput.json", "grid-throughput.md", generator, args.results))
 
 
 if __name__ == "__main__":

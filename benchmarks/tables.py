@@ -24,9 +24,11 @@ import importlib.util
 import json
 import re
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 from sb3_pwcq import stats
 
@@ -72,6 +74,18 @@ def write_table(name: str, generator: str, results: Path = RESULTS, save: str = 
     with stats.remembered_intervals(results / "data" / INTERVALS, save=save):
         path.write_text(render(generator, results / "data"), encoding="utf-8")
     return path
+
+
+def publish(result: Any, data_file: str, table: str, generator: str, results: Path | None) -> str:
+    """A benchmark's ``result`` as the JSON ``data_file`` and its ``table``: in ``results`` (the data in
+    ``results/data/``, the table through :func:`write_table`) when given, else in a temporary folder; returns
+    the table's text."""
+    data = results / "data" if results is not None else Path(tempfile.mkdtemp(prefix="sb3-pwcq-results-"))
+    data.mkdir(parents=True, exist_ok=True)
+    (data / data_file).write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    if results is None:
+        return render(generator, data)
+    return write_table(table, generator, results).read_text(encoding="utf-8")
 
 
 def generator_of(path: Path) -> str:

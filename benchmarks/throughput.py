@@ -55,7 +55,7 @@ import numpy as np
 from stable_baselines3 import DQN
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
-from tables import write_table  # benchmarks/tables.py: the docs' generated tables
+from tables import publish  # benchmarks/tables.py: the docs' generated tables
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
 from sb3_pwcq import PWCQ, PWCQLB, QLB, QHat, QLearning
@@ -194,16 +194,21 @@ def frozen_lake_table(data: Path) -> str:
 
 
 # ----------------------------------------------------------------------------- the robot
+def random_steps(env: gym.Env, steps: int) -> None:
+    """``env`` (reset, its action space seeded) stepped with random actions, a new episode when one ends."""
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+
+
 def bare_robot_loop(steps: int) -> float:
     """``gym.make(ROBOT)`` stepped with random actions, a new episode when one ends; returns steps/s."""
     env = make_env(ROBOT)
     env.reset(seed=0)
     env.action_space.seed(0)
     start = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
+    random_steps(env, steps)
     rate = steps / (time.perf_counter() - start)
     env.close()
     return rate
@@ -253,10 +258,7 @@ def split_robot(steps: int) -> dict[str, dict[str, float]]:
             env.reset(seed=0)
             env.action_space.seed(0)
             start = time.perf_counter()
-            for _ in range(steps):
-                _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-                if terminated or truncated:
-                    env.reset()
+            random_steps(env, steps)
         else:
             model = algo_class(env, seed=0)
             inside[0] = 0.0  # the constructor's reset is not part of the loop
@@ -414,9 +416,7 @@ def profile(algo_name: str, env_id: str, steps: int, episodes: int, top: int, re
         print(f"\n## top {top} by {key}\n")
         stats.sort_stats(key).print_stats(top)
     if results is not None and env_id == ROBOT:
-        (results / "data").mkdir(parents=True, exist_ok=True)
-        (results / "data" / "profile-robot.json").write_text(json.dumps(result, indent=1) + "\n")
-        print(f"wrote {write_table('profile-robot.md', 'benchmarks/throughput.py:profile_table', results)}")
+        publish(result, "profile-robot.json", "profile-robot.md", "benchmarks/throughput.py:profile_table", results)
 
 
 def profile_markdown(result: dict[str, Any]) -> str:
@@ -455,9 +455,9 @@ def main() -> None:
     if robot and args.physics_split:
         split = {**machine(), "steps": steps, "split": split_robot(steps)}
         print(robot_split_markdown(split))
-        if args.results is not None:
-            (args.results / "data" / "throughput-robot-split.json").write_text(json.dumps(split, indent=1) + "\n")
-            print(f"wrote {write_table('throughput-robot.md', 'benchmarks/throughput.py:robot_table', args.results)}")
+        if args.results is not None:  # the robot's table shows the split beside the pairs
+            generator = "benchmarks/throughput.py:robot_table"
+            publish(split, "throughput-robot-split.json", "throughput-robot.md", generator, args.results)
         return
     if robot:
         result, name, table = measure_robot(steps, repeats), "throughput-robot", robot_table
@@ -467,12 +467,7 @@ def main() -> None:
             "throughput-frozenlake",
             frozen_lake_table,
         )
-    data = args.results / "data" if args.results is not None else Path(f"/tmp/{name}-data")
-    data.mkdir(parents=True, exist_ok=True)
-    (data / f"{name}.json").write_text(json.dumps(result, indent=1) + "\n")
-    print(table(data))
-    if args.results is not None:
-        print(f"wrote {write_table(f'{name}.md', f'benchmarks/throughput.py:{table.__name__}', args.results)}")
+    print(publish(result, f"{name}.json", f"{name}.md", f"benchmarks/throughput.py:{table.__name__}", args.results))
 
 
 if __name__ == "__main__":
