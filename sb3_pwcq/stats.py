@@ -182,7 +182,10 @@ def interval(values: np.ndarray, aggregate: Callable[[np.ndarray], float], reps:
         points, cis = bootstrap({"x": _column(values)}, lambda scores: np.array([aggregate(scores)]), reps)
         return Interval(float(points["x"][0]), float(cis["x"][0][0]), float(cis["x"][1][0]))
 
-    return _remembered(f"interval:{aggregate.__name__}", reps, [values], compute)
+    name = f"{aggregate.__module__}.{aggregate.__qualname__}"
+    if "<" in name:  # a lambda or a local function: no name that says what it computes, so nothing to key by
+        return compute()
+    return _remembered(f"interval:{name}", reps, [values], compute)
 
 
 def probability_of_improvement(better: np.ndarray, worse: np.ndarray, reps: int = REPS) -> Interval:

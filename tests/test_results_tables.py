@@ -73,7 +73,7 @@ def test_the_remembered_intervals_are_rliables() -> None:
         (fresh.mean, scores[first].last_steps, metrics.aggregate_mean),
         (fresh.timeout_rate, scores[first].timeout_rates, metrics.aggregate_mean),
     ):
-        key = stats.IntervalMemo.key(f"interval:{aggregate.__name__}", stats.REPS, values)
+        key = stats.IntervalMemo.key(f"interval:{aggregate.__module__}.{aggregate.__qualname__}", stats.REPS, values)
         assert memo[key] == [interval.value, interval.low, interval.high]
     p = stats.improvement(scores[second], scores[first]).timeouts
     key = stats.IntervalMemo.key(
@@ -95,6 +95,9 @@ def test_the_memo_answers_only_for_the_same_inputs(tmp_path: Path) -> None:
         assert len(memo.used) == 2
     assert other.value == pytest.approx(first.value + 1)
     assert stats.interval(values, metrics.aggregate_mean, reps=50) == first  # outside the block: no memo
+    with stats.remembered_intervals(path, save="exactly") as memo:
+        stats.interval(values, lambda scores: float(np.mean(scores)), reps=50)
+        assert memo.used == {}  # a lambda says nothing of what it computes: never remembered
 
 
 def pages() -> list[Path]:
