@@ -83,14 +83,9 @@ class EpsilonGreedy:
         centers = self._centers[greedy] if self._centers is not None else self.actuator_table[greedy].tolist()
         if self.actuators == "one":
             return self._move_one(greedy, centers, rng)
-        index = 0
-        for (stride, n, delta, circular, spans), center in zip(self._windows, centers, strict=True):  # _draw, inline
-            if spans:
-                index += stride * int(rng.integers(n))
-            elif circular:
-                index += stride * ((center + int(rng.integers(-delta, delta + 1))) % n)
-            else:
-                index += stride * int(rng.integers(max(0, center - delta), min(n - 1, center + delta) + 1))
+        index, draw = 0, self._draw
+        for window, center in zip(self._windows, centers, strict=True):
+            index += window[0] * draw(window, center, rng)
         return index
 
     def _move_one(self, greedy: int, centers: list[int], rng: np.random.Generator) -> int:
@@ -100,15 +95,19 @@ class EpsilonGreedy:
             return greedy
         actuator = movable[int(rng.integers(len(movable)))]
         center = centers[actuator]
-        while (value := self._draw(actuator, center, rng)) == center:  # rejection: uniform over the others
+        window = self._windows[actuator]
+        while (value := self._draw(window, center, rng)) == center:  # rejection: uniform over the others
             pass
-        return greedy + self._strides[actuator] * (value - center)
+        return greedy + window[0] * (value - center)
 
-    def _draw(self, actuator: int, center: int, rng: np.random.Generator) -> int:
-        n, delta = self.nvec[actuator], self.delta[actuator]
-        if 2 * delta + 1 >= n:
+    @staticmethod
+    def _draw(window: tuple[int, int, int, bool, bool], center: int, rng: np.random.Generator) -> int:
+        """One actuator's index within ``δ`` of ``center``: a window of :attr:`_windows` (stride, size, δ,
+        circular, whether the window spans every index)."""
+        _, n, delta, circular, spans = window
+        if spans:
             return int(rng.integers(n))
-        if self.circular[actuator]:
+        if circular:
             return (center + int(rng.integers(-delta, delta + 1))) % n
         return int(rng.integers(max(0, center - delta), min(n - 1, center + delta) + 1))
 

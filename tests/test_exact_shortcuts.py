@@ -110,14 +110,24 @@ def test_the_one_env_action_is_the_batched_one() -> None:
 
 @pytest.mark.parametrize("circular", [[False, True, False], True, False])
 @pytest.mark.parametrize("delta", [[2, 1, 2], 1, [0, 3, 20]])
-def test_the_inline_local_draw_is_the_per_actuator_one(circular, delta) -> None:
+def test_the_precomputed_windows_draw_as_the_per_actuator_spec(circular, delta) -> None:
+    """``explore`` with its precomputed windows against the draw written from the actuators' own parameters."""
     codec = ActionCodec(spaces.MultiDiscrete([6, 24, 9]))
     explorer = EpsilonGreedy(codec.actuator_table, codec.nvec, delta, circular)
+
+    def draw(actuator: int, center: int, rng: np.random.Generator) -> int:
+        n, d = explorer.nvec[actuator], explorer.delta[actuator]
+        if 2 * d + 1 >= n:
+            return int(rng.integers(n))
+        if explorer.circular[actuator]:
+            return (center + int(rng.integers(-d, d + 1))) % n
+        return int(rng.integers(max(0, center - d), min(n - 1, center + d) + 1))
+
     ours, theirs = np.random.default_rng(1), np.random.default_rng(1)
     for greedy in np.random.default_rng(2).integers(codec.n_actions, size=300).tolist():
         centers = codec.actuator_table[greedy].tolist()
         expected = sum(
-            stride * explorer._draw(actuator, center, theirs)
+            stride * draw(actuator, center, theirs)
             for actuator, (stride, center) in enumerate(zip(explorer._strides, centers, strict=True))
         )
         assert explorer.explore(greedy, ours) == expected
