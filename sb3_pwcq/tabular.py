@@ -38,6 +38,7 @@ from sb3_pwcq.exploration import EpsilonGreedy
 from sb3_pwcq.grid import ActionCodec, StateGrid, UnsupportedSpaceError
 from sb3_pwcq.policies import TabularPolicy
 from sb3_pwcq.presets import load_preset
+from sb3_pwcq.random_stream import RandomStream
 from sb3_pwcq.rules import MinimaxRule, StandardRule, UpdateRule
 from sb3_pwcq.vec_env import vectorize
 
@@ -330,7 +331,7 @@ class TabularAlgorithm(BaseAlgorithm):
         self.explorer = self._make_explorer(self.policy.codec)
         self.rule = self.rule_class()
         self.collector = self.collector_class(self.n_envs, self.gamma)
-        self._rng = np.random.default_rng(self.seed)
+        self._rng = RandomStream.seeded(self.seed)  # numpy's draws, in blocks (that module says why)
         if self._rng_state is not None:
             self._rng.bit_generator.state = self._rng_state
         self._current_lr = float(self.lr_schedule(self._current_progress_remaining))
@@ -341,7 +342,7 @@ class TabularAlgorithm(BaseAlgorithm):
         """Seed everything SB3 seeds, and this algorithm's own generator (exploration, tie draws)."""
         super().set_random_seed(seed)
         if seed is not None and hasattr(self, "_rng"):
-            self._rng = np.random.default_rng(seed)
+            self._rng = RandomStream.seeded(seed)
 
     def _excluded_save_params(self) -> list[str]:
         # Rebuilt by _setup_model; the random state is saved as a plain dict (_rng_state) instead.
