@@ -78,6 +78,7 @@ class StateGrid:
             self._inner_edges = [e[1:-1] for e in self.edges]
             self._inner_edge_lists = [e.tolist() for e in self._inner_edges]
             self.shape = tuple(len(e) - 1 for e in self.edges)
+            self._row_shape = observation_space.shape  # one observation of a batch
         else:
             raise _unsupported(
                 "observation",
@@ -123,7 +124,10 @@ class StateGrid:
             return np.asarray(observations, dtype=np.int64).reshape(-1).tolist()
         if not self.edges:
             return self.cells(observations).tolist()
-        rows = np.asarray(observations).reshape(-1, len(self.shape)).tolist()
+        if type(observations) is np.ndarray and observations.shape[1:] == self._row_shape:
+            rows = observations.tolist()  # a VecEnv's batch (the per-step path): no conversion to make
+        else:
+            rows = np.asarray(observations).reshape(-1, len(self.shape)).tolist()
         if len(self.shape) == 2:  # the robot's (distance, angle): unrolled, the per-step path
             (edges0, edges1), size1 = self._inner_edge_lists, self.shape[1]
             cells = []

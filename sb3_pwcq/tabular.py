@@ -25,7 +25,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -457,8 +457,10 @@ class TabularAlgorithm(BaseAlgorithm):
         self._last_cells = self.policy.grid.cell_list(self._last_obs)
         self._episodes_at_last_dump = self._episode_num
         callback.on_training_start(locals(), globals())
+        # learn(callback=None): SB3's stand-in callback does nothing with the step's locals, so they are not handed over
+        step_callback = None if type(callback) is ConvertCallback and callback.callback is None else callback
         while self.num_timesteps < total_timesteps:
-            keep_going = self._collect_step(callback)
+            keep_going = self._collect_step(step_callback)
             if log_interval and self._episode_num - self._episodes_at_last_dump >= log_interval:
                 self._dump_logs()
             if not keep_going:
@@ -473,8 +475,8 @@ class TabularAlgorithm(BaseAlgorithm):
         callback.on_training_end()
         return self
 
-    def _collect_step(self, callback: BaseCallback) -> bool:
-        """One env step of every sub-env: choose, step, update; returns the callback's verdict.
+    def _collect_step(self, callback: BaseCallback | None) -> bool:
+        """One env step of every sub-env: choose, step, update; returns the callback's verdict (True without one).
 
         Every env step pays for this function, so it binds what it uses once and calls the VecEnv's
         ``step_async``/``step_wait`` itself (what ``VecEnv.step`` does)."""
@@ -498,18 +500,23 @@ class TabularAlgorithm(BaseAlgorithm):
             done = bool(dones[0])
             observe(0, next_cells[0], rewards.item(0), done, infos[0])
             self._episode_num += done
+            episode_ended = done or infos[0].get("episode") is not None
         else:
             for i, (reward, done) in enumerate(zip(rewards.tolist(), dones.tolist(), strict=True)):
                 observe(i, next_cells[i], reward, done, infos[i])
                 self._episode_num += done
+            episode_ended = True
         self.num_timesteps += n_envs
         self._last_obs, self._last_cells, self._last_episode_starts = new_obs, next_cells, dones
-        self._update_info_buffer(infos, dones)
+        if episode_ended:  # SB3's buffers take an info's "episode", and "is_success" at a done: else a no-op
+            self._update_info_buffer(infos, dones)
         # BaseAlgorithm._update_current_progress_remaining's formula, inline
         self._current_progress_remaining = progress = 1.0 - float(self.num_timesteps) / float(self._total_timesteps)
         self.exploration_rate = self.exploration_schedule(progress)
         if self._lr_varies:
             self._current_lr = float(self.lr_schedule(progress))
+        if callback is None:
+            return True
         callback.update_locals(
             {"actions": actions, "new_obs": new_obs, "rewards": rewards, "dones": dones, "infos": infos}
         )
