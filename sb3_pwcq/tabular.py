@@ -40,7 +40,7 @@ from sb3_pwcq.policies import TabularPolicy
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.random_stream import RandomStream
 from sb3_pwcq.rules import MinimaxRule, StandardRule, UpdateRule
-from sb3_pwcq.vec_env import vectorize
+from sb3_pwcq.vec_env import ArrayCopyDummyVecEnv, copy_infos, vectorize
 
 SelfTabularAlgorithm = TypeVar("SelfTabularAlgorithm", bound="TabularAlgorithm")
 
@@ -459,6 +459,8 @@ class TabularAlgorithm(BaseAlgorithm):
         callback.on_training_start(locals(), globals())
         # learn(callback=None): SB3's stand-in callback does nothing with the step's locals, so they are not handed over
         step_callback = None if type(callback) is ConvertCallback and callback.callback is None else callback
+        if step_callback is None and isinstance(self.env, ArrayCopyDummyVecEnv) and self.env.num_envs == 1:
+            self._learn_one_env(total_timesteps, log_interval)
         while self.num_timesteps < total_timesteps:
             keep_going = self._collect_step(step_callback)
             if log_interval and self._episode_num - self._episodes_at_last_dump >= log_interval:
@@ -510,17 +512,63 @@ class TabularAlgorithm(BaseAlgorithm):
         self._last_obs, self._last_cells, self._last_episode_starts = new_obs, next_cells, dones
         if episode_ended:  # SB3's buffers take an info's "episode", and "is_success" at a done: else a no-op
             self._update_info_buffer(infos, dones)
-        # BaseAlgorithm._update_current_progress_remaining's formula, inline
-        self._current_progress_remaining = progress = 1.0 - float(self.num_timesteps) / float(self._total_timesteps)
-        self.exploration_rate = self.exploration_schedule(progress)
-        if self._lr_varies:
-            self._current_lr = float(self.lr_schedule(progress))
+        self._advance_progress()
         if callback is None:
             return True
         callback.update_locals(
             {"actions": actions, "new_obs": new_obs, "rewards": rewards, "dones": dones, "infos": infos}
         )
         return callback.on_step()
+
+    def _learn_one_env(self, total_timesteps: int, log_interval: int) -> None:
+        """:meth:`_collect_step`'s loop for one :class:`~sb3_pwcq.vec_env.ArrayCopyDummyVecEnv` and no callback.
+
+        The same steps, draws and updates, but the env is stepped with ``step_lent``: with no callback, nothing
+        keeps a step's observation batch, rewards, dones or infos past the step, so the copies ``step_wait``
+        hands out are not made; the learner copies what it keeps (an ended episode's info, the last
+        observation when the loop stops). If it stops after the env stepped and before the learner took the
+        step in (a sensor fault, an interrupt), the next ``learn()`` starts afresh, as after a sensor fault.
+        """
+        env, policy, collector, rng = self.env, self.policy, self.collector, self._rng
+        buffer, held, observe = env.observation_buffer, collector.held, self._observe
+        cell_list, to_env, sample_greedy, choose = (
+            policy.grid.cell_list,
+            policy.codec.to_env_from_list,
+            policy.sample_greedy,
+            self.explorer.choose,
+        )
+        cell, last_done, stepped = self._last_cells[0], None, False
+        try:
+            while self.num_timesteps < total_timesteps:
+                if held[0] < 0:
+                    collector.begin(0, cell, choose(sample_greedy(cell, rng), self.exploration_rate, rng))
+                reward, done, info = env.step_lent(to_env(held))
+                stepped = True
+                next_cell = cell_list(buffer)[0]
+                observe(0, next_cell, reward, done, info)
+                self._episode_num += done
+                self.num_timesteps += 1
+                cell, last_done, stepped = next_cell, done, False
+                if done or info.get("episode") is not None:  # as in _collect_step
+                    self._update_info_buffer(copy_infos([info]), np.array([done]))
+                self._advance_progress()
+                if log_interval and self._episode_num - self._episodes_at_last_dump >= log_interval:
+                    self._dump_logs()
+        finally:
+            if stepped:
+                self._last_obs = None
+                collector.reset()
+            elif last_done is not None:
+                self._last_obs, self._last_cells = buffer.copy(), [cell]
+                self._last_episode_starts = np.array([last_done])
+
+    def _advance_progress(self) -> None:
+        """After a step: the remaining progress (``BaseAlgorithm._update_current_progress_remaining``'s formula,
+        inline), then ε and, if it is scheduled, α."""
+        self._current_progress_remaining = progress = 1.0 - float(self.num_timesteps) / float(self._total_timesteps)
+        self.exploration_rate = self.exploration_schedule(progress)
+        if self._lr_varies:
+            self._current_lr = float(self.lr_schedule(progress))
 
     def _observe(self, env_index: int, next_cell: int, reward: float, done: bool, info: dict) -> None:
         """Add one step to the env's segment and close it if the collector says so."""

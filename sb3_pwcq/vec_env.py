@@ -94,22 +94,38 @@ class ArrayCopyDummyVecEnv(DummyVecEnv):
         self._single_buffer = None if structured else self.buf_obs[None]
 
     def step_wait(self) -> VecEnvStepReturn:
-        envs, actions, buf_rews, buf_dones, buf_infos = (
-            self.envs,
-            self.actions,
-            self.buf_rews,
-            self.buf_dones,
-            self.buf_infos,
-        )
+        step_env = self._step_env
         for env_idx in range(self.num_envs):
-            obs, buf_rews[env_idx], terminated, truncated, buf_infos[env_idx] = envs[env_idx].step(actions[env_idx])
-            buf_dones[env_idx] = done = terminated or truncated  # the flag stored is done's truth value
-            buf_infos[env_idx]["TimeLimit.truncated"] = truncated and not terminated
-            if done:
-                buf_infos[env_idx]["terminal_observation"] = obs
-                obs, self.reset_infos[env_idx] = envs[env_idx].reset()
-            self._save_obs(env_idx, obs)
-        return self._obs_from_buf(), buf_rews.copy(), buf_dones.copy(), copy_infos(buf_infos)
+            step_env(env_idx)
+        return self._obs_from_buf(), self.buf_rews.copy(), self.buf_dones.copy(), copy_infos(self.buf_infos)
+
+    def _step_env(self, env_idx: int) -> tuple[bool, dict[str, Any]]:
+        """``DummyVecEnv.step_wait``'s work for one sub-env, into the buffers; returns its done and its info."""
+        env = self.envs[env_idx]
+        obs, self.buf_rews[env_idx], terminated, truncated, info = env.step(self.actions[env_idx])
+        self.buf_infos[env_idx] = info
+        self.buf_dones[env_idx] = done = terminated or truncated  # the flag stored is done's truth value
+        info["TimeLimit.truncated"] = truncated and not terminated
+        if done:
+            info["terminal_observation"] = obs
+            obs, self.reset_infos[env_idx] = env.reset()
+        self._save_obs(env_idx, obs)
+        return bool(done), info
+
+    @property
+    def observation_buffer(self) -> np.ndarray | None:
+        """The batch of current observations the VecEnv writes into (None for a Dict or Tuple space): what
+        ``step_wait`` hands out a copy of."""
+        return self._single_buffer
+
+    def step_lent(self, actions: np.ndarray) -> tuple[float, bool, dict[str, Any]]:
+        """``step_async(actions)`` and ``step_wait()`` of a one-env VecEnv, for a caller that keeps nothing past
+        the step: the buffers end as ``step_wait`` leaves them, and it returns the reward as the (float32)
+        buffer holds it, done, and the env's own info dict, *lent*: not copied, so the caller copies what it
+        keeps. The observation is in :attr:`observation_buffer`."""
+        self.actions = actions
+        done, info = self._step_env(0)
+        return self.buf_rews.item(0), done, info
 
     def _save_obs(self, env_idx: int, obs: VecEnvObs) -> None:
         if self._single_buffer is None:
