@@ -60,6 +60,11 @@ class Collector:
     def segment_ends(self, env_index: int, next_cell: int, done: bool) -> bool:
         raise NotImplementedError
 
+    def add(self, env_index: int, reward: float, next_cell: int, done: bool) -> bool:
+        """:meth:`accumulate` one step, then say whether the segment ends (:meth:`segment_ends`)."""
+        self.accumulate(env_index, reward)
+        return self.segment_ends(env_index, next_cell, done)
+
     def pop(self, env_index: int) -> tuple[int, int, float, float, int]:
         """End the segment and return ``(start cell, action, return, discount, steps)``."""
         i = env_index
@@ -72,6 +77,11 @@ class PerStepCollector(Collector):
     """One update per env step (discount γ)."""
 
     def segment_ends(self, env_index: int, next_cell: int, done: bool) -> bool:
+        return True
+
+    def add(self, env_index: int, reward: float, next_cell: int, done: bool) -> bool:
+        # accumulate's arithmetic on a segment just begun, written out: 0 + 1·r, 1·γ, 0 + 1 (the same floats)
+        self.returns[env_index], self.discounts[env_index], self.steps[env_index] = 0.0 + reward, self.gamma, 1
         return True
 
 

@@ -576,8 +576,7 @@ class TabularAlgorithm(BaseAlgorithm):
         if done and not terminated:
             # Truncated: bootstrap from the last real observation, not from the reset one.
             next_cell = self.policy.grid.cell(info["terminal_observation"])
-        self.collector.accumulate(env_index, reward)
-        if self.collector.segment_ends(env_index, next_cell, done):
+        if self.collector.add(env_index, reward, next_cell, done):
             self._close_segment(next_cell, terminated, env_index=env_index)
 
     # ------------------------------------------------------------------ the supervised phase
