@@ -167,9 +167,11 @@ class TabularPolicy(BasePolicy):
             tied = self._tied[cell] = array("q", np.flatnonzero(self.q_values[cell] == self.row_max[cell]).tolist())
         return tied
 
-    def write(self, cell: int, action: int, value: float) -> None:
-        """Set ``Q(cell, action)`` and keep the row's cache exact."""
-        old = self.q_values.item(cell, action)
+    def write(self, cell: int, action: int, value: float, old: float | None = None) -> None:
+        """Set ``Q(cell, action)`` and keep the row's cache exact (``old``: its current value, if the caller
+        has it at hand)."""
+        if old is None:
+            old = self.q_values.item(cell, action)
         self.q_values[cell, action] = value
         best = self.row_max[cell]
         if value > best:

@@ -382,7 +382,7 @@ class TabularAlgorithm(BaseAlgorithm):
         alpha = self._current_lr
         if self.visit_decay and self.rule.uses_step_size:
             alpha /= (1.0 + n) ** self.visit_decay
-        policy.write(cell, action, target if n == 0 and self._replace_first else self.rule(q, target, alpha))
+        policy.write(cell, action, target if n == 0 and self._replace_first else self.rule(q, target, alpha), q)
         visits[cell, action] = n + 1
         self._n_updates += 1
         self._log_updates += 1
@@ -537,12 +537,15 @@ class TabularAlgorithm(BaseAlgorithm):
             policy.sample_greedy,
             self.explorer.choose,
         )
+        env_rows = policy.codec.env_rows
         cell, last_done, stepped = self._last_cells[0], None, False
         try:
             while self.num_timesteps < total_timesteps:
                 if held[0] < 0:
                     collector.begin(0, cell, choose(sample_greedy(cell, rng), self.exploration_rate, rng))
-                reward, done, info = env.step_lent(to_env(held))
+                # the held action as a batch of one: a copy of its precomputed row (what to_env_from_list returns)
+                actions = to_env(held) if env_rows is None else env_rows[held[0]].copy()
+                reward, done, info = env.step_lent(actions)
                 stepped = True
                 next_cell = cell_list(buffer)[0]
                 observe(0, next_cell, reward, done, info)
