@@ -68,51 +68,62 @@ class EpsilonGreedy:
                 raise ValueError(f"exploration_delta={delta!r}: each δ must be an int ≥ 0 (index units).")
         self.delta = [int(d) for d in deltas]
         self._strides = [int(s) for s in np.cumprod([1, *self.nvec[::-1]])[-2::-1]]
-        # per draw, in the per-step path: each table index's per-actuator indices as a list (a row of
-        # ``actuator_table``; not kept for huge spaces), and each actuator's window parameters
-        self._centers = np.asarray(actuator_table).tolist() if self.n_actions <= MAX_CACHED_ACTIONS else None
-        self._windows = [
-            (stride, n, d, c, 2 * d + 1 >= n)
-            for stride, n, d, c in zip(self._strides, self.nvec, self.delta, self.circular, strict=True)
-        ]
+        # each table index's draw bounds, precomputed for the per-step path (not kept for huge spaces)
+        cached = self.n_actions <= MAX_CACHED_ACTIONS
+        self._bounds_table = [self._bounds(row) for row in np.asarray(actuator_table).tolist()] if cached else None
+
+    def _bounds(self, centers: list[int]) -> list[tuple[int, int, int, int]]:
+        """Per actuator, its draw around its index ``centers[k]``: ``(stride, low, high, n)``, the new index being
+        ``integers(low, high)``, taken mod ``n`` when ``n`` is not 0 (a circular window that wraps).
+
+        An ordinary window is truncated to the valid range; a circular one is ``center ± δ`` mod ``n`` (one draw
+        of ``integers(center − δ, center + δ + 1)`` is the draw ``center + integers(−δ, δ + 1)``: the same
+        span, so the same number drawn, shifted); a window of ``2δ + 1 ≥ n`` spans the actuator."""
+        bounds = []
+        for stride, n, delta, circular, center in zip(
+            self._strides, self.nvec, self.delta, self.circular, centers, strict=True
+        ):
+            if 2 * delta + 1 >= n:
+                bounds.append((stride, 0, n, 0))
+            elif circular:
+                bounds.append((stride, center - delta, center + delta + 1, n))
+            else:
+                bounds.append((stride, max(0, center - delta), min(n - 1, center + delta) + 1, 0))
+        return bounds
 
     def explore(self, greedy: int, rng: np.random.Generator) -> int:
         """An explorative table index around ``greedy`` (the coin has already been flipped)."""
         if self.delta is None:
             return int(rng.integers(self.n_actions))
-        centers = self._centers[greedy] if self._centers is not None else self.actuator_table[greedy].tolist()
+        table = self._bounds_table
+        bounds = table[greedy] if table is not None else self._bounds(self.actuator_table[greedy].tolist())
         if self.actuators == "one":
-            return self._move_one(greedy, centers, rng)
-        index, draw = 0, self._draw
-        for window, center in zip(self._windows, centers, strict=True):
-            index += window[0] * draw(window, center, rng)
+            return self._move_one(greedy, bounds, rng)
+        index = 0
+        for stride, low, high, wrap in bounds:
+            index += stride * _draw(low, high, wrap, rng)
         return index
 
-    def _move_one(self, greedy: int, centers: list[int], rng: np.random.Generator) -> int:
+    def _move_one(self, greedy: int, bounds: list[tuple[int, int, int, int]], rng: np.random.Generator) -> int:
         """``greedy`` with one movable actuator, chosen uniformly, at another index of its window."""
-        movable = [k for k in range(len(centers)) if self.delta[k] > 0 and self.nvec[k] > 1]
+        movable = [k for k in range(len(bounds)) if self.delta[k] > 0 and self.nvec[k] > 1]
         if not movable:
             return greedy
         actuator = movable[int(rng.integers(len(movable)))]
-        center = centers[actuator]
-        window = self._windows[actuator]
-        while (value := self._draw(window, center, rng)) == center:  # rejection: uniform over the others
+        stride, low, high, wrap = bounds[actuator]
+        center = greedy // stride % self.nvec[actuator]
+        while (value := _draw(low, high, wrap, rng)) == center:  # rejection: uniform over the others
             pass
-        return greedy + window[0] * (value - center)
-
-    @staticmethod
-    def _draw(window: tuple[int, int, int, bool, bool], center: int, rng: np.random.Generator) -> int:
-        """One actuator's index within ``δ`` of ``center``: a window of :attr:`_windows` (stride, size, δ,
-        circular, whether the window spans every index)."""
-        _, n, delta, circular, spans = window
-        if spans:
-            return int(rng.integers(n))
-        if circular:
-            return (center + int(rng.integers(-delta, delta + 1))) % n
-        return int(rng.integers(max(0, center - delta), min(n - 1, center + delta) + 1))
+        return greedy + stride * (value - center)
 
     def choose(self, greedy: int, epsilon: float, rng: np.random.Generator) -> int:
         """The greedy index with probability ``1 − ε``, else an explorative one."""
         if epsilon > 0.0 and rng.random() < epsilon:
             return self.explore(greedy, rng)
         return greedy
+
+
+def _draw(low: int, high: int, wrap: int, rng: np.random.Generator) -> int:
+    """One actuator's new index: ``integers(low, high)``, mod ``wrap`` unless it is 0 (see ``_bounds``)."""
+    value = int(rng.integers(low, high))
+    return value % wrap if wrap else value

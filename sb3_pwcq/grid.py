@@ -58,6 +58,8 @@ class StateGrid:
     def __init__(self, observation_space: spaces.Space, bins: BinsSpec | None = None) -> None:
         self.observation_space = observation_space
         self.edges: list[np.ndarray] = []
+        self._row_shape: tuple[int, ...] | None = None  # a Box's: one observation of a batch
+        self._pair_grid: tuple[list[float], list[float], int] | None = None  # a 2-D Box's inner edges, 2nd size
         if isinstance(observation_space, spaces.Discrete):
             self._reject_bins(bins, observation_space)
             self.shape: tuple[int, ...] = (int(observation_space.n),)
@@ -78,7 +80,9 @@ class StateGrid:
             self._inner_edges = [e[1:-1] for e in self.edges]
             self._inner_edge_lists = [e.tolist() for e in self._inner_edges]
             self.shape = tuple(len(e) - 1 for e in self.edges)
-            self._row_shape = observation_space.shape  # one observation of a batch
+            self._row_shape = observation_space.shape
+            if len(self.shape) == 2:  # the robot's (distance, angle): its per-step lookup, unrolled
+                self._pair_grid = (*self._inner_edge_lists, self.shape[1])
         else:
             raise _unsupported(
                 "observation",
@@ -128,14 +132,9 @@ class StateGrid:
             rows = observations.tolist()  # a VecEnv's batch (the per-step path): no conversion to make
         else:
             rows = np.asarray(observations).reshape(-1, len(self.shape)).tolist()
-        if len(self.shape) == 2:  # the robot's (distance, angle): unrolled, the per-step path
-            (edges0, edges1), size1 = self._inner_edge_lists, self.shape[1]
-            cells = []
-            for value0, value1 in rows:
-                if not (math.isfinite(value0) and math.isfinite(value1)):
-                    self.cells(np.array([[value0, value1]]))  # raises the NaN/inf error with the whole observation
-                cells.append(bisect.bisect_right(edges0, value0) * size1 + bisect.bisect_right(edges1, value1))
-            return cells
+        if self._pair_grid is not None:
+            pair_cell = self._pair_cell
+            return [pair_cell(value0, value1) for value0, value1 in rows]
         cells = []
         for row in rows:
             cell = 0
@@ -145,6 +144,20 @@ class StateGrid:
                 cell = cell * size + bisect.bisect_right(edges, value)
             cells.append(cell)
         return cells
+
+    def _pair_cell(self, value0: float, value1: float) -> int:
+        """The cell of a 2-D Box observation: two bisections."""
+        if not (math.isfinite(value0) and math.isfinite(value1)):
+            self.cells(np.array([[value0, value1]]))  # raises the NaN/inf error with the whole observation
+        edges0, edges1, size1 = self._pair_grid
+        return bisect.bisect_right(edges0, value0) * size1 + bisect.bisect_right(edges1, value1)
+
+    def batch_cell(self, batch: np.ndarray) -> int:
+        """``cell_list(batch)[0]`` for a batch of one observation (a one-env VecEnv's, the per-step path)."""
+        if self._pair_grid is not None and type(batch) is np.ndarray and batch.shape == (1, 2):
+            ((value0, value1),) = batch.tolist()
+            return self._pair_cell(value0, value1)
+        return self.cell_list(batch)[0]
 
     def cell(self, observation: np.ndarray | int) -> int:
         """Cell index of a single observation."""

@@ -140,7 +140,8 @@ class TabularPolicy(BasePolicy):
         self.row_ties: list[int] = (self.q_values == best[:, None]).sum(axis=1).tolist()
         #: a long row's maximal actions in increasing order, kept exact by ``write`` once built (None: not built)
         self._tied: list[array | None] = [None] * len(greedy)
-        self._long_rows = self.codec.n_actions > SMALL_ROW
+        self._n_actions = self.codec.n_actions
+        self._long_rows = self._n_actions > SMALL_ROW
         self._refresh_demonstrated()
 
     def _refresh_demonstrated(self) -> None:
@@ -202,10 +203,11 @@ class TabularPolicy(BasePolicy):
         if n_ties == 1:
             return self.row_greedy[cell]
         pick = int(rng.integers(n_ties))
-        if n_ties == self.codec.n_actions:  # every action is maximal: the pick-th of them is action pick
+        if n_ties == self._n_actions:  # every action is maximal: the pick-th of them is action pick
             return pick
         if self._long_rows:
-            return self._tied_actions(cell)[pick]
+            tied = self._tied[cell]
+            return (self._tied_actions(cell) if tied is None else tied)[pick]
         best = self.row_max[cell]  # a short row: scanning a list beats numpy's call overhead
         for action, value in enumerate(self.q_values[cell].tolist()):
             if value == best:

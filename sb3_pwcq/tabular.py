@@ -492,7 +492,7 @@ class TabularAlgorithm(BaseAlgorithm):
         env.step_async(actions)
         new_obs, rewards, dones, infos = env.step_wait()
         try:
-            next_cells = policy.grid.cell_list(new_obs)
+            next_cells = [policy.grid.batch_cell(new_obs)] if n_envs == 1 else policy.grid.cell_list(new_obs)
         except ValueError:  # a sensor fault: the env moved on, so the next learn() must start afresh
             self._last_obs = None
             self.collector.reset()
@@ -531,8 +531,8 @@ class TabularAlgorithm(BaseAlgorithm):
         """
         env, policy, collector, rng = self.env, self.policy, self.collector, self._rng
         buffer, held, observe = env.observation_buffer, collector.held, self._observe
-        cell_list, to_env, sample_greedy, choose = (
-            policy.grid.cell_list,
+        batch_cell, to_env, sample_greedy, choose = (
+            policy.grid.batch_cell,
             policy.codec.to_env_from_list,
             policy.sample_greedy,
             self.explorer.choose,
@@ -547,7 +547,7 @@ class TabularAlgorithm(BaseAlgorithm):
                 actions = to_env(held) if env_rows is None else env_rows[held[0]].copy()
                 reward, done, info = env.step_lent(actions)
                 stepped = True
-                next_cell = cell_list(buffer)[0]
+                next_cell = batch_cell(buffer)
                 observe(0, next_cell, reward, done, info)
                 self._episode_num += done
                 self.num_timesteps += 1
