@@ -80,9 +80,13 @@ class PerStepCollector(Collector):
         return True
 
     def add(self, env_index: int, reward: float, next_cell: int, done: bool) -> bool:
-        # accumulate's arithmetic on a segment just begun, written out: 0 + 1·r, 1·γ, 0 + 1 (the same floats)
-        self.returns[env_index], self.discounts[env_index], self.steps[env_index] = 0.0 + reward, self.gamma, 1
+        self.returns[env_index], self.discounts[env_index], self.steps[env_index] = self.one_step(reward)
         return True
+
+    def one_step(self, reward: float) -> tuple[float, float, int]:
+        """The segment one step makes: (return, discount, steps). It is :meth:`accumulate`'s arithmetic on a
+        segment just begun, written out: ``0 + 1·r``, ``1·γ``, ``0 + 1`` (the same floats)."""
+        return 0.0 + reward, self.gamma, 1
 
 
 class PiecewiseConstantCollector(Collector):

@@ -528,9 +528,16 @@ class TabularAlgorithm(BaseAlgorithm):
         hands out are not made; the learner copies what it keeps (an ended episode's info, the last
         observation when the loop stops). If it stops after the env stepped and before the learner took the
         step in (a sensor fault, an interrupt), the next ``learn()`` starts afresh, as after a sensor fault.
+
+        With the per-step collector every segment is the step itself, so (unless a subclass replaced a link of
+        the update chain) the step goes straight to ``_apply_segment`` with the collector's one-step segment,
+        and no segment is left open between steps.
         """
         env, policy, collector, rng = self.env, self.policy, self.collector, self._rng
-        buffer, held, observe = env.observation_buffer, collector.held, self._observe
+        buffer, held, observe, apply_segment = env.observation_buffer, collector.held, self._observe, self._apply_segment
+        row_max, reached, one_step = policy.row_max, self._reached, getattr(collector, "one_step", None)
+        if self._update_chain_replaced():
+            one_step = None
         batch_cell, to_env, sample_greedy, choose = (
             policy.grid.batch_cell,
             policy.codec.to_env_from_list,
@@ -541,14 +548,23 @@ class TabularAlgorithm(BaseAlgorithm):
         cell, last_done, stepped = self._last_cells[0], None, False
         try:
             while self.num_timesteps < total_timesteps:
-                if held[0] < 0:
-                    collector.begin(0, cell, choose(sample_greedy(cell, rng), self.exploration_rate, rng))
-                # the held action as a batch of one: a copy of its precomputed row (what to_env_from_list returns)
-                actions = to_env(held) if env_rows is None else env_rows[held[0]].copy()
+                if one_step is not None:
+                    action = choose(sample_greedy(cell, rng), self.exploration_rate, rng)
+                else:
+                    if held[0] < 0:
+                        collector.begin(0, cell, choose(sample_greedy(cell, rng), self.exploration_rate, rng))
+                    action = held[0]
+                # the action as a batch of one: a copy of its precomputed row (what to_env_from_list returns)
+                actions = to_env([action]) if env_rows is None else env_rows[action].copy()
                 reward, done, info = env.step_lent(actions)
                 stepped = True
                 next_cell = batch_cell(buffer)
-                observe(0, next_cell, reward, done, info)
+                if one_step is not None:
+                    bootstrap_cell, terminated = reached(next_cell, done, info)
+                    bootstrap = None if terminated else row_max[bootstrap_cell]
+                    apply_segment(cell, action, *one_step(reward), bootstrap)
+                else:
+                    observe(0, next_cell, reward, done, info)
                 self._episode_num += done
                 self.num_timesteps += 1
                 cell, last_done, stepped = next_cell, done, False
@@ -575,12 +591,25 @@ class TabularAlgorithm(BaseAlgorithm):
 
     def _observe(self, env_index: int, next_cell: int, reward: float, done: bool, info: dict) -> None:
         """Add one step to the env's segment and close it if the collector says so."""
+        next_cell, terminated = self._reached(next_cell, done, info)
+        if self.collector.add(env_index, reward, next_cell, done):
+            self._close_segment(next_cell, terminated, env_index)
+
+    def _reached(self, next_cell: int, done: bool, info: dict) -> tuple[int, bool]:
+        """The cell a step bootstraps from, and whether its episode terminated. A truncated episode bootstraps
+        from its last real observation, not from the reset one."""
         terminated = done and not info.get("TimeLimit.truncated", False)
         if done and not terminated:
-            # Truncated: bootstrap from the last real observation, not from the reset one.
             next_cell = self.policy.grid.cell(info["terminal_observation"])
-        if self.collector.add(env_index, reward, next_cell, done):
-            self._close_segment(next_cell, terminated, env_index=env_index)
+        return next_cell, terminated
+
+    def _update_chain_replaced(self) -> bool:
+        """Whether a subclass or the instance itself replaced a link of the on-line update chain
+        (``_observe`` → ``_close_segment`` → ``_apply_segment``)."""
+        return any(
+            name in vars(self) or getattr(type(self), name) is not getattr(TabularAlgorithm, name)
+            for name in ("_observe", "_close_segment", "_apply_segment")
+        )
 
     # ------------------------------------------------------------------ the supervised phase
     def pretrain(
