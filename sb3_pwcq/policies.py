@@ -51,6 +51,95 @@ SMALL_ROW = 32
 SMALL_BATCH = 8
 
 
+class RowCache:
+    """The Q-table's numpy views with each row's maximum, first maximal action and number of maximal actions,
+    kept exact by :meth:`write`: what the per-step path reads and writes.
+
+    A plain object rather than part of the policy: an ``nn.Module`` has a ``__getattr__`` hook, which on
+    Python 3.11 denies every attribute look-up on it the interpreter's fast path (~100 ns each), and the
+    per-step path makes a dozen of them.
+
+    :param n_actions: the table's number of actions
+    """
+
+    def __init__(self, n_actions: int) -> None:
+        self.n_actions = n_actions
+        self.long_rows = n_actions > SMALL_ROW
+
+    def refresh(self, q_values: np.ndarray, visits: np.ndarray) -> None:
+        """Bind the table's views and recompute every row's cache."""
+        self.q_values, self.visits = q_values, visits
+        greedy = q_values.argmax(axis=1)
+        best = q_values[np.arange(len(greedy)), greedy]
+        self.row_greedy: list[int] = greedy.tolist()
+        self.row_max: list[float] = best.tolist()
+        self.row_ties: list[int] = (q_values == best[:, None]).sum(axis=1).tolist()
+        #: a long row's maximal actions in increasing order, kept exact by ``write`` once built (None: not built)
+        self.tied: list[array | None] = [None] * len(greedy)
+
+    def rescan(self, cell: int) -> None:
+        row = self.q_values[cell]
+        greedy = int(row.argmax())
+        self.row_greedy[cell], self.row_max[cell] = greedy, row.item(greedy)
+        self.row_ties[cell] = int(np.count_nonzero(row == self.row_max[cell]))
+        self.tied[cell] = None
+
+    def tied_actions(self, cell: int) -> array:
+        """The maximal actions of ``cell`` in increasing order (a long row's; built when first needed)."""
+        tied = self.tied[cell]
+        if tied is None:
+            tied = self.tied[cell] = array("q", np.flatnonzero(self.q_values[cell] == self.row_max[cell]).tolist())
+        return tied
+
+    def write(self, cell: int, action: int, value: float, old: float | None = None) -> None:
+        """Set ``Q(cell, action)`` and keep the row's cache exact (``old``: its current value, if the caller
+        has it at hand)."""
+        if old is None:
+            old = self.q_values.item(cell, action)
+        self.q_values[cell, action] = value
+        best = self.row_max[cell]
+        if value > best:
+            self.row_max[cell], self.row_greedy[cell], self.row_ties[cell] = value, action, 1
+            self.tied[cell] = None
+        elif value == best:
+            if old != best:
+                self.row_ties[cell] += 1
+                self.row_greedy[cell] = min(self.row_greedy[cell], action)
+                if (tied := self.tied[cell]) is not None:
+                    bisect.insort(tied, action)
+        elif old == best:  # a maximal entry went down
+            if self.row_ties[cell] == 1:
+                self.rescan(cell)
+            elif self.long_rows:  # the others keep the maximum: drop this one from the ordered maximal actions
+                tied = self.tied_actions(cell)
+                if len(tied) == self.row_ties[cell]:  # built before this write: it still lists the action
+                    del tied[bisect.bisect_left(tied, action)]
+                self.row_greedy[cell], self.row_ties[cell] = tied[0], len(tied)
+            elif action == self.row_greedy[cell]:
+                self.rescan(cell)
+            else:
+                self.row_ties[cell] -= 1
+
+    def sample_greedy(self, cell: int, rng: np.random.Generator) -> int:
+        """A greedy action of ``cell``, uniform among tied maxima."""
+        n_ties = self.row_ties[cell]
+        if n_ties == 1:
+            return self.row_greedy[cell]
+        pick = int(rng.integers(n_ties))
+        if n_ties == self.n_actions:  # every action is maximal: the pick-th of them is action pick
+            return pick
+        if self.long_rows:
+            tied = self.tied[cell]
+            return (self.tied_actions(cell) if tied is None else tied)[pick]
+        best = self.row_max[cell]  # a short row: scanning a list beats numpy's call overhead
+        for action, value in enumerate(self.q_values[cell].tolist()):
+            if value == best:
+                if pick == 0:
+                    return action
+                pick -= 1
+        raise AssertionError("row_ties out of date")  # unreachable while the cache is exact
+
+
 class TabularPolicy(BasePolicy):
     """A Q-table over the cells of a state grid and the (raveled) actions; acts greedily.
 
@@ -126,6 +215,7 @@ class TabularPolicy(BasePolicy):
         self.register_buffer("q_table", th.zeros(shape, dtype=th.float64))
         self.register_buffer("visit_counts", th.zeros(shape, dtype=th.int64))
         self.register_buffer("demo_action_counts", th.zeros(shape, dtype=th.int64))
+        self.table = RowCache(self.codec.n_actions)
         self.refresh_cache()
 
     def refresh_cache(self) -> None:
@@ -133,15 +223,7 @@ class TabularPolicy(BasePolicy):
         #: numpy views sharing memory with the buffers (the learner's hot path uses these)
         self.q_values: np.ndarray = self.q_table.numpy()
         self.visits: np.ndarray = self.visit_counts.numpy()
-        greedy = self.q_values.argmax(axis=1)
-        best = self.q_values[np.arange(len(greedy)), greedy]
-        self.row_greedy: list[int] = greedy.tolist()
-        self.row_max: list[float] = best.tolist()
-        self.row_ties: list[int] = (self.q_values == best[:, None]).sum(axis=1).tolist()
-        #: a long row's maximal actions in increasing order, kept exact by ``write`` once built (None: not built)
-        self._tied: list[array | None] = [None] * len(greedy)
-        self._n_actions = self.codec.n_actions
-        self._long_rows = self._n_actions > SMALL_ROW
+        self.table.refresh(self.q_values, self.visits)
         self._refresh_demonstrated()
 
     def _refresh_demonstrated(self) -> None:
@@ -154,67 +236,33 @@ class TabularPolicy(BasePolicy):
         np.add.at(self.demo_action_counts.numpy(), (np.asarray(cells), np.asarray(actions)), 1)
         self._refresh_demonstrated()
 
-    def _rescan(self, cell: int) -> None:
-        row = self.q_values[cell]
-        greedy = int(row.argmax())
-        self.row_greedy[cell], self.row_max[cell] = greedy, row.item(greedy)
-        self.row_ties[cell] = int(np.count_nonzero(row == self.row_max[cell]))
-        self._tied[cell] = None
+    # the row cache, as the policy's own (the learner binds ``policy.table`` itself)
+    @property
+    def row_max(self) -> list[float]:
+        return self.table.row_max
+
+    @property
+    def row_greedy(self) -> list[int]:
+        return self.table.row_greedy
+
+    @property
+    def row_ties(self) -> list[int]:
+        return self.table.row_ties
+
+    @property
+    def _tied(self) -> list[array | None]:
+        return self.table.tied
 
     def _tied_actions(self, cell: int) -> array:
-        """The maximal actions of ``cell`` in increasing order (a long row's; built when first needed)."""
-        tied = self._tied[cell]
-        if tied is None:
-            tied = self._tied[cell] = array("q", np.flatnonzero(self.q_values[cell] == self.row_max[cell]).tolist())
-        return tied
+        return self.table.tied_actions(cell)
 
     def write(self, cell: int, action: int, value: float, old: float | None = None) -> None:
-        """Set ``Q(cell, action)`` and keep the row's cache exact (``old``: its current value, if the caller
-        has it at hand)."""
-        if old is None:
-            old = self.q_values.item(cell, action)
-        self.q_values[cell, action] = value
-        best = self.row_max[cell]
-        if value > best:
-            self.row_max[cell], self.row_greedy[cell], self.row_ties[cell] = value, action, 1
-            self._tied[cell] = None
-        elif value == best:
-            if old != best:
-                self.row_ties[cell] += 1
-                self.row_greedy[cell] = min(self.row_greedy[cell], action)
-                if (tied := self._tied[cell]) is not None:
-                    bisect.insort(tied, action)
-        elif old == best:  # a maximal entry went down
-            if self.row_ties[cell] == 1:
-                self._rescan(cell)
-            elif self._long_rows:  # the others keep the maximum: drop this one from the ordered maximal actions
-                tied = self._tied_actions(cell)
-                if len(tied) == self.row_ties[cell]:  # built before this write: it still lists the action
-                    del tied[bisect.bisect_left(tied, action)]
-                self.row_greedy[cell], self.row_ties[cell] = tied[0], len(tied)
-            elif action == self.row_greedy[cell]:
-                self._rescan(cell)
-            else:
-                self.row_ties[cell] -= 1
+        """Set ``Q(cell, action)`` and keep the row's cache exact (:meth:`RowCache.write`)."""
+        self.table.write(cell, action, value, old)
 
     def sample_greedy(self, cell: int, rng: np.random.Generator) -> int:
-        """A greedy action of ``cell``, uniform among tied maxima."""
-        n_ties = self.row_ties[cell]
-        if n_ties == 1:
-            return self.row_greedy[cell]
-        pick = int(rng.integers(n_ties))
-        if n_ties == self._n_actions:  # every action is maximal: the pick-th of them is action pick
-            return pick
-        if self._long_rows:
-            tied = self._tied[cell]
-            return (self._tied_actions(cell) if tied is None else tied)[pick]
-        best = self.row_max[cell]  # a short row: scanning a list beats numpy's call overhead
-        for action, value in enumerate(self.q_values[cell].tolist()):
-            if value == best:
-                if pick == 0:
-                    return action
-                pick -= 1
-        raise AssertionError("row_ties out of date")  # unreachable while the cache is exact
+        """A greedy action of ``cell``, uniform among tied maxima (:meth:`RowCache.sample_greedy`)."""
+        return self.table.sample_greedy(cell, rng)
 
     def set_q_values(self, values: np.ndarray) -> None:
         """Replace the whole table (same shape) and refresh the cache."""
@@ -269,7 +317,7 @@ class TabularPolicy(BasePolicy):
     def greedy_indices(self, cells: np.ndarray) -> np.ndarray:
         """Greedy table action index of each cell (ties broken by ``tie_break``; cells without evidence as
         ``uninformed_action`` says)."""
-        choose = self.row_greedy.__getitem__ if self.tie_break == "first" else self.most_visited_greedy
+        choose = self.table.row_greedy.__getitem__ if self.tie_break == "first" else self.most_visited_greedy
         if self.greedy_pessimism:
             choose = self.pessimistic_greedy
         if self.uninformed_action == "demonstrated":
@@ -298,16 +346,17 @@ class TabularPolicy(BasePolicy):
     def most_visited_greedy(self, cell: int) -> int:
         """Among the maximal actions of ``cell`` (within ``tie_tolerance``), the one updated most often (the
         first of those)."""
-        n_ties = self.row_ties[cell]
-        if n_ties == 1 and not self.tie_tolerance:
-            return self.row_greedy[cell]
-        if self._long_rows and not self.tie_tolerance:  # exact ties: the ordered maximal actions are kept
-            if n_ties == self.codec.n_actions:
-                return int(np.argmax(self.visits[cell]))
-            tied = np.array(self._tied_actions(cell), dtype=np.int64)  # a copy: the array may shrink later
+        table, tolerance = self.table, self.tie_tolerance
+        n_ties = table.row_ties[cell]
+        if n_ties == 1 and not tolerance:
+            return table.row_greedy[cell]
+        if table.long_rows and not tolerance:  # exact ties: the ordered maximal actions are kept
+            if n_ties == table.n_actions:
+                return int(np.argmax(table.visits[cell]))
+            tied = np.array(table.tied_actions(cell), dtype=np.int64)  # a copy: the array may shrink later
         else:
-            tied = np.flatnonzero(self.q_values[cell] >= self.row_max[cell] - self.tie_tolerance)
-        return int(tied[np.argmax(self.visits[cell, tied])])
+            tied = np.flatnonzero(table.q_values[cell] >= table.row_max[cell] - tolerance)
+        return int(tied[np.argmax(table.visits[cell, tied])])
 
     def env_actions(self, indices: np.ndarray, vectorized: bool) -> np.ndarray:
         """Table indices → the env's action format (batched if the observation was)."""

@@ -8,14 +8,16 @@ numpy would return, with numpy's own algorithms, so every draw, and the generato
 the one ``Generator`` itself gives (``tests/test_random_stream.py`` checks mixed sequences against it):
 
 - ``random()``: numpy's ``next_double``, ``(word >> 11) · 2⁻⁵³``;
-- ``integers(low, high)`` with ``high − low ≤ 2³²``: Lemire's bounded draw on 32-bit halves, as numpy's
+- ``integers(low, high)`` with ``high − low < 2³² − 1``: Lemire's bounded draw on 32-bit halves, as numpy's
   ``buffered_bounded_lemire_uint32``, with PCG64's one-half buffer (``has_uint32``/``uinteger``) kept here;
   a span of one draws nothing, as in numpy.
 
-Anything else — another call, a ``size``, a ``dtype``, a wider span, ``bit_generator`` — first hands the
-generator back its exact state (the words not yet used are rewound with ``PCG64.advance``), then is numpy's
-own. The next fast draw reads the state afresh, so using the generator directly in between is safe. Only a
-reference to ``bit_generator`` kept across fast draws would see a state the stream has moved past.
+Anything else — a ``size``, a ``dtype``, a wider span, ``bit_generator``, any other call through
+``generator`` — first hands the generator back its exact state (the words not yet used are rewound with
+``PCG64.advance``), then is numpy's own. The next fast draw reads the state afresh, so using the generator
+directly in between is safe. Only a reference to ``bit_generator`` kept across fast draws would see a state
+the stream has moved past. (There is no ``__getattr__`` forwarding the rest: on Python 3.11 a class with one
+loses the specialised attribute look-ups its draws live on.)
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ class RandomStream:
     """A PCG64 ``numpy.random.Generator`` whose scalar ``random()`` and ``integers()`` are drawn in blocks.
 
     Draws equal the generator's own; ``integers`` returns a Python ``int`` (numpy returns an equal
-    ``np.int64``). Every other attribute is the generator's, after handing it its exact state back.
+    ``np.int64``). For any other call, use :attr:`generator`.
 
     :param generator: the generator to draw from (its bit generator must be ``PCG64``)
     """
@@ -84,10 +86,10 @@ class RandomStream:
         self._has_half, self._half = 1, word >> 32
         return word & _UINT32
 
-    def random(self, *args: Any, **kwargs: Any) -> float:
-        """A float in [0, 1), as ``Generator.random()``."""
-        if args or kwargs:
-            return self.generator.random(*args, **kwargs)
+    def random(self, size: Any = None, dtype: Any = None, out: Any = None) -> Any:
+        """A float in [0, 1), as ``Generator.random()``; with any argument, numpy's own call."""
+        if size is not None or dtype is not None or out is not None:
+            return self.generator.random(size, np.float64 if dtype is None else dtype, out)
         pos = self._pos
         if pos == BLOCK:
             self._refill()
@@ -95,23 +97,23 @@ class RandomStream:
         self._pos = pos + 1
         return (self._block[pos] >> 11) * _TWO_POW_MINUS_53
 
-    def integers(self, low: Any, high: Any = None, *args: Any, **kwargs: Any) -> Any:
-        """An int in [low, high) (``[0, low)`` when ``high`` is None), as ``Generator.integers``."""
+    def integers(self, low: Any, high: Any = None, size: Any = None, dtype: Any = None, endpoint: bool = False) -> Any:
+        """An int in [low, high) (``[0, low)`` when ``high`` is None), as ``Generator.integers``; for a span
+        over 2³² − 1, or with ``size``, ``dtype`` or ``endpoint``, numpy's own call (and its errors)."""
         if high is None:
             low, high = 0, low
-        if args or kwargs or type(low) is not int or type(high) is not int or not 0 < high - low <= 1 << 32:
-            return self.generator.integers(low, high, *args, **kwargs)  # numpy's own, and its errors
-        span = high - low
-        if span == 1:  # numpy draws nothing for a single value
-            return low
-        if span == 1 << 32:
-            return low + self._next_uint32()
-        scaled = self._next_uint32() * span
-        if (scaled & _UINT32) < span:  # rejection, to remove the bias (numpy's threshold)
-            threshold = ((1 << 32) - span) % span
-            while (scaled & _UINT32) < threshold:
+        if type(low) is int and type(high) is int and size is None and dtype is None and not endpoint:
+            span = high - low
+            if 1 < span < _UINT32:
                 scaled = self._next_uint32() * span
-        return low + (scaled >> 32)
+                if (scaled & _UINT32) < span:  # rejection, to remove the bias (numpy's threshold)
+                    threshold = ((1 << 32) - span) % span
+                    while (scaled & _UINT32) < threshold:
+                        scaled = self._next_uint32() * span
+                return low + (scaled >> 32)
+            if span == 1:  # numpy draws nothing for a single value
+                return low
+        return self.generator.integers(low, high, size, np.int64 if dtype is None else dtype, endpoint)
 
     # ------------------------------------------------------------------ the generator itself
     @property
@@ -130,8 +132,3 @@ class RandomStream:
     @property
     def bit_generator(self) -> np.random.BitGenerator:
         return self.generator.bit_generator
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("_"):
-            raise AttributeError(name)
-        return getattr(self.generator, name)

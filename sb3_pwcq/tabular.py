@@ -375,14 +375,14 @@ class TabularAlgorithm(BaseAlgorithm):
 
     def _update(self, cell: int, action: int, target: float) -> None:
         """One application of the rule to ``Q(cell, action)`` toward ``target``."""
-        policy = self.policy
-        q = policy.q_values.item(cell, action)
-        visits = policy.visits
+        table = self.policy.table
+        q = table.q_values.item(cell, action)
+        visits = table.visits
         n = visits.item(cell, action)
         alpha = self._current_lr
         if self.visit_decay and self.rule.uses_step_size:
             alpha /= (1.0 + n) ** self.visit_decay
-        policy.write(cell, action, target if n == 0 and self._replace_first else self.rule(q, target, alpha), q)
+        table.write(cell, action, target if n == 0 and self._replace_first else self.rule(q, target, alpha), q)
         visits[cell, action] = n + 1
         self._n_updates += 1
         self._log_updates += 1
@@ -393,7 +393,9 @@ class TabularAlgorithm(BaseAlgorithm):
         """Pop the on-line collector's segment and update it toward ``return + γ^N max Q(next_cell, ·)``
         (no bootstrap on termination)."""
         cell, action, ret, discount, steps = self.collector.pop(env_index)
-        self._apply_segment(cell, action, ret, discount, steps, None if terminated else self.policy.row_max[next_cell])
+        self._apply_segment(
+            cell, action, ret, discount, steps, None if terminated else self.policy.table.row_max[next_cell]
+        )
 
     def _apply_segment(
         self, cell: int, action: int, ret: float, discount: float, steps: int, bootstrap: float | None
@@ -486,7 +488,7 @@ class TabularAlgorithm(BaseAlgorithm):
         held, n_envs = collector.held, self.n_envs
         for i in range(n_envs):
             if held[i] < 0:
-                greedy = policy.sample_greedy(cells[i], rng)
+                greedy = policy.table.sample_greedy(cells[i], rng)
                 collector.begin(i, cells[i], self.explorer.choose(greedy, self.exploration_rate, rng))
         actions = policy.codec.to_env_from_list(held)
         env.step_async(actions)
@@ -534,14 +536,19 @@ class TabularAlgorithm(BaseAlgorithm):
         and no segment is left open between steps.
         """
         env, policy, collector, rng = self.env, self.policy, self.collector, self._rng
-        buffer, held, observe, apply_segment = env.observation_buffer, collector.held, self._observe, self._apply_segment
-        row_max, reached, one_step = policy.row_max, self._reached, getattr(collector, "one_step", None)
+        buffer, held, observe, apply_segment = (
+            env.observation_buffer,
+            collector.held,
+            self._observe,
+            self._apply_segment,
+        )
+        row_max, reached, one_step = policy.table.row_max, self._reached, getattr(collector, "one_step", None)
         if self._update_chain_replaced():
             one_step = None
         batch_cell, to_env, sample_greedy, choose = (
             policy.grid.batch_cell,
             policy.codec.to_env_from_list,
-            policy.sample_greedy,
+            policy.table.sample_greedy,
             self.explorer.choose,
         )
         env_rows = policy.codec.env_rows

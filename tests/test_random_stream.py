@@ -44,7 +44,7 @@ def test_every_draw_and_the_state_equal_numpys(seed: int) -> None:
         if name == "let_go":
             assert stream.bit_generator.state == numpy_generator.bit_generator.state
         elif name == "numpy_call":  # a call the stream does not make itself: numpy's, on the exact state
-            np.testing.assert_array_equal(stream.standard_normal(3), numpy_generator.standard_normal(3))
+            np.testing.assert_array_equal(stream.generator.standard_normal(3), numpy_generator.standard_normal(3))
         else:
             ours, theirs = getattr(stream, name)(*args), getattr(numpy_generator, name)(*args)
             assert ours == theirs and type(ours) in (int, float, np.int64), (name, args)
