@@ -68,9 +68,10 @@ class EpsilonGreedy:
                 raise ValueError(f"exploration_delta={delta!r}: each δ must be an int ≥ 0 (index units).")
         self.delta = [int(d) for d in deltas]
         self._strides = [int(s) for s in np.cumprod([1, *self.nvec[::-1]])[-2::-1]]
-        # each table index's draw bounds, precomputed for the per-step path (not kept for huge spaces)
-        cached = self.n_actions <= MAX_CACHED_ACTIONS
-        self._bounds_table = [self._bounds(row) for row in np.asarray(actuator_table).tolist()] if cached else None
+        # each table index's draw bounds, kept once first drawn (not for huge spaces)
+        self._bounds_table: list[list[tuple[int, int, int, int]] | None] | None = (
+            [None] * self.n_actions if self.n_actions <= MAX_CACHED_ACTIONS else None
+        )
 
     def _bounds(self, centers: list[int]) -> list[tuple[int, int, int, int]]:
         """Per actuator, its draw around its index ``centers[k]``: ``(stride, low, high, n)``, the new index being
@@ -96,7 +97,11 @@ class EpsilonGreedy:
         if self.delta is None:
             return int(rng.integers(self.n_actions))
         table = self._bounds_table
-        bounds = table[greedy] if table is not None else self._bounds(self.actuator_table[greedy].tolist())
+        bounds = None if table is None else table[greedy]
+        if bounds is None:
+            bounds = self._bounds(self.actuator_table[greedy].tolist())
+            if table is not None:
+                table[greedy] = bounds
         if self.actuators == "one":
             return self._move_one(greedy, bounds, rng)
         index = 0
