@@ -16,8 +16,11 @@ done directly:
   aliasing), goes through ``deepcopy`` itself. So the copy is exact for every env; nothing is assumed about
   whether an env reuses its dicts.
 
-``step_wait`` is ``DummyVecEnv``'s, statement for statement, with these copies and the loop's attribute
-look-ups bound once. All else is ``DummyVecEnv``.
+``step_wait`` is ``DummyVecEnv``'s, statement for statement, with these copies. All else is ``DummyVecEnv``.
+
+One addition, :meth:`ArrayCopyDummyVecEnv.step_lent`, steps a one-env VecEnv for a caller that keeps
+nothing past the step (a tabular ``learn()`` without a callback): the buffers end as ``step_wait`` leaves
+them, but no copy is handed out, so the caller copies what it keeps.
 """
 
 from __future__ import annotations

@@ -9,15 +9,20 @@ choice against its definition. ``tests/test_bit_identity.py`` checks the same en
 from __future__ import annotations
 
 from copy import deepcopy
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
+from stable_baselines3.common.monitor import Monitor
 
+import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
+from sb3_pwcq import PWCQLB, QLearning
 from sb3_pwcq.exploration import EpsilonGreedy
 from sb3_pwcq.grid import ActionCodec, StateGrid
 from sb3_pwcq.policies import TabularPolicy
-from sb3_pwcq.vec_env import copy_infos
+from sb3_pwcq.vec_env import ArrayCopyDummyVecEnv, copy_infos
 
 ARRAY = np.arange(3.0)
 INFOS = [
@@ -95,6 +100,7 @@ def test_the_unrolled_2d_cell_lookup_is_the_vectorised_one() -> None:
     assert grid.cell_list(observations) == grid.cells(observations).tolist()
     for row in observations[:50]:
         assert grid.cell_list(row[None]) == grid.cells(row[None]).tolist()
+        assert grid.batch_cell(row[None]) == grid.cells(row[None]).item()
     with pytest.raises(ValueError, match="NaN"):
         grid.cell_list(np.array([[1.0, np.nan]]))
 
@@ -131,3 +137,86 @@ def test_the_precomputed_windows_draw_as_the_per_actuator_spec(circular, delta) 
             for actuator, (stride, center) in enumerate(zip(explorer._strides, centers, strict=True))
         )
         assert explorer.explore(greedy, ours) == expected
+
+
+def by_value(info: dict) -> str:
+    """An info dict by value, without ``Monitor``'s wall-clock episode time."""
+    episode = {k: v for k, v in info.get("episode", {}).items() if k != "t"}
+    return repr({**info, "episode": episode})
+
+
+def stepped_states(vec_env: ArrayCopyDummyVecEnv) -> tuple:
+    """What a VecEnv keeps between steps: its buffers, infos and reset infos (by value)."""
+    return (
+        vec_env.observation_buffer.tolist(),
+        vec_env.buf_rews.tolist(),
+        vec_env.buf_dones.tolist(),
+        [by_value(info) for info in vec_env.buf_infos],
+        repr(vec_env.reset_infos),
+    )
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "actions"),
+    [
+        ("OmniRobotGoToBall-v0", {"max_episode_steps": 5}, [[[5, 12, 4]], [[2, 0, 4]]]),  # dones by the time limit
+        ("FrozenLake-v1", {}, [[1], [2]]),  # dones by falling into a hole or reaching the goal
+    ],
+)
+def test_step_lent_leaves_the_vecenv_as_step_wait_does(env_id: str, kwargs: dict, actions: list) -> None:
+    lent, waited = (ArrayCopyDummyVecEnv([lambda: Monitor(gym.make(env_id, **kwargs))]) for _ in range(2))
+    for vec_env in (lent, waited):
+        vec_env.seed(3)
+        vec_env.reset()
+    dones = 0
+    for step in range(40):
+        action = np.array(actions[step % 2])  # a batch of one
+        reward, done, info = lent.step_lent(action)
+        waited.step_async(action)
+        _, rewards, waited_dones, infos = waited.step_wait()
+        assert (reward, done) == (rewards.item(0), bool(waited_dones[0])) and by_value(info) == by_value(infos[0])
+        assert stepped_states(lent) == stepped_states(waited)
+        dones += done
+    assert dones >= 3
+
+
+class RecordingClose(QLearning):
+    """Replaces a link of the update chain (as a benchmark's variant would): the lent loop must call it."""
+
+    def _close_segment(self, next_cell: int, terminated: bool, env_index: int = 0) -> None:
+        self.closed = getattr(self, "closed", 0) + 1
+        super()._close_segment(next_cell, terminated, env_index)
+
+
+def learned(algo_class: type, callback: Any, env_id: str = "OmniRobotGoToBall-v0") -> tuple:
+    """One learn() of 600 steps (three 200-step episodes at most); everything it leaves behind, by value."""
+    model = algo_class(gym.make(env_id), seed=4)
+    model.learn(600, callback=callback, log_interval=1)
+    return (
+        model.q_table.tobytes(),
+        model.policy.visits.tobytes(),
+        model._rng.bit_generator.state,
+        model._last_obs.tobytes(),
+        model._last_episode_starts.tolist(),
+        [(episode["r"], episode["l"]) for episode in model.ep_info_buffer],
+        model.exploration_rate,
+        model.num_timesteps,
+        model._episode_num,
+        model.collector.held,
+        {k: v for k, v in model.logger.name_to_value.items() if k != "time/fps"},
+    )
+
+
+def keep_going(_locals: dict, _globals: dict) -> bool:
+    return True  # a callback: learn() takes the VecEnv's step_wait, with its copies
+
+
+@pytest.mark.parametrize("algo_class", [QLearning, PWCQLB, RecordingClose])
+def test_the_lent_loop_learns_what_the_callback_loop_learns(algo_class: type) -> None:
+    assert learned(algo_class, None) == learned(algo_class, keep_going)
+
+
+def test_the_lent_loop_calls_a_replaced_link_of_the_update_chain() -> None:
+    model = RecordingClose(gym.make("OmniRobotGoToBall-v0"), seed=4)
+    model.learn(50)
+    assert model.closed == 50
