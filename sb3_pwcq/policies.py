@@ -5,7 +5,8 @@ the learner works on numpy views of the same memory (``q_values``, ``visits``), 
 touches torch and nothing is copied.
 
 Each row's maximum, first maximal action and number of maximal actions are cached (``row_max``,
-``row_greedy``, ``row_ties``) and kept exact by :meth:`TabularPolicy.write`, so choosing an action and
+``row_greedy``, ``row_ties``, in the policy's :class:`RowCache` ``policy.table``) and kept exact by
+:meth:`RowCache.write`, so choosing an action and
 bootstrapping cost a list lookup instead of a reduction over the row (1296 actions on the robot). A long row
 also keeps, once a draw among its tied maxima needs them, its maximal actions in increasing order, so that
 draw is an index rather than a scan of the row. All writes go through ``write`` or ``set_q_values``; that is
