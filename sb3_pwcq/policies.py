@@ -250,13 +250,6 @@ class TabularPolicy(BasePolicy):
     def row_ties(self) -> list[int]:
         return self.table.row_ties
 
-    @property
-    def _tied(self) -> list[array | None]:
-        return self.table.tied
-
-    def _tied_actions(self, cell: int) -> array:
-        return self.table.tied_actions(cell)
-
     def write(self, cell: int, action: int, value: float, old: float | None = None) -> None:
         """Set ``Q(cell, action)`` and keep the row's cache exact (:meth:`RowCache.write`)."""
         self.table.write(cell, action, value, old)

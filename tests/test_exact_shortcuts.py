@@ -72,8 +72,8 @@ def test_the_ordered_tied_actions_of_a_long_row_stay_exact(seed: int) -> None:
             row = policy.q_values[c]
             assert policy.row_max[c] == row.max() and policy.row_greedy[c] == row.argmax()
             assert policy.row_ties[c] == np.count_nonzero(row == row.max())
-            if policy._tied[c] is not None:
-                assert list(policy._tied[c]) == np.flatnonzero(row == row.max()).tolist()
+            if policy.table.tied[c] is not None:
+                assert list(policy.table.tied[c]) == np.flatnonzero(row == row.max()).tolist()
         if rng.random() < 0.5:  # draws build the arrays, which later writes must keep exact
             assert policy.sample_greedy(cell, ours) == reference_draw(policy.q_values[cell], theirs)
 
