@@ -29,7 +29,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from throughput import ALGORITHMS, ROBOT  # benchmarks/throughput.py: the five algorithms, the robot's id
+from throughput import ALGORITHMS, ROBOT, random_steps  # benchmarks/throughput.py: the algorithms, the robot, its loop
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
 from sb3_pwcq.presets import load_preset
@@ -103,10 +103,7 @@ def bare_us(episodes: list[Episode], robot: gym.Env, steps: int) -> float:
     env.reset(seed=0)
     env.action_space.seed(0)
     start = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
+    random_steps(env, steps)
     return (time.perf_counter() - start) / steps * 1e6
 
 

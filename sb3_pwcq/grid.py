@@ -234,7 +234,7 @@ class ActionCodec:
         self.actuator_table = np.stack(np.unravel_index(np.arange(self.n_actions), self.nvec), axis=1)
         self._env_table = self.actuator_table + self.start
         #: each index's env action as a one-row batch, copied out by the per-step path (not for huge spaces)
-        self.env_rows = (
+        self._env_rows = (
             None
             if self.n_actions > MAX_CACHED_ACTIONS
             else [
@@ -253,8 +253,8 @@ class ActionCodec:
         """As :meth:`to_env`, from a list of indices (the per-step loop's fast path)."""
         if self.is_identity:
             return np.array(indices, dtype=np.int64)
-        if len(indices) == 1 and self.env_rows is not None:  # one env: a copy of its row, not a fancy index
-            return self.env_rows[indices[0]].copy()
+        if len(indices) == 1 and self._env_rows is not None:  # one env: a copy of its row, not a fancy index
+            return self._env_rows[indices[0]].copy()
         return self.to_env(np.array(indices, dtype=np.int64))
 
     def to_index(self, env_actions: np.ndarray) -> np.ndarray:

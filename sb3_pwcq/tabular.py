@@ -551,7 +551,6 @@ class TabularAlgorithm(BaseAlgorithm):
             policy.table.sample_greedy,
             self.explorer.choose,
         )
-        env_rows = policy.codec.env_rows
         cell, last_done, stepped = self._last_cells[0], None, False
         try:
             while self.num_timesteps < total_timesteps:
@@ -561,9 +560,7 @@ class TabularAlgorithm(BaseAlgorithm):
                     if held[0] < 0:
                         collector.begin(0, cell, choose(sample_greedy(cell, rng), self.exploration_rate, rng))
                     action = held[0]
-                # the action as a batch of one: a copy of its precomputed row (what to_env_from_list returns)
-                actions = to_env([action]) if env_rows is None else env_rows[action].copy()
-                reward, done, info = env.step_lent(actions)
+                reward, done, info = env.step_lent(to_env([action]))
                 stepped = True
                 next_cell = batch_cell(buffer)
                 if one_step is not None:
