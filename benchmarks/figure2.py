@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_pwcq.reproduce import ENVS, LATE_EPISODE, TIME_LIMIT, first_within, grid_report, main
+from sb3_pwcq.reproduce import LATE_EPISODE, TIME_LIMIT, first_within, grid_report, main
 from sb3_pwcq.stats import Interval
+from sb3_pwcq_envs import ANY_BEARING_IDS, KICKOFF_IDS
 
-STATIONARY, FAULTY = ENVS
+STATIONARY, FAULTY = KICKOFF_IDS  # the paper's task: the one its numbers were measured on
 #: Figure 2 of the paper (the real robot, 3 runs), read from its text
 PAPER = {
     "sub_optimal": "≈ 152 steps",
@@ -35,7 +36,7 @@ PAPER = {
 
 
 def paper_table(data: Path) -> str:
-    """The paper's numbers beside the grid's."""
+    """The paper's numbers beside the grid's, on the paper's task (the kick-off start)."""
     report = grid_report(data)
     refs = report.references[STATIONARY]
 
@@ -78,14 +79,16 @@ def decided_better(interval: Interval) -> bool:
 
 def safe_improvement_bars(data: Path) -> str:
     """Issue 18's bars on the reported seeds, each with what the grid, the own-robot references and the main
-    job measured, and whether it is met."""
+    job measured, and whether it is met: on the any-bearing task, where they were set (its grid, and the main
+    job as it then ran, in ``data/main-job-any-bearing/``)."""
     from nonstationary_references import seed_gaps_interval  # benchmarks/: the own-robot references
 
-    report = grid_report(data)
-    ours = report.summary("pwcqlb", STATIONARY)
+    stationary, envs = ANY_BEARING_IDS[0], ANY_BEARING_IDS
+    report = grid_report(data, ANY_BEARING_IDS)
+    ours = report.summary("pwcqlb", stationary)
     rate = ours.timeout_rate
-    demonstrator = report.references[STATIONARY]["sub_optimal"]
-    vs = {(than, env): report.improvement("pwcqlb", than, env).timeouts for than in ("q", "qlb") for env in ENVS}
+    demonstrator = report.references[stationary]["sub_optimal"]
+    vs = {(than, env): report.improvement("pwcqlb", than, env).timeouts for than in ("q", "qlb") for env in envs}
     own = json.loads((data / "nonstationary-references.json").read_text())
     pooled = {
         key: statistics.mean(s for row in own["seeds"] for s in row[key])
@@ -93,18 +96,18 @@ def safe_improvement_bars(data: Path) -> str:
     }
     pooled_gap = (pooled["sub_optimal"] - pooled["learned"]) / (pooled["sub_optimal"] - pooled["expert"])
     per_seed = seed_gaps_interval(own)
-    job = np.loadtxt(data / "main-job" / "exploit.csv", delimiter=",", skiprows=1, usecols=2)[-10:]  # steps
+    job = np.loadtxt(data / "main-job-any-bearing" / "exploit.csv", delimiter=",", skiprows=1, usecols=2)[-10:]  # steps
     clean = sum(
         not any(row["steps"] >= TIME_LIMIT and row["learning_episodes"] > LATE_EPISODE for row in run["trials"])
-        for run in report.mine("pwcqlb", STATIONARY)
+        for run in report.mine("pwcqlb", stationary)
     )
-    runs = len(report.mine("pwcqlb", STATIONARY))
+    runs = len(report.mine("pwcqlb", stationary))
 
     def verdict(met: bool) -> str:
         return "met" if met else "missed"
 
     def both(than: str) -> str:
-        return " / ".join(vs[(than, env)].format(2) for env in ENVS)
+        return " / ".join(vs[(than, env)].format(2) for env in envs)
 
     iqm_met, upper_met = ours.iqm.value <= 90, ours.iqm.high < demonstrator
     rows = [
@@ -122,12 +125,12 @@ def safe_improvement_bars(data: Path) -> str:
         (
             "fewer late timeouts than Q-learning, P(PWC-Q_LB better) above 0.5: stationary / non-stationary",
             both("q"),
-            verdict(all(decided_better(vs[("q", env)]) for env in ENVS)),
+            verdict(all(decided_better(vs[("q", env)]) for env in envs)),
         ),
         (
             "fewer late timeouts than Q_LB: stationary / non-stationary",
             both("qlb"),
-            verdict(all(decided_better(vs[("qlb", env)]) for env in ENVS)),
+            verdict(all(decided_better(vs[("qlb", env)]) for env in envs)),
         ),
         (
             "non-stationary: half the gap between the controllers on the learner's own drained, faulted robot",

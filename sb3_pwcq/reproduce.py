@@ -68,8 +68,9 @@ from sb3_pwcq.scaleout import (
     replacing,
     write_text_atomically,
 )
+from sb3_pwcq_envs import ANY_BEARING_IDS, KICKOFF_IDS
 
-ENVS = ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0")
+ENVS = KICKOFF_IDS  #: the default grid: the paper's task (the kick-off start) on the stationary and the faulty robot
 ALGOS = ("q", "qhat", "qlb", "pwcq", "pwcqlb")
 LABELS = {
     "q": "Q-learning",
@@ -608,49 +609,75 @@ def ablation_names(runs: Sequence[dict[str, Any]]) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- the docs' tables
-# ``benchmarks/tables.py`` makes them from the committed copy of a grid's data (``write_grid_data``):
-# ``sb3-pwcq reproduce --out results/figure2 --results docs/results`` copies it there and writes them.
-FIGURE2_DATA = "figure2"  #: the grid's folder in the docs' data
+# ``benchmarks/tables.py`` makes them from the committed copy of a grid's data (``write_grid_data``), one folder per
+# task: ``cp results/figure2/{trials.csv,runs.csv,references.json} docs/results/data/figure2-kickoff/``.
+#: each task's grid folder in the docs' data: the paper's task (the default grid) and the any-bearing one
+FIGURE2_DATA = {KICKOFF_IDS: "figure2-kickoff", ANY_BEARING_IDS: "figure2"}
+TASK_LABELS = {KICKOFF_IDS: "the paper's task (kick-off start)", ANY_BEARING_IDS: "the any-bearing task"}
 
 
-def grid_report(data: Path) -> Report:
-    runs, references = read_grid_data(data / FIGURE2_DATA)
+def grid_report(data: Path, task: tuple[str, str] = KICKOFF_IDS) -> Report:
+    """The Figure 2 grid of ``task`` (its two env ids) from its folder of the docs' data."""
+    runs, references = read_grid_data(data / FIGURE2_DATA[task])
     return Report(runs, references, stats.REPS)
 
 
-def figure2_table(data: Path, env: str = ENVS[0]) -> str:
-    return markdown_table(grid_report(data), ALGOS, [env], "pwcqlb", tested_first=True)
+def task_of(env: str) -> tuple[str, str]:
+    return next(task for task in FIGURE2_DATA if env in task)
+
+
+def figure2_table(data: Path, env: str = KICKOFF_IDS[0]) -> str:
+    return markdown_table(grid_report(data, task_of(env)), ALGOS, [env], "pwcqlb", tested_first=True)
 
 
 def figure2_nonstationary_table(data: Path) -> str:
-    return figure2_table(data, ENVS[1])
+    return figure2_table(data, KICKOFF_IDS[1])
 
 
-def ablations_table(data: Path) -> str:
-    report = grid_report(data)
-    return markdown_table(report, ablation_names(report.runs), ENVS[:1], "pwcqlb", tested_first=False)
+def any_bearing_table(data: Path) -> str:
+    return figure2_table(data, ANY_BEARING_IDS[0])
+
+
+def any_bearing_nonstationary_table(data: Path) -> str:
+    return figure2_table(data, ANY_BEARING_IDS[1])
+
+
+def ablations_table(data: Path, task: tuple[str, str] = KICKOFF_IDS) -> str:
+    report = grid_report(data, task)
+    return markdown_table(report, ablation_names(report.runs), task[:1], "pwcqlb", tested_first=False)
+
+
+def any_bearing_ablations_table(data: Path) -> str:
+    return ablations_table(data, ANY_BEARING_IDS)
 
 
 def headline_table(data: Path) -> str:
-    """The README's table: PWC-Q_LB against Q-learning and the reference controllers on both envs."""
-    report = grid_report(data)
-    header = "| | " + " | ".join(f"{env}: last-10 steps, IQM [95 % CI] | late trials at 200" for env in ENVS) + " |"
-    lines = [header, "|---|" + "---:|---:|" * len(ENVS)]
+    """The README's table: PWC-Q_LB against Q-learning and the reference controllers, on the paper's task and on
+    the any-bearing one, each on the stationary and the faulty robot (one column per env id)."""
+    reports = {env: grid_report(data, task) for task in (KICKOFF_IDS, ANY_BEARING_IDS) for env in task}
+    lines = [
+        "| last-10 steps: IQM [95 % CI] · late trials at 200 | " + " | ".join(f"`{env}`" for env in reports) + " |",
+        "|---|" + "---:|" * len(reports),
+    ]
     for controller, label in (
         ("sub_optimal", "sub-optimal controller (the demonstrator)"),
         ("expert", "expert controller"),
     ):
-        lines.append(f"| {label} | " + " | ".join(f"{report.references[e][controller]:.1f} | —" for e in ENVS) + " |")
+        lines.append(
+            f"| {label} | " + " | ".join(f"{r.references[e][controller]:.1f}" for e, r in reports.items()) + " |"
+        )
     for name in ("q", "pwcqlb"):
         cells = []
-        for env in ENVS:
+        for env, report in reports.items():
             summary = report.summary(name, env)
-            cells += [summary.iqm.format(1), f"{summary.late_timeouts} / {summary.late_trials}"]
+            cells.append(f"{summary.iqm.format(1)} · {summary.late_timeouts} / {summary.late_trials}")
         lines.append(f"| {LABELS[name]} | " + " | ".join(cells) + " |")
-    p = [report.improvement("pwcqlb", "q", env) for env in ENVS]
+    gaps = [report.summary("pwcqlb", env).gap.format(2) for env, report in reports.items()]
+    lines.append("| PWC-Q_LB: gap closed, sub-optimal → expert | " + " | ".join(gaps) + " |")
+    p = [report.improvement("pwcqlb", "q", env) for env, report in reports.items()]
     lines.append(
-        "| P(PWC-Q_LB better than Q-learning): steps / late timeouts | "
-        + " | ".join(f"{i.steps.format(2)} | {i.timeouts.format(2)}" for i in p if i is not None)
+        "| P(PWC-Q_LB better than Q-learning): steps · late timeouts | "
+        + " | ".join(f"{i.steps.format(2)} · {i.timeouts.format(2)}" for i in p if i is not None)
         + " |"
     )
     return "\n".join(lines) + "\n"

@@ -1,10 +1,20 @@
 """Simulated robots for sb3_pwcq: the paper's omnidirectional RoboCup robot going to the ball.
 
-Importing this package registers two gymnasium ids (both with a 200-step ``TimeLimit``):
+Importing this package registers four gymnasium ids (each with a 200-step ``TimeLimit``), two tasks
+on two robots:
 
-- ``OmniRobotGoToBall-v0``: the stationary task (noise on, battery drain off, no wheel fault);
-- ``OmniRobotGoToBallNonStationary-v0``: the paper's conditions: the battery drains across
-  episodes and one wheel loses grip (to 0.6) from episode 101 on.
+- ``OmniRobotKickoff-v0``: the paper's task. Every trial starts from the kick-off spot with the ball
+  250 cm away at one bearing (120 deg), the robot's start pose off by the resetting procedure's error
+  (15 cm per axis, 15 deg); noise on, battery drain off, no wheel fault;
+- ``OmniRobotKickoffNonStationary-v0``: the same start on the paper's non-stationary robot: the battery
+  drains across episodes and one wheel loses part of its grip (to 0.8) from episode 101 on;
+- ``OmniRobotGoToBall-v0``: the any-bearing task, harder than the paper's: the robot exactly at the
+  spot, the ball 250 cm away at a uniform random bearing, a new one every trial;
+- ``OmniRobotGoToBallNonStationary-v0``: the any-bearing task with the battery draining and a stronger
+  wheel fault (grip 0.6) from episode 101 on.
+
+How the kick-off start's bearing, error and fault were chosen (from the reference controllers alone):
+``benchmarks/kickoff_start.py``.
 
 It does not import pybullet: the env class is loaded lazily (``sb3_pwcq_envs.OmniRobotGoToBallEnv``
 or ``gym.make``), so the controllers and the action mapping are cheap to import.
@@ -17,10 +27,19 @@ from typing import Any
 import gymnasium
 
 from .actions import action_to_command, command_to_action, validate_action
-from .constants import BATTERY_DRAIN_PER_METER, MAX_EPISODE_STEPS
+from .constants import (
+    BATTERY_DRAIN_PER_METER,
+    KICKOFF_BALL_BEARING_DEG,
+    KICKOFF_FAULT_GRIP,
+    KICKOFF_START_ERROR_CM,
+    KICKOFF_START_ERROR_DEG,
+    MAX_EPISODE_STEPS,
+)
 from .controllers import ExpertController, RushController, SuboptimalController
 
 __all__ = [
+    "ANY_BEARING_IDS",
+    "KICKOFF_IDS",
     "ExpertController",
     "OmniRobotGoToBallEnv",
     "RushController",
@@ -32,13 +51,23 @@ __all__ = [
 
 ENTRY_POINT = "sb3_pwcq_envs.go_to_ball:OmniRobotGoToBallEnv"
 NON_STATIONARY_KWARGS = {"battery_drain": BATTERY_DRAIN_PER_METER, "wheel_fault_after_episodes": 100}
+KICKOFF_KWARGS = {
+    "ball_bearing_deg": KICKOFF_BALL_BEARING_DEG,
+    "start_position_noise_cm": KICKOFF_START_ERROR_CM,
+    "start_heading_noise_deg": KICKOFF_START_ERROR_DEG,
+}
+#: the ids of the paper's task and of the any-bearing task, each on the stationary and the non-stationary robot
+KICKOFF_IDS = ("OmniRobotKickoff-v0", "OmniRobotKickoffNonStationary-v0")
+ANY_BEARING_IDS = ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0")
 
 
 def _register() -> None:
     """Register the ids once, even if this module is imported (or reloaded) twice."""
     specs = {
-        "OmniRobotGoToBall-v0": {},
-        "OmniRobotGoToBallNonStationary-v0": NON_STATIONARY_KWARGS,
+        KICKOFF_IDS[0]: KICKOFF_KWARGS,
+        KICKOFF_IDS[1]: {**KICKOFF_KWARGS, **NON_STATIONARY_KWARGS, "fault_grip": KICKOFF_FAULT_GRIP},
+        ANY_BEARING_IDS[0]: {},
+        ANY_BEARING_IDS[1]: NON_STATIONARY_KWARGS,
     }
     for env_id, kwargs in specs.items():
         if env_id not in gymnasium.envs.registry:

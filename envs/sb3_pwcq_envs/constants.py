@@ -98,7 +98,13 @@ ANGLE_NOISE_DEG = 1.5
 ACTUATOR_NOISE = 0.05
 """1. Std of each wheel's relative speed error, drawn per control step: slip and motor control."""
 FAULT_GRIP = 0.6
-"""1. Grip of a faulty wheel (the paper's anecdote: a wheel losing grip makes the robot drift)."""
+"""1. Grip of a faulty wheel in the any-bearing non-stationary id (the paper's anecdote: a wheel losing
+grip makes the robot drift). Far stronger than the paper's "turn slightly right": kept, so that the
+id's recorded results stay reproducible."""
+KICKOFF_FAULT_GRIP = 0.8
+"""1. Grip of the faulty wheel in ``OmniRobotKickoffNonStationary-v0``, sized to the paper's words by rule 3
+of ``benchmarks/kickoff_start.py`` from the demonstrator alone: the lowest grip (0.05 grid) at which it
+still reaches the ball in every trial after the fault."""
 FAULT_WHEEL = 2
 """Index of the wheel that loses grip by default: the front-right one (at 330 deg). Driving ahead,
 it makes the robot drift right and turn clockwise (forward kinematics: 0.93 of the speed, 0.12
@@ -115,7 +121,21 @@ BATTERY_MIN = 0.5
 
 # --------------------------------------------------------------------------- task
 START_BALL_DISTANCE_CM = 250.0
-"""cm. The paper's start: robot at the kick-off spot, ball at 250 cm."""
+"""cm. The learning trials' ball distance from the robot's start, as in the paper ("the ball which is
+positioned at 250 cm"). The any-bearing ids put the ball there at a uniform random bearing; the kick-off
+ids at one bearing, with the reset's inaccuracy (below)."""
+KICKOFF_BALL_BEARING_DEG = 120.0
+"""deg. The kick-off ids' ball: 250 cm from the kick-off spot at this bearing from the kick-off heading
+(counter-clockwise, to the robot's left). The paper does not give it; chosen by rule 2 of
+``benchmarks/kickoff_start.py`` from the controllers alone: the bearing (15 deg grid, 0-180) at which the
+expert controller takes nearest the paper's best hand-coded 48 steps."""
+KICKOFF_START_ERROR_CM = 15.0
+"""cm. Std, per axis, of the robot's start position about the kick-off spot: the paper's resetting
+procedure's "low accuracy". With ``KICKOFF_START_ERROR_DEG``, chosen by rule 1 of
+``benchmarks/kickoff_start.py``: the error (10k cm, 10k deg) at which the sub-optimal controller's steps
+spread by the paper's "about +-10"."""
+KICKOFF_START_ERROR_DEG = 15.0
+"""deg. Std of the robot's start heading about the kick-off heading (see ``KICKOFF_START_ERROR_CM``)."""
 DEMO_MIN_DISTANCE_CM = 60.0
 """cm. Inner radius of the "ball anywhere within 400 cm" placement: outside the success radius."""
 SUCCESS_DISTANCE_CM = 50.0

@@ -34,9 +34,14 @@ class OmniRobotGoToBallEnv(gym.Env):
     perceived angle is in [-15, 15). Registered ids add a 200-step ``TimeLimit``. Every step's info
     has ``is_success`` (the gymnasium/SB3 convention): True on that terminating step, else False.
 
-    **Reset** robot at the centre facing +x, at rest. ``options``: ``ball_position=(x_cm, y_cm)``
-    places the ball (field coordinates, centre = origin); ``ball_within_cm=R`` draws it uniformly
-    over the ring area between 60 and ``R`` cm; default: 250 cm at a uniform random bearing.
+    **Reset** robot at rest. ``options``: ``ball_position=(x_cm, y_cm)`` places the ball (field
+    coordinates, centre = origin); ``ball_within_cm=R`` draws it uniformly over the ring area between
+    60 and ``R`` cm; with either, the robot is at the centre facing +x. Without options, the trial's
+    start: with ``ball_bearing_deg=None`` (the any-bearing ids) the robot at the centre facing +x and
+    the ball 250 cm away at a uniform random bearing; with a bearing (the kick-off ids, the paper's
+    start) the ball 250 cm from the centre at that bearing in every trial, and the robot at the centre
+    facing +x up to the resetting procedure's inaccuracy, Gaussian errors of std
+    ``start_position_noise_cm`` per axis and ``start_heading_noise_deg``.
     Each reset rebuilds the world (``resetSimulation``), so the same seed on a fresh instance gives
     bit-identical trajectories. All randomness comes from ``self.np_random``.
 
@@ -66,6 +71,9 @@ class OmniRobotGoToBallEnv(gym.Env):
         actuator_noise: float = C.ACTUATOR_NOISE,
         distance_noise_fraction: float = C.DISTANCE_NOISE_FRACTION,
         angle_noise_deg: float = C.ANGLE_NOISE_DEG,
+        ball_bearing_deg: float | None = None,
+        start_position_noise_cm: float = 0.0,
+        start_heading_noise_deg: float = 0.0,
         battery_drain: float = 0.0,
         battery_min: float = C.BATTERY_MIN,
         wheel_fault_after_episodes: int | None = None,
@@ -93,7 +101,13 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.n_substeps = max(1, round(control_dt * physics_hz))
         self.substep_dt = control_dt / self.n_substeps
         self.robot = OmniRobot(max_speed, max_rotation_speed, actuator_noise, battery_drain, battery_min)
-        self.task = GoToBallTask(distance_noise_fraction, angle_noise_deg=angle_noise_deg)
+        self.task = GoToBallTask(
+            distance_noise_fraction,
+            angle_noise_deg=angle_noise_deg,
+            ball_bearing_deg=ball_bearing_deg,
+            start_position_noise_cm=start_position_noise_cm,
+            start_heading_noise_deg=start_heading_noise_deg,
+        )
         self.wheel_fault_after_episodes = wheel_fault_after_episodes
         self.fault_wheel = fault_wheel
         self.fault_grip = fault_grip
@@ -132,8 +146,8 @@ class OmniRobotGoToBallEnv(gym.Env):
         if self.wheel_fault_after_episodes is not None and self.episodes > self.wheel_fault_after_episodes:
             self.inject_wheel_fault()
         self.robot.reset_motion()
-        ball = self.task.place_ball(self.np_random, options)
-        self.physics.build(ball)
+        start = self.task.start(self.np_random, options)
+        self.physics.build(start.ball_xy, start.robot_xy, start.robot_yaw)
         n0, n1 = self.np_random.standard_normal(2).tolist()
         return self._observe(n0, n1)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -20,12 +21,27 @@ def wrap_deg(angle: float) -> float:
     return (angle + 180.0) % 360.0 - 180.0
 
 
+@dataclass(frozen=True)
+class Start:
+    """Where a trial starts: the robot's pose and the ball, in field coordinates (m, rad)."""
+
+    robot_xy: tuple[float, float]
+    robot_yaw: float
+    ball_xy: tuple[float, float]
+
+
 class GoToBallTask:
-    """Where the ball starts, what the camera reports, and when a trial ends.
+    """Where the robot and the ball start, what the camera reports, and when a trial ends.
 
     :param distance_noise_fraction: std of the perceived distance as a fraction of it.
     :param distance_noise_floor_cm: std of the perceived distance at zero distance (cm).
     :param angle_noise_deg: std of the perceived angle (deg).
+    :param ball_bearing_deg: the kick-off start: the ball lies 250 cm from the kick-off spot at this bearing
+        (deg, counter-clockwise from the kick-off heading, +x) in every trial. None: at a uniform random
+        bearing, a new one every trial (the any-bearing task).
+    :param start_position_noise_cm: the resetting procedure's inaccuracy with the kick-off start: the std of
+        the robot's start position about the kick-off spot, per axis (cm).
+    :param start_heading_noise_deg: ... and of its start heading about the kick-off heading (deg).
     """
 
     def __init__(
@@ -33,20 +49,57 @@ class GoToBallTask:
         distance_noise_fraction: float = C.DISTANCE_NOISE_FRACTION,
         distance_noise_floor_cm: float = C.DISTANCE_NOISE_FLOOR_CM,
         angle_noise_deg: float = C.ANGLE_NOISE_DEG,
+        ball_bearing_deg: float | None = None,
+        start_position_noise_cm: float = 0.0,
+        start_heading_noise_deg: float = 0.0,
     ) -> None:
+        if start_position_noise_cm < 0 or start_heading_noise_deg < 0:
+            raise ValueError(
+                f"start_position_noise_cm={start_position_noise_cm} and start_heading_noise_deg="
+                f"{start_heading_noise_deg} are standard deviations: give values >= 0."
+            )
+        if (start_position_noise_cm or start_heading_noise_deg) and ball_bearing_deg is None:
+            raise ValueError(
+                "start_position_noise_cm and start_heading_noise_deg model the reset to the kick-off spot: "
+                "they need the kick-off start (give ball_bearing_deg)."
+            )
         self.distance_noise_fraction = distance_noise_fraction
         self.distance_noise_floor_cm = distance_noise_floor_cm
         self.angle_noise_deg = angle_noise_deg
+        self.ball_bearing_deg = ball_bearing_deg
+        self.start_position_noise_cm = start_position_noise_cm
+        self.start_heading_noise_deg = start_heading_noise_deg
         self._half_x = C.FIELD_LENGTH / 2 + C.FIELD_MARGIN - C.BALL_RADIUS
         self._half_y = C.FIELD_WIDTH / 2 + C.FIELD_MARGIN - C.BALL_RADIUS
 
     # ------------------------------------------------------------------ reset
+    def start(self, rng: np.random.Generator, options: Mapping | None = None) -> Start:
+        """A trial's start. With ``ball_position`` or ``ball_within_cm`` in ``options``, or without
+        ``ball_bearing_deg``: the robot exactly at the kick-off spot facing +x and the ball by
+        :meth:`place_ball`. Otherwise the kick-off start: the ball at its one place, 250 cm from the spot at
+        ``ball_bearing_deg``, and the robot where the resetting procedure left it, the spot and heading
+        plus Gaussian errors (three draws from ``rng``: x, y, heading).
+        """
+        options = options or {}
+        explicit = options.get("ball_position") is not None or options.get("ball_within_cm") is not None
+        if explicit or self.ball_bearing_deg is None:
+            return Start((0.0, 0.0), 0.0, self.place_ball(rng, options))
+        bearing = math.radians(self.ball_bearing_deg)
+        r = C.START_BALL_DISTANCE_CM / 100.0
+        nx, ny, nh = rng.standard_normal(3).tolist()
+        sigma = self.start_position_noise_cm / 100.0
+        robot_xy = (sigma * nx, sigma * ny)
+        return Start(
+            robot_xy, math.radians(self.start_heading_noise_deg) * nh, (r * math.cos(bearing), r * math.sin(bearing))
+        )
+
     def place_ball(self, rng: np.random.Generator, options: Mapping | None = None) -> tuple[float, float]:
         """Ball start ``(x, y)`` in m, the robot being at the centre.
 
         Options: ``ball_position=(x_cm, y_cm)`` puts it there; ``ball_within_cm=R`` draws it
         uniformly over the area of the ring between 60 cm and ``R`` cm (the demonstration
-        phase's "ball anywhere within 400 cm"); default: 250 cm at a uniform random bearing.
+        phase's "ball anywhere within 400 cm"); default: 250 cm at a uniform random bearing (the
+        any-bearing task's start, harder than the paper's kick-off start: see :meth:`start`).
         """
         options = options or {}
         if options.get("ball_position") is not None:

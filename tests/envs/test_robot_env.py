@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import importlib
+import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -24,6 +26,7 @@ from sb3_pwcq_envs.robot import (
 )
 from sb3_pwcq_envs.task import GoToBallTask
 
+ROOT = Path(__file__).resolve().parents[2]
 NOISELESS = {"actuator_noise": 0.0, "distance_noise_fraction": 0.0, "angle_noise_deg": 0.0}
 
 
@@ -54,7 +57,7 @@ def test_import_does_not_import_pybullet() -> None:
 
 def test_ids_registered_once_with_time_limit() -> None:
     importlib.reload(sb3_pwcq_envs)  # a second import must not re-register (no error, same spec)
-    for env_id in ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0"):
+    for env_id in (*sb3_pwcq_envs.KICKOFF_IDS, *sb3_pwcq_envs.ANY_BEARING_IDS):
         spec = gym.spec(env_id)
         assert spec.max_episode_steps == 200
         assert isinstance(spec.entry_point, str)
@@ -295,6 +298,84 @@ def test_invalid_action_raises() -> None:
         with pytest.raises(ValueError, match="action"):
             env.unwrapped.step(bad)
     env.unwrapped.step([1, 2, 3])  # a list of ints is fine
+    env.close()
+
+
+# ---------------------------------------------------------------------------- the two tasks' starts
+def start_poses(env_id: str, n: int, **kwargs) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` consecutive resets: the robot's start poses (x m, y m, yaw rad) and the ball's positions (m)."""
+    env = gym.make(env_id, **kwargs)
+    poses, balls = [], []
+    for episode in range(n):
+        env.reset(seed=7 if episode == 0 else None)
+        poses.append(env.unwrapped.physics.robot_pose())
+        balls.append(env.unwrapped.physics.ball_position())
+    env.close()
+    return np.array(poses), np.array(balls)
+
+
+def test_kickoff_start_one_ball_place_and_the_reset_error() -> None:
+    poses, balls = start_poses("OmniRobotKickoff-v0", 300)
+    bearing = math.radians(C.KICKOFF_BALL_BEARING_DEG)
+    expected_ball = 2.5 * np.array([math.cos(bearing), math.sin(bearing)])
+    np.testing.assert_allclose(balls, np.tile(expected_ball, (300, 1)), atol=1e-6)  # the ball never moves
+    # the robot: about the spot and the kick-off heading, by the reset's error (std of 300 draws: +-8 %)
+    np.testing.assert_allclose(poses.mean(axis=0), 0.0, atol=0.04)
+    np.testing.assert_allclose(poses[:, :2].std(axis=0), C.KICKOFF_START_ERROR_CM / 100.0, rtol=0.15)
+    assert np.degrees(poses[:, 2].std()) == pytest.approx(C.KICKOFF_START_ERROR_DEG, rel=0.15)
+    env = gym.make("OmniRobotKickoff-v0")
+    distances = [env.reset(seed=s)[1]["distance_cm"] for s in range(100)]
+    env.close()
+    assert np.mean(distances) == pytest.approx(250.0, abs=5.0) and 0 < np.std(distances) < 25.0
+
+
+def test_kickoff_start_without_error_and_with_options() -> None:
+    poses, _ = start_poses("OmniRobotKickoff-v0", 3, start_position_noise_cm=0.0, start_heading_noise_deg=0.0)
+    np.testing.assert_allclose(poses, 0.0, atol=1e-9)
+    env = gym.make("OmniRobotKickoff-v0")
+    # the demonstrations' placement and an explicit ball position start the robot exactly at the spot
+    for options in ({"ball_within_cm": 400}, {"ball_position": (0.0, 100.0)}):
+        env.reset(seed=3, options=options)
+        np.testing.assert_allclose(env.unwrapped.physics.robot_pose(), 0.0, atol=1e-9)
+    env.close()
+
+
+def test_any_bearing_start_keeps_its_uniform_bearing() -> None:
+    poses, balls = start_poses("OmniRobotGoToBall-v0", 200)
+    np.testing.assert_allclose(poses, 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.hypot(balls[:, 0], balls[:, 1]), 2.5, atol=1e-6)
+    bearings = np.degrees(np.arctan2(balls[:, 1], balls[:, 0]))
+    assert np.histogram(bearings, bins=4, range=(-180, 180))[0].min() > 30  # every quadrant, ~50 each
+
+
+def test_reset_error_needs_the_kickoff_start_and_is_a_std() -> None:
+    with pytest.raises(ValueError, match="kick-off start"):
+        OmniRobotGoToBallEnv(start_position_noise_cm=5.0)
+    with pytest.raises(ValueError, match=">= 0"):
+        OmniRobotGoToBallEnv(ball_bearing_deg=90.0, start_heading_noise_deg=-1.0)
+
+
+def test_kickoff_constants_are_what_the_rules_choose_from_the_committed_data() -> None:
+    """benchmarks/kickoff_start.py's rules, applied to its committed measurements, give the registered ids."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    kickoff_start = importlib.import_module("kickoff_start")
+    data = ROOT / "docs" / "results" / "data"
+    bearing, scale = kickoff_start.chosen_start(json.loads((data / kickoff_start.CALIBRATION).read_text()))
+    assert (bearing, 10 * scale, 10 * scale) == (
+        C.KICKOFF_BALL_BEARING_DEG,
+        C.KICKOFF_START_ERROR_CM,
+        C.KICKOFF_START_ERROR_DEG,
+    )
+    assert kickoff_start.chosen_grip(json.loads((data / kickoff_start.FAULT).read_text())) == C.KICKOFF_FAULT_GRIP
+    kwargs = gym.spec("OmniRobotKickoffNonStationary-v0").kwargs
+    assert kwargs["fault_grip"] == C.KICKOFF_FAULT_GRIP and kwargs["ball_bearing_deg"] == C.KICKOFF_BALL_BEARING_DEG
+
+
+def test_kickoff_non_stationary_id_has_the_milder_fault() -> None:
+    env = gym.make("OmniRobotKickoffNonStationary-v0")
+    for _ in range(101):
+        env.reset(seed=0)
+    assert min(env.unwrapped.robot.grips) == C.KICKOFF_FAULT_GRIP and env.unwrapped.robot.battery_drain > 0
     env.close()
 
 
