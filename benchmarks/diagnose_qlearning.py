@@ -10,7 +10,9 @@ never at the limit, where the paper's Q-learning "alternate[s] good trials to ba
   and the paper-exact tie rule (the first index: speed 0, "stop") brings the paper's failures back;
 - **step size** — α = 0.05 is too small for an explored action to overtake the demonstrated one in 150
   episodes: then α = 0.3 (the earlier preset's) moves the trials off the teacher;
-- **exploration** — the local ε-greedy never tries what would help: then ordinary ε-greedy does.
+- **exploration** — the local ε-greedy never tries what would help: then ordinary ε-greedy does;
+- **the start** — the observation came from a probe's start, the ball straight ahead (0°) with a smaller
+  start error than the kick-off ids': then Q-learning stays at its teacher there and not on the ids' start.
 
 Each setting runs the unchanged protocol on tuning seeds (never 0–19); its greedy trials after the tenth are
 traced (the model's ``predict`` wrapped: nothing the trial does changes): per step, whether the cell's row is
@@ -24,6 +26,7 @@ demonstrator's most frequent one in that cell.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 from pathlib import Path
 from typing import Any
@@ -38,12 +41,20 @@ from sb3_pwcq.scaleout import process_pool
 
 ENV = "OmniRobotKickoff-v0"
 TIME_LIMIT, LATE_TRIAL = 200, 10  # late: after exploitation trial 10 (learning episode 50)
-SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {  # name: (algorithm, overrides of the preset)
-    "Q-learning, the preset": ("q", {}),
-    "Q-learning, first-index ties (paper-exact)": ("q", {"policy_kwargs": {"tie_break": "first"}}),
-    "Q-learning, α = 0.3": ("q", {"learning_rate": 0.3}),
-    "Q-learning, ordinary ε-greedy": ("q", {"exploration_delta": None}),
-    "PWC-Q_LB, the preset": ("pwcqlb", {}),
+AHEAD = {"ball_bearing_deg": 0.0}
+#: name: (algorithm, overrides of the preset, keyword arguments of the env: another start)
+SETTINGS: dict[str, tuple[str, dict[str, Any], dict[str, float]]] = {
+    "Q-learning, the preset": ("q", {}, {}),
+    "Q-learning, first-index ties (paper-exact)": ("q", {"policy_kwargs": {"tie_break": "first"}}, {}),
+    "Q-learning, α = 0.3": ("q", {"learning_rate": 0.3}, {}),
+    "Q-learning, ordinary ε-greedy": ("q", {"exploration_delta": None}, {}),
+    "Q-learning, ball at 0°": ("q", {}, AHEAD),
+    "Q-learning, ball at 0°, reset error 10 cm / 10°": (
+        "q",
+        {},
+        {**AHEAD, "start_position_noise_cm": 10.0, "start_heading_noise_deg": 10.0},
+    ),
+    "PWC-Q_LB, the preset": ("pwcqlb", {}, {}),
 }
 #: per traced step: what it counts (a key of ``StepShares.counts``) and the table's column
 SHARES = {"tied": "row tied at its max", "floor": "max still at −100", "demonstrated": "the demonstrated action"}
@@ -80,8 +91,8 @@ class StepShares(ExploitationTrials):
 
 def run(job: tuple[str, int]) -> dict[str, Any]:
     name, seed = job
-    algo, overrides = SETTINGS[name]
-    config = TwoPhaseConfig(algo=algo, env_id=ENV, seed=seed, hyperparameters=overrides)
+    algo, overrides, env_kwargs = SETTINGS[name]
+    config = TwoPhaseConfig(algo=algo, env_id=ENV, seed=seed, hyperparameters=overrides, env_kwargs=env_kwargs)
     made: list[StepShares] = []
 
     def protocol(*args: Any, **kwargs: Any) -> StepShares:
@@ -101,8 +112,6 @@ def run(job: tuple[str, int]) -> dict[str, Any]:
 
 
 def diagnosis_table(data: Path) -> str:
-    import json
-
     saved = json.loads((data / "diagnose-qlearning.json").read_text(encoding="utf-8"))
     runs, seeds = saved["runs"], saved["seeds"]
     lines = [
@@ -126,10 +135,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", nargs="+", type=int, default=list(TUNING_SEEDS[:10]))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--settings", nargs="+", choices=list(SETTINGS), default=list(SETTINGS), metavar="NAME")
     parser.add_argument("--results", type=Path, metavar="DIR", help="write DIR/data/diagnose-qlearning.json, its table")
     args = parser.parse_args()
+    data = args.results / "data" / "diagnose-qlearning.json" if args.results else None
+    kept = json.loads(data.read_text())["runs"] if data and data.exists() else []  # other settings' runs stay
+    kept = [r for r in kept if r["name"] not in args.settings and r["seed"] in args.seeds]
     with process_pool(args.workers) as pool:
-        runs = list(pool.map(run, [(name, seed) for name in SETTINGS for seed in args.seeds]))
+        runs = kept + list(pool.map(run, [(name, seed) for name in args.settings for seed in args.seeds]))
     table = "diagnose-qlearning.md", "benchmarks/diagnose_qlearning.py:diagnosis_table"
     print(publish({"seeds": args.seeds, "runs": runs}, "diagnose-qlearning.json", *table, args.results))
 

@@ -5,7 +5,7 @@ Each run is the unchanged protocol (60 sub-optimal demonstrations, 150 learning 
 trial does changes), and so is the greedy policy between them.
 
 1. **How the late timeouts fail** (trials after 10), from each traced trial: where the ball started
-   (behind the robot: |angle| > 90°), and a kind, first that applies: a *stall* (its last 50 steps in one
+   (ahead: |angle| < 45°, side, behind: ≥ 135°), and a kind, first that applies: a *stall* (its last 50 steps in one
    cell), a *two-cell cycle* (two cells), *circling at the ball* (its last 50 steps within 50 cm), a
    *wander without evidence* (half its steps or more in cells whose best value is still the −100 start:
    the table holds nothing there), *other*. And how far the demonstrations' values reach back from the
@@ -43,6 +43,7 @@ from option_sweep import TUNING_SEEDS, parse_setting, print_table  # benchmarks/
 from sb3_pwcq import stats
 from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, reference_steps, run_two_phase
 from sb3_pwcq.protocol import ExploitationTrials
+from sb3_pwcq.reproduce import START_SECTORS, start_sector
 from sb3_pwcq.scaleout import process_pool
 
 ENV = "OmniRobotGoToBall-v0"
@@ -289,11 +290,15 @@ def diagnosis_column(mine: list[dict]) -> list[str]:
         for ring, share in run["reach"].items():
             reach[int(ring)].append(share)
     support = np.array([n for run in mine for n in run["final greedy updates"]])
-    behind = sum(t["ball behind"] for t in timeouts), sum(t["ball behind"] for t in finished)
+    sectors = [collections.Counter(start_sector(t["start"][1]) for t in pick) for pick in (timeouts, trials)]
+    by_start = " / ".join(
+        f"{sectors[0][sector]} of {sectors[1][sector]} ({sectors[0][sector] / max(sectors[1][sector], 1):.0%})"
+        for sector in START_SECTORS
+    )
     return [
         f"{len(timeouts)} of {len(trials)}",
         " / ".join(str(kinds.get(kind, 0)) for kind in KINDS),
-        f"{behind[0]} of {len(timeouts)} / {behind[1]} of {len(finished)}",
+        by_start,
         f"{statistics.mean(wanderers):.0%}" if wanderers else "—",
         ", ".join(f"{statistics.mean(v):.0%}" for _, v in sorted(reach.items())),
         versus(timeouts, finished, "churn", percent=False),
@@ -305,7 +310,8 @@ def diagnosis_column(mine: list[dict]) -> list[str]:
 DIAGNOSIS_ROWS = (
     f"late trials at {TIME_LIMIT}",
     "how they fail (last 50 steps): " + " / ".join(KINDS),
-    "ball behind the robot at the start (\\|angle\\| > 90°): timeouts / finished late trials",
+    "where the ball started (the absolute angle of the trial's first observation): late trials at "
+    f"{TIME_LIMIT} of the late trials from there, " + " / ".join(START_SECTORS),
     "steps of a timeout in cells whose every value is still −100 (the wanderers)",
     "demonstrated cells lifted above −100 by pretraining, by ring 0–4 (< 50, 50–100, 100–200, 200–350, 350–600 cm)",
     "churn: share of a trial's cells whose greedy action changed since the last trial, timeouts / finished; "

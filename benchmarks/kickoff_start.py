@@ -23,8 +23,13 @@ three rules, fixed before any learner ran on the kick-off ids:
     python benchmarks/kickoff_start.py calibrate --results docs/results   # rules 1 and 2 (~4 min, 2 cores)
     python benchmarks/kickoff_start.py fault --results docs/results       # rule 3 (~3 min)
 
-Each writes its per-trial data to ``docs/results/data/`` and its table (``kickoff-calibration.md``,
-``kickoff-fault.md``); ``tests/envs/test_robot_env.py`` checks that ``sb3_pwcq_envs.constants`` holds what the
+Afterwards (a report, not a choice): how much the bearing matters, PWC-Q_LB with the preset on the kick-off
+start at other bearings (the same reset error), beside the controllers' steps there from the calibration:
+
+    python benchmarks/kickoff_start.py bearings --seeds 0 ... 19 --results docs/results   # ~9 min
+
+Each writes its data to ``docs/results/data/`` and its table (``kickoff-calibration.md``, ``kickoff-fault.md``,
+``kickoff-bearings.md``); ``tests/envs/test_robot_env.py`` checks that ``sb3_pwcq_envs.constants`` holds what the
 rules choose from the committed data. The controllers' seeds start at 20,000: no learner's seed.
 """
 
@@ -33,7 +38,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import tempfile
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -41,16 +48,22 @@ from controllers import run_trial  # benchmarks/controllers.py
 from tables import write_table  # benchmarks/tables.py: the docs' generated tables
 
 import sb3_pwcq_envs
+from sb3_pwcq import stats
+from sb3_pwcq.demonstrations import Demonstrations
+from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, run_two_phase
+from sb3_pwcq.reproduce import run_scores
 from sb3_pwcq.scaleout import process_pool
+from sb3_pwcq_envs import KICKOFF_IDS
 from sb3_pwcq_envs import constants as C
 
 PAPER_SUBOPTIMAL, PAPER_EXPERT, PAPER_SPREAD = 152.0, 48.0, 10.0  # steps: the paper's section 4
 BEARINGS = list(range(0, 181, 15))  # deg
 SCALES = [0.5, 1.0, 1.5, 2.0, 2.5]  # k: the reset's error is 10k cm per axis and 10k deg
 GRIPS = [0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95]
+SENSITIVITY_BEARINGS = [0, 45, 90, 135, 180]  # deg: the learner's sensitivity table (the chosen one is in Figure 2)
 SEED = 20_000
 CONTROLLERS = {"sub_optimal": "SuboptimalController", "expert": "ExpertController"}
-CALIBRATION, FAULT = "kickoff-calibration.json", "kickoff-fault.json"
+CALIBRATION, FAULT, BEARINGS_DATA = "kickoff-calibration.json", "kickoff-fault.json", "kickoff-bearings.json"
 
 
 def start_kwargs(bearing: float, scale: float) -> dict[str, float]:
@@ -97,6 +110,21 @@ def fault_outcome(job: tuple[float, int]) -> dict[str, float]:
         "after_fault_steps": [steps for steps, *_ in after],
         "after_fault_successes": sum(success for _, success, *_ in after),
     }
+
+
+def learner_run(job: tuple[float, int, str]) -> dict[str, Any]:
+    """PWC-Q_LB with the preset, the unchanged protocol, on the kick-off start with the ball at ``bearing``."""
+    bearing, seed, demos = job
+    config = TwoPhaseConfig(env_id=KICKOFF_IDS[0], seed=seed, env_kwargs={"ball_bearing_deg": float(bearing)})
+    result = run_two_phase(config, Demonstrations.load(demos), {})
+    return {"name": "pwcqlb", "env": f"{bearing:g}", "seed": seed, "trials": [t.as_row() for t in result.trials]}
+
+
+def record(job: tuple[int, str]) -> str:
+    """One seed's demonstrations (their start does not depend on the bearing: the ball anywhere within 400 cm)."""
+    seed, path = job
+    record_demonstrations(TwoPhaseConfig(env_id=KICKOFF_IDS[0], seed=seed)).save(path)
+    return path
 
 
 # ----------------------------------------------------------------------------- the rules (on the data)
@@ -182,10 +210,35 @@ def fault_table(data: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def bearings_table(data: Path) -> str:
+    saved = json.loads((data / BEARINGS_DATA).read_text(encoding="utf-8"))
+    cells = calibration_cells(json.loads((data / CALIBRATION).read_text(encoding="utf-8")))
+    scale = saved["scale"]
+    seeds = sorted({run["seed"] for run in saved["runs"]})
+    lines = [
+        f"PWC-Q_LB with the preset on the kick-off start with the ball at each bearing (reset error "
+        f"{10 * scale:g} cm, {10 * scale:g}°), seeds {seeds[0]}–{seeds[-1]}, the unchanged protocol; the controllers "
+        f"there from the calibration (rule 1's k = {scale:g}). 95 % stratified bootstrap CIs over runs.",
+        "",
+        "| bearing | sub-optimal | expert | PWC-Q_LB last-10 IQM [CI] | gap closed [CI] | late trials at 200 |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for bearing in saved["bearings"]:
+        references = {c: float(np.mean(cells[(float(bearing), scale, c)])) for c in CONTROLLERS}
+        mine = [run for run in saved["runs"] if run["env"] == f"{bearing:g}"]
+        summary = stats.summarize(run_scores(mine), references)
+        lines.append(
+            f"| {bearing:g}° | {references['sub_optimal']:.1f} | {references['expert']:.1f} | "
+            f"{summary.iqm.format(1)} | {summary.gap.format(2)} | {summary.late_timeouts} / {summary.late_trials} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 # ----------------------------------------------------------------------------- main
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("stage", choices=["calibrate", "fault"])
+    parser.add_argument("stage", choices=["calibrate", "fault", "bearings"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(range(20)), help="bearings: learner seeds")
     parser.add_argument("--episodes", type=int, help="trials per controller and cell (default 60; fault: 150)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--results", type=Path, metavar="DIR", help="write DIR/data/<stage>.json and its table")
@@ -202,9 +255,21 @@ def main() -> None:
                 for (b, k, c, _), s in zip(jobs, steps, strict=True)
             ]
             saved, name, table = {"episodes": episodes, "cells": cells}, CALIBRATION, "calibration_table"
-        else:
+        elif args.stage == "fault":
             grips = list(pool.map(fault_outcome, [(grip, args.episodes or 150) for grip in GRIPS]))
             saved, name, table = {"grips": grips}, FAULT, "fault_table"
+        else:
+            folder = Path(tempfile.mkdtemp(prefix="kickoff-demos-"))
+            demos = dict(
+                zip(args.seeds, pool.map(record, [(s, str(folder / f"s{s}.npz")) for s in args.seeds]), strict=True)
+            )
+            runs = list(pool.map(learner_run, [(b, s, demos[s]) for b in SENSITIVITY_BEARINGS for s in args.seeds]))
+            scale = C.KICKOFF_START_ERROR_CM / 10.0
+            saved, name, table = (
+                {"bearings": SENSITIVITY_BEARINGS, "scale": scale, "runs": runs},
+                BEARINGS_DATA,
+                "bearings_table",
+            )
     (results / "data" / name).write_text(json.dumps(saved) + "\n", encoding="utf-8")
     path = write_table(name.replace(".json", ".md"), f"benchmarks/kickoff_start.py:{table}", results)
     print(path.read_text(encoding="utf-8"))

@@ -1,6 +1,6 @@
 """``sb3-pwcq``: train (the two-phase experiment), evaluate, show, reproduce and tune.
 
-    sb3-pwcq train --algo pwcqlb --env OmniRobotGoToBall-v0 --demo-episodes 60 --episodes 150 \\
+    sb3-pwcq train --algo pwcqlb --env OmniRobotKickoff-v0 --demo-episodes 60 --episodes 150 \\
                    --exploit-every 5 --seed 0 --out results/pwcqlb-s0
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
@@ -146,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser("train", help="demonstrations, supervised phase, on-line learning with trials")
     train.add_argument("--algo", default="pwcqlb", choices=["q", "qhat", "qlb", "pwcq", "pwcqlb"])
-    train.add_argument("--env", default="OmniRobotGoToBall-v0", help="registered gymnasium id")
+    train.add_argument("--env", default="OmniRobotKickoff-v0", help="registered gymnasium id")
     train.add_argument("--demo-episodes", type=integer_at_least(0), default=60, help="demonstration episodes (0: none)")
     train.add_argument("--demos", type=Path, help="reuse a recording (.npz) instead of recording one")
     train.add_argument("--episodes", type=integer_at_least(1), default=150, help="on-line learning episodes")

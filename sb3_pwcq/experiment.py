@@ -57,7 +57,7 @@ class TwoPhaseConfig:
     """
 
     algo: str = "pwcqlb"
-    env_id: str = "OmniRobotGoToBall-v0"
+    env_id: str = "OmniRobotKickoff-v0"
     seed: int = 0
     demo_episodes: int = 60
     episodes: int = 150

@@ -57,7 +57,7 @@ from sb3_pwcq.experiment import (
     trial_from_row,
 )
 from sb3_pwcq.presets import load_preset
-from sb3_pwcq.protocol import ExploitationTrial
+from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.scaleout import (
     BACKENDS,
     Grid,
@@ -127,15 +127,34 @@ def prepare_job(job: dict[str, Any]) -> dict[str, float] | int:
     return len(demos)
 
 
+class StartRecordingTrials(ExploitationTrials):
+    """The protocol; also keeps the observation each trial started from (on the robot: where the ball was)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.starts: list[list[float]] = []
+
+    def _run_trial(self, observation: np.ndarray) -> None:
+        self.starts.append(np.asarray(observation[0], dtype=float).ravel().tolist())
+        super()._run_trial(observation)
+
+
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
     """One run of the two-phase experiment; returns plain data (the same whichever backend ran it)."""
     demos = Demonstrations.load(job["demos"]) if job["demos"] else None
-    result = run_two_phase(TwoPhaseConfig(**job["config"]), demos, job["references"])
+    made: list[StartRecordingTrials] = []
+
+    def protocol(*args: Any, **kwargs: Any) -> StartRecordingTrials:
+        made.append(StartRecordingTrials(*args, **kwargs))
+        return made[0]
+
+    result = run_two_phase(TwoPhaseConfig(**job["config"]), demos, job["references"], protocol_class=protocol)
     return {
         "name": job["name"],
         "env": job["config"]["env_id"],
         "seed": job["config"]["seed"],
         "trials": [trial.as_row() for trial in result.trials],
+        "starts": made[0].starts,
         "demo_steps": len(demos) if demos is not None else 0,
         "total_env_steps": result.total_env_steps,
         "wall_seconds": result.wall_seconds,
@@ -255,12 +274,38 @@ def write_trials(runs: Sequence[dict[str, Any]], path: Path) -> None:
 
 
 RUN_FIELDS = ["name", "env", "seed", "demo_steps", "total_env_steps", "wall_seconds"]
+START_FIELDS = ["name", "env", "seed", "index", "start"]
+
+
+def write_starts(runs: Sequence[dict[str, Any]], path: Path) -> None:
+    """Where every trial started: its first observation, the values separated by spaces (on the robot:
+    the ball's distance in cm and its angle in degrees)."""
+    with replacing(path) as temporary, temporary.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=START_FIELDS)
+        writer.writeheader()
+        for run in runs:
+            for index, start in enumerate(run.get("starts", []), 1):
+                ids = {"name": run["name"], "env": run["env"], "seed": run["seed"]}
+                writer.writerow({**ids, "index": index, "start": " ".join(repr(value) for value in start)})
+
+
+def read_starts(path: Path) -> dict[tuple[str, str, int], list[list[float]]]:
+    """:func:`write_starts`' file, by run: each trial's first observation, in trial order."""
+    starts: dict[tuple[str, str, int], list[list[float]]] = {}
+    with path.open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            starts.setdefault((row["name"], row["env"], int(row["seed"])), []).append(
+                [float(value) for value in row["start"].split()]
+            )
+    return starts
 
 
 def write_grid_data(runs: Sequence[dict[str, Any]], references: dict[str, dict[str, float]], out: Path) -> None:
     """What the tables are made of, and nothing else: ``trials.csv``, ``runs.csv`` (one row per run: its env
-    steps and wall seconds) and ``references.json`` (each env's reference controllers' mean steps)."""
+    steps and wall seconds), ``starts.csv`` (where each trial started) and ``references.json`` (each env's
+    reference controllers' mean steps)."""
     write_trials(runs, out / "trials.csv")
+    write_starts(runs, out / "starts.csv")
     with replacing(out / "runs.csv") as temporary, temporary.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=RUN_FIELDS, extrasaction="ignore")
         writer.writeheader()
@@ -649,6 +694,51 @@ def ablations_table(data: Path, task: tuple[str, str] = KICKOFF_IDS) -> str:
 
 def any_bearing_ablations_table(data: Path) -> str:
     return ablations_table(data, ANY_BEARING_IDS)
+
+
+#: where the ball starts, by the |angle| of the trial's first observation (deg): the any-bearing task's breakdown
+START_SECTORS = {
+    "ahead (< 45°)": (0.0, 45.0),
+    "side (45–135°)": (45.0, 135.0),
+    "behind (≥ 135°)": (135.0, 181.0),
+}
+
+
+def start_sector(angle_deg: float) -> str:
+    return next(name for name, (low, high) in START_SECTORS.items() if low <= abs(angle_deg) < high)
+
+
+def start_bearing_table(data: Path, env: str = ANY_BEARING_IDS[0]) -> str:
+    """The any-bearing task's late trials by where the ball started (``starts.csv`` of its grid): per algorithm
+    and sector, the trials, their mean steps and how many hit the limit."""
+    folder = data / FIGURE2_DATA[task_of(env)]
+    runs, _ = read_grid_data(folder)
+    starts = read_starts(folder / "starts.csv")
+    header = " | ".join(f"{sector}: mean steps · at 200" for sector in START_SECTORS)
+    lines = [
+        f"`{env}`: the exploitation trials after learning episode {LATE_EPISODE} by the ball's angle at the trial's "
+        "start (its first observation), over the seeds' runs.",
+        "",
+        f"| | {header} |",
+        "|---|" + "---:|" * len(START_SECTORS),
+    ]
+    for name in ALGOS:
+        by_sector: dict[str, list[int]] = {sector: [] for sector in START_SECTORS}
+        for run in runs:
+            key = (run["name"], run["env"], run["seed"])
+            if run["name"] != name or run["env"] != env or key not in starts:
+                continue
+            for row, start in zip(run["trials"], starts[key], strict=True):
+                if row["learning_episodes"] > LATE_EPISODE:
+                    by_sector[start_sector(start[1])].append(row["steps"])
+        if not any(by_sector.values()):
+            continue
+        cells = [
+            f"{statistics.mean(steps):.1f} · {sum(s >= TIME_LIMIT for s in steps)} / {len(steps)}" if steps else "—"
+            for steps in by_sector.values()
+        ]
+        lines.append(f"| {LABELS[name]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def headline_table(data: Path) -> str:

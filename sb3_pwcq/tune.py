@@ -1,6 +1,6 @@
 """Search an algorithm's hyperparameters for an env with Optuna, on the two-phase protocol: ``sb3-pwcq tune``.
 
-    sb3-pwcq tune [--env OmniRobotGoToBall-v0] [--algo pwcqlb] [--trials 50] \\
+    sb3-pwcq tune [--env OmniRobotKickoff-v0] [--algo pwcqlb] [--trials 50] \\
                   [--seeds 100 ... 109] [--episodes 150 --demo-episodes 60 --exploit-every 5] \\
                   [--last 10] [--workers 2] [--out results/tune] [--storage STORAGE] [--space FILE.toml]
     python -m sb3_pwcq.tune ...  (the same)
@@ -676,7 +676,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="sb3-pwcq tune", description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="OmniRobotGoToBall-v0", help="a registered env id with a preset")
+    parser.add_argument("--env", default="OmniRobotKickoff-v0", help="a registered env id with a preset")
     parser.add_argument("--algo", default="pwcqlb", help="q, qhat, qlb, pwcq or pwcqlb")
     parser.add_argument("--trials", type=int, default=50, help="trials the study should hold (counting earlier ones)")
     parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS), help="seeds of each trial")

@@ -1,9 +1,9 @@
 """rl-zoo3 with the five tabular algorithms: ``python -m sb3_pwcq.zoo COMMAND [rl-zoo3's flags]``.
 
-    python -m sb3_pwcq.zoo train --algo pwcqlb --env OmniRobotGoToBall-v0 -n 5000 --eval-freq 1000 -tb runs
+    python -m sb3_pwcq.zoo train --algo pwcqlb --env OmniRobotKickoff-v0 -n 5000 --eval-freq 1000 -tb runs
     python -m sb3_pwcq.zoo train --algo q --env FrozenLake-v1 -optimize --n-trials 20 --n-jobs 1
-    python -m sb3_pwcq.zoo enjoy --algo pwcqlb --env OmniRobotGoToBall-v0 -f logs -n 1000
-    python -m sb3_pwcq.zoo record_video --algo pwcqlb --env OmniRobotGoToBall-v0 -f logs -n 400
+    python -m sb3_pwcq.zoo enjoy --algo pwcqlb --env OmniRobotKickoff-v0 -f logs -n 1000
+    python -m sb3_pwcq.zoo record_video --algo pwcqlb --env OmniRobotKickoff-v0 -f logs -n 400
     python -m sb3_pwcq.zoo plot_train --algo pwcqlb --env OmniRobotGoToBall -f logs -w 10 --figures-dir plots
     python -m sb3_pwcq.zoo all_plots | plot_from_file ...   (rl-zoo3's other plotting scripts)
 

@@ -26,7 +26,7 @@ from sb3_pwcq_envs import SuboptimalController
 from tests.test_sb3_citizenship import Recorder
 from tests.toy_envs import Chain, Corridor
 
-ROBOT = "OmniRobotGoToBall-v0"
+ROBOT = "OmniRobotKickoff-v0"
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,13 @@
 # omni_robot.toml, the one source the CLI and Python read too; tests/test_zoo.py checks), after the
 # paper's supervised phase: 60 episodes of the preset's demonstrator (SuboptimalController, ball within
 # 400 cm). 150 learning episodes of at most 200 steps.
-OmniRobotGoToBall-v0: &robot
+OmniRobotKickoff-v0: &robot
   policy: TabularPolicy
   n_timesteps: 30000
   demo_episodes: 60
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+OmniRobotKickoffNonStationary-v0: *robot
+OmniRobotGoToBall-v0: *robot
 OmniRobotGoToBallNonStationary-v0: *robot
 
 # Classic discrete envs (gymnasium's toy text); Taxi-v3 / CliffWalking-v0 are the ids before gymnasium 1.2.
