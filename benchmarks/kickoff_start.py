@@ -150,7 +150,11 @@ def chosen_start(data: dict) -> tuple[float, float]:
 
 def chosen_grip(data: dict) -> float:
     """Rule 3: the lowest grip at which the demonstrator reached the ball in every trial after the fault."""
-    safe = [g["grip"] for g in data["grips"] if g["after_fault_successes"] == len(g["after_fault_steps"])]
+    safe = [
+        g["grip"]
+        for g in data["grips"]
+        if g["after_fault_steps"] and g["after_fault_successes"] == len(g["after_fault_steps"])
+    ]
     if not safe:
         raise ValueError("no grip on the grid lets the demonstrator reach the ball in every trial")
     return min(safe)
@@ -256,6 +260,8 @@ def main() -> None:
             ]
             saved, name, table = {"episodes": episodes, "cells": cells}, CALIBRATION, "calibration_table"
         elif args.stage == "fault":
+            if args.episodes is not None and args.episodes <= 100:
+                parser.error("fault: --episodes must exceed the id's 100 episodes before the fault")
             grips = list(pool.map(fault_outcome, [(grip, args.episodes or 150) for grip in GRIPS]))
             saved, name, table = {"grips": grips}, FAULT, "fault_table"
         else:

@@ -10,6 +10,8 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+import pytest
+
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 CURVES = ([140, 142, 200, 150], [50, 40, 60, 70], [30, 45, 200, 200])  # sub-optimal, expert, rush: steps per trial
 
@@ -111,3 +113,136 @@ def test_diagnose_level_table_one_column_per_setting(tmp_path: Path) -> None:
     assert rows[4] == ["0.024–0.039", "0.05 |"]
     assert rows[5] == ["3.5 % / 25 %", "3.5 % / 25 % |"]
     assert rows[6] == ["4 of 20", "4 of 20 |"]
+
+
+# ----------------------------------------------------------------------------- kickoff_start.py: the three rules
+def calibration_data() -> dict:
+    """2 trials per cell (the population std of ``[a − d, a + d]`` is ``d``). Rule 1's k per bearing: 0° → 1
+    (std 9), 15° → 1.5 (std 11.5), 30° → 0.5 (10.5 and 9.5 tie: the smaller k). Rule 2 at those k: the experts'
+    means 45, 50 and 53, so 15°; the experts at the other k (48 exactly) are decoys."""
+    grid = {  # (bearing, k): (sub-optimal steps, expert steps)
+        (0, 0.5): ([146, 154], [48, 48]),
+        (0, 1.0): ([141, 159], [40, 50]),
+        (0, 1.5): ([137, 163], [48, 48]),
+        (15, 0.5): ([144, 156], [48, 48]),
+        (15, 1.0): ([138, 162], [48, 48]),
+        (15, 1.5): ([140, 163], [46, 54]),
+        (30, 0.5): ([140, 161], [50, 56]),
+        (30, 1.0): ([141, 160], [48, 48]),
+        (30, 1.5): ([130, 170], [48, 48]),
+    }
+    cells = [
+        {"bearing": b, "scale": k, "controller": controller, "steps": steps}
+        for (b, k), pair in grid.items()
+        for controller, steps in zip(("sub_optimal", "expert"), pair, strict=True)
+    ]
+    return {"episodes": 2, "cells": cells}
+
+
+def test_kickoff_rules_1_and_2_pick_the_scale_per_bearing_then_the_bearing() -> None:
+    """Pins rule 1 (std nearest 10, the smaller k on a tie) and rule 2 (expert nearest 48 at each bearing's own k)."""
+    kickoff_start = script("kickoff_start")
+    data = calibration_data()
+    cells = kickoff_start.calibration_cells(data)
+    assert [kickoff_start.chosen_scale(cells, b) for b in (0, 15, 30)] == [1.0, 1.5, 0.5]
+    assert kickoff_start.chosen_start(data) == (15, 1.5)
+
+
+def test_kickoff_rule_2_tie_goes_to_the_smaller_bearing() -> None:
+    """Pins rule 2's tie: experts at 46 (0°) and 50 (15°) are both 2 from 48, and 0° wins in either cell order."""
+    kickoff_start = script("kickoff_start")
+    data = calibration_data()
+    for cell in data["cells"]:
+        if (cell["bearing"], cell["scale"], cell["controller"]) == (0, 1.0, "expert"):
+            cell["steps"] = [44, 48]
+    assert kickoff_start.chosen_start(data) == (0, 1.0)
+    data["cells"].reverse()
+    assert kickoff_start.chosen_start(data) == (0, 1.0)
+
+
+def fault_data() -> dict:
+    """Grips out of order; 0.6 and 0.65 fail after the fault, 0.7 and 0.8 never do: rule 3 picks 0.7."""
+
+    def grip(g: float, steps: list[int], successes: int) -> dict:
+        return {"grip": g, "after_fault_steps": steps, "after_fault_successes": successes,
+                "turn_deg": 12.34, "right_m": 0.456, "ahead_m": 1.234}  # fmt: skip
+
+    return {
+        "grips": [
+            grip(0.8, [50, 60, 70, 80], 4),
+            grip(0.6, [200, 150, 200], 1),
+            grip(0.7, [60, 70, 80, 90], 4),
+            grip(0.65, [100, 200, 120, 110], 3),
+        ]
+    }
+
+
+def test_kickoff_rule_3_is_the_lowest_grip_with_every_trial_a_success() -> None:
+    """Pins rule 3: 0.7 (not 0.6 or 0.65, which failed; not 0.8, higher), and a ValueError when no grip qualifies."""
+    kickoff_start = script("kickoff_start")
+    data = fault_data()
+    assert kickoff_start.chosen_grip(data) == 0.7
+    for g in data["grips"]:
+        g["after_fault_successes"] = len(g["after_fault_steps"]) - 1
+    with pytest.raises(ValueError, match="no grip on the grid"):
+        kickoff_start.chosen_grip(data)
+
+
+def test_kickoff_calibration_table_from_its_json(tmp_path: Path) -> None:
+    """Pins the calibration table's rows: each bearing's k, mean ± population std at it, the stds per k, the mark."""
+    kickoff_start = script("kickoff_start")
+    (tmp_path / kickoff_start.CALIBRATION).write_text(json.dumps(calibration_data()), encoding="utf-8")
+    lines = kickoff_start.calibration_table(tmp_path).splitlines()
+    assert lines[0].startswith("2 consecutive trials per controller and cell (seed 20000); mean ± std steps.")
+    assert lines[2].endswith("| sub-optimal's std at k = 0.5 / 1 / 1.5 |")
+    assert lines[4:7] == [
+        "| 0° | 1 | 150.0 ± 9.0 | 45.0 ± 5.0 | 4.0 / 9.0 / 13.0 |",
+        "| 15° **(chosen)** | 1.5 | 151.5 ± 11.5 | 50.0 ± 4.0 | 6.0 / 12.0 / 11.5 |",
+        "| 30° | 0.5 | 150.5 ± 10.5 | 53.0 ± 3.0 | 10.5 / 9.5 / 20.0 |",
+    ]
+    assert lines[-1] == "Chosen: ball at 15°, reset error 15 cm per axis and 15°."
+
+
+def test_kickoff_fault_table_from_its_json(tmp_path: Path) -> None:
+    """Pins the fault table's rows, in the data's order: drift, mean (population std) after the fault, failures."""
+    kickoff_start = script("kickoff_start")
+    (tmp_path / kickoff_start.FAULT).write_text(json.dumps(fault_data()), encoding="utf-8")
+    rows = [line for line in kickoff_start.fault_table(tmp_path).splitlines() if line.startswith("| 0.")]
+    assert rows == [
+        "| 0.8 | 12.3° | 0.46 m | 1.23 m | 65.0 (11.2) | 0 / 4 |",
+        "| 0.6 | 12.3° | 0.46 m | 1.23 m | 183.3 (23.6) | 2 / 3 |",  # std √(5000 / 9) = 23.57
+        "| 0.7 **(chosen)** | 12.3° | 0.46 m | 1.23 m | 75.0 (11.2) | 0 / 4 |",  # std √125 = 11.18
+        "| 0.65 | 12.3° | 0.46 m | 1.23 m | 132.5 (39.6) | 1 / 4 |",  # std √(6275 / 4) = 39.61
+    ]
+
+
+# ----------------------------------------------------------------------------- diagnose_qlearning.py
+def test_diagnosis_table_one_row_per_setting_with_runs(tmp_path: Path) -> None:
+    """Pins the diagnosis rows: SETTINGS' order, the mean last-10, the summed late timeouts, the mean shares."""
+    diagnose_qlearning = script("diagnose_qlearning")
+    preset, pwcqlb = "Q-learning, the preset", "PWC-Q_LB, the preset"
+
+    def run(name: str, seed: int, last10: float, timeouts: int, tied: float, floor: float, shown: float) -> dict:
+        return {"name": name, "seed": seed, "last10": last10, "late_timeouts": timeouts, "late_trials": 20,
+                "tied": tied, "floor": floor, "demonstrated": shown}  # fmt: skip
+
+    saved = {
+        "seeds": [100, 101],
+        "runs": [
+            run(pwcqlb, 100, 60.0, 0, 0.1, 0.0, 0.2),
+            run(pwcqlb, 101, 70.0, 0, 0.3, 0.0, 0.4),
+            run(preset, 100, 150.0, 3, 0.5, 0.25, 0.9),
+            run(preset, 101, 161.0, 1, 0.7, 0.35, 1.0),
+        ],
+    }
+    (tmp_path / "diagnose-qlearning.json").write_text(json.dumps(saved), encoding="utf-8")
+    lines = diagnose_qlearning.diagnosis_table(tmp_path).splitlines()
+    assert lines[0].startswith("`OmniRobotKickoff-v0`, seeds 100–101 (tuning seeds)")
+    assert lines[2] == (
+        "| setting | last-10 mean | late trials at 200 | row tied at its max | max still at −100 "
+        "| the demonstrated action |"
+    )
+    assert lines[4:] == [
+        "| Q-learning, the preset | 155.5 | 4 / 40 | 60% | 30% | 95% |",
+        "| PWC-Q_LB, the preset | 65.0 | 0 / 40 | 20% | 0% | 30% |",
+    ]

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from sb3_pwcq import reproduce, stats
+from sb3_pwcq.protocol import ExploitationTrial
 from sb3_pwcq.reproduce import ABLATIONS, LABELS, fault_learning_episode, main
 from sb3_pwcq.scaleout import Grid, JobFailure, JobsFailed, ResultStore, replacing, run_grid
 
@@ -271,3 +272,59 @@ def test_a_failed_reference_measurement_stops_the_grid_before_its_runs(tmp_path,
     assert not any(what[0] == "run_two_phase" for what in counted.calls)
     recordings = sorted(p.name for p in (tmp_path / "records" / "prepare").glob("*.json"))
     assert recordings == ["demos-OmniRobotGoToBall-v0-s0.json", "demos-OmniRobotGoToBall-v0-s1.json"]
+
+
+# ----------------------------------------------------------------------------- where the trials started
+GO_TO_BALL = "OmniRobotGoToBall-v0"
+
+
+def test_starts_round_trip_exactly_and_a_run_without_starts_writes_no_rows(tmp_path: Path) -> None:
+    """Pins starts.csv: each start's floats read back bit for bit, in trial order; a run without "starts" is absent."""
+    starts = [[250.0, 0.1], [123.456, -179.99998474121094], [1e-7, 45.0]]
+    runs = [
+        {"name": "q", "env": GO_TO_BALL, "seed": 3, "starts": starts},
+        {"name": "pwcqlb", "env": GO_TO_BALL, "seed": 3},
+    ]
+    reproduce.write_starts(runs, tmp_path / "starts.csv")
+    assert len((tmp_path / "starts.csv").read_text().splitlines()) == 1 + 3
+    assert reproduce.read_starts(tmp_path / "starts.csv") == {("q", GO_TO_BALL, 3): starts}
+
+
+def test_start_sector_edges() -> None:
+    """Pins the sectors by |angle|: [0, 45) ahead, [45, 135) side, [135, 181) behind, either side of the robot."""
+    ahead, side, behind = reproduce.START_SECTORS
+    angles = [0.0, 44.99, -44.99, 45.0, -45.0, 134.99, 135.0, -135.0, 180.0, -180.0]
+    expected = [ahead, ahead, ahead, side, side, side, behind, behind, behind, behind]
+    assert [reproduce.start_sector(angle) for angle in angles] == expected
+
+
+def grid_run(name: str, env: str, seed: int, trials: list[tuple[int, int, float]]) -> dict:
+    """A run as ``run_job`` makes it: per trial ``(learning episodes, steps, the ball's angle at its start)``."""
+    rows = [
+        ExploitationTrial(i, episodes, steps, -float(steps), steps < 200, 40 * episodes).as_row()
+        for i, (episodes, steps, _) in enumerate(trials, 1)
+    ]
+    return {"name": name, "env": env, "seed": seed, "demo_steps": 900, "total_env_steps": 5000,
+            "wall_seconds": 1.5, "trials": rows, "starts": [[250.0, angle] for *_, angle in trials]}  # fmt: skip
+
+
+def test_start_bearing_table_counts_late_trials_by_sector(tmp_path: Path) -> None:
+    """Pins the per-sector "mean · timeouts / n" cells: trials after learning episode 50 only, this env's runs only,
+    "—" for an empty sector, no row for an algorithm without runs."""
+    runs = [
+        grid_run("q", GO_TO_BALL, 0, [(50, 200, 170.0), (55, 100, 10.0), (60, 200, -90.0), (65, 120, -44.99)]),
+        grid_run("q", GO_TO_BALL, 1, [(5, 200, 0.0), (55, 200, 135.0), (60, 150, -45.0)]),
+        grid_run("pwcqlb", GO_TO_BALL, 0, [(50, 200, 100.0), (55, 80, 30.0), (60, 90, -20.0)]),
+        grid_run("q", "OmniRobotGoToBallNonStationary-v0", 0, [(55, 200, 170.0), (60, 200, 0.0)]),
+    ]
+    folder = tmp_path / reproduce.FIGURE2_DATA[reproduce.ANY_BEARING_IDS]
+    assert folder.name == "figure2"
+    folder.mkdir()
+    references = {env: {"sub_optimal": 150.0, "expert": 50.0} for env in reproduce.ANY_BEARING_IDS}
+    reproduce.write_grid_data(runs, references, folder)
+    lines = reproduce.start_bearing_table(tmp_path).splitlines()
+    assert lines[0].startswith(f"`{GO_TO_BALL}`: the exploitation trials after learning episode 50")
+    assert lines[4:] == [
+        f"| {LABELS['q']} | 110.0 · 0 / 2 | 175.0 · 1 / 2 | 200.0 · 1 / 1 |",
+        f"| {LABELS['pwcqlb']} | 85.0 · 0 / 2 | — | — |",
+    ]
