@@ -106,6 +106,10 @@ def fallback_80_table(data: Path) -> str:
     return curves_table(data / "fallback-80.json", against="preset")
 
 
+def kickoff_preset_table(data: Path) -> str:
+    return curves_table(data / "kickoff-preset.json")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--setting", type=parse_setting, action="append", default=[], metavar="NAME=JSON")

@@ -93,6 +93,7 @@ OUTPUTS = (
     "table.md",
     "aggregate.csv",
     "trials.csv",
+    "starts.csv",
     "performance_profile.png",
     "intervals-OmniRobotGoToBall-v0.png",
 )
