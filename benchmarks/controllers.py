@@ -1,4 +1,4 @@
-"""Calibration table of the reference controllers on the paper's start.
+"""Calibration table of the reference controllers on the any-bearing start.
 
 Runs each hand-coded controller for N seeded trials (robot at the centre, ball at 250 cm at a
 random bearing) on ``OmniRobotGoToBall-v0`` and prints a markdown table: mean steps, their

@@ -74,7 +74,7 @@ def floor_stats(model: Any) -> dict[str, float]:
 
 
 def greedy_trials(model: Any, n_trials: int = TRIALS) -> list[tuple[int, list[tuple[int, int]]]]:
-    """Greedy trials from the paper's start: (steps, [(cell, action) per step])."""
+    """Greedy trials from the any-bearing start: (steps, [(cell, action) per step])."""
     env = gym.make(ENV)
     trials = []
     for trial in range(n_trials):

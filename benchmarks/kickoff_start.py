@@ -222,7 +222,7 @@ def bearings_table(data: Path) -> str:
     lines = [
         f"PWC-Q_LB with the preset on the kick-off start with the ball at each bearing (reset error "
         f"{10 * scale:g} cm, {10 * scale:g}°), seeds {seeds[0]}–{seeds[-1]}, the unchanged protocol; the controllers "
-        f"there from the calibration (rule 1's k = {scale:g}). 95 % stratified bootstrap CIs over runs.",
+        f"there from the calibration at the same k = {scale:g}. 95 % stratified bootstrap CIs over runs.",
         "",
         "| bearing | sub-optimal | expert | PWC-Q_LB last-10 IQM [CI] | gap closed [CI] | late trials at 200 |",
         "|---:|---:|---:|---:|---:|---:|",

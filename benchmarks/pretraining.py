@@ -1,7 +1,7 @@
 """What the supervised phase alone gives: pretrain on 60 sub-optimal demonstrations, then act greedily.
 
 For each seed, one recording (the robot preset's demonstrator, ball anywhere 60–400 cm); each algorithm
-(with the robot preset) replays it once and then runs 20 greedy trials from the paper's start (ball at
+(with the robot preset) replays it once and then runs 20 greedy trials from the any-bearing start (ball at
 250 cm). Reports, per algorithm, the success rate and mean steps over all seeds' trials.
 
     python benchmarks/pretraining.py [--seeds 0 1 2 3 4] [--trials 20] [--results docs/results]
@@ -47,7 +47,7 @@ def caption(rows: list[dict]) -> str:
     sizes = " / ".join(map(str, sorted(set(recordings.values()))))
     return (
         f"{len(recordings)} recordings (seeds {', '.join(map(str, recordings))}) of {sizes} demonstrations, "
-        f"then {len(trials) // len(recordings)} greedy trials each from the paper's start, with the robot preset."
+        f"then {len(trials) // len(recordings)} greedy trials each from the any-bearing start, with the robot preset."
     )
 
 
