@@ -696,7 +696,7 @@ def any_bearing_ablations_table(data: Path) -> str:
     return ablations_table(data, ANY_BEARING_IDS)
 
 
-#: where the ball starts, by the |angle| of the trial's first observation (deg): the any-bearing task's breakdown
+#: where the ball starts, by the absolute angle of the trial's first observation (deg): the any-bearing task's breakdown
 START_SECTORS = {
     "ahead (< 45°)": (0.0, 45.0),
     "side (45–135°)": (45.0, 135.0),

@@ -43,7 +43,10 @@ GRID = [
     "--no-progress",
     "--bootstrap-reps", "10",
 ]  # fmt: skip
-TRAIN = ["train", "--algo", "pwcqlb", "--demo-episodes", "2", "--episodes", "6", "--exploit-every", "2", "--seed", "5"]
+TRAIN = [
+    "train", "--algo", "pwcqlb", "--env", "OmniRobotGoToBall-v0",  # the env the golden files were made on
+    "--demo-episodes", "2", "--episodes", "6", "--exploit-every", "2", "--seed", "5",
+]  # fmt: skip
 ALGORITHMS = (QLearning, QHat, QLB, PWCQ, PWCQLB)
 FROZEN_LAKE_STEPS, ROBOT_STEPS = 10_000, 2_000
 

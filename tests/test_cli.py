@@ -27,7 +27,7 @@ from sb3_pwcq.experiment import read_trials_csv, write_trials_csv
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials, greedy_episode, run_episode
 from tests.toy_envs import Chain
 
-ROBOT = "OmniRobotGoToBall-v0"
+ROBOT = "OmniRobotKickoff-v0"  # the CLI's default env
 CHAIN = "TestChainNoSuccess-v0"  #: an env that gives no info["is_success"]
 if CHAIN not in gym.registry:
     gym.register(id=CHAIN, entry_point=Chain, max_episode_steps=10)
@@ -173,7 +173,7 @@ TRAIN_MISTAKES = [
     pytest.param(["--env-kwargs", "{oops"], ["argument --env-kwargs: expects a JSON object", "'{oops'"], id="env-json"),
     pytest.param(
         ["--env-kwargs", '{"speed": 1}'],
-        ["--env-kwargs: OmniRobotGoToBall-v0 takes no 'speed'", "valid keys: render_mode"],
+        ["--env-kwargs: OmniRobotKickoff-v0 takes no 'speed'", "valid keys: render_mode"],
         id="env-kwargs-key",
     ),
     pytest.param(

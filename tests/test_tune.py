@@ -25,7 +25,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-ROBOT = "OmniRobotGoToBall-v0"
+ROBOT = "OmniRobotKickoff-v0"  # the CLI's default env
 TINY_ROBOT = ["--seeds", "100", "--episodes", "2", "--demo-episodes", "2", "--exploit-every", "1", "--last", "2"]
 #: the fake runs: no demonstrations to record, 10 exploitation trials per run
 FAKE = ["--seeds", "100", "101", "102", "--episodes", "10", "--demo-episodes", "0", "--exploit-every", "1"]
