@@ -110,6 +110,10 @@ def kickoff_preset_table(data: Path) -> str:
     return curves_table(data / "kickoff-preset.json")
 
 
+def kickoff_reverse_replay_table(data: Path) -> str:
+    return curves_table(data / "kickoff-reverse-replay.json")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--setting", type=parse_setting, action="append", default=[], metavar="NAME=JSON")

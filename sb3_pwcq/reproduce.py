@@ -177,11 +177,20 @@ def expected_seconds(job: dict[str, Any]) -> float:
     return seconds * 1.1 if config["demo_episodes"] == 0 else seconds
 
 
+def changes(ablation: dict[str, Any], algo: str, env: str) -> bool:
+    """Whether an ablation changes anything against ``env``'s preset (one that only sets the preset's own values
+    would repeat the preset's runs: an env whose preset already takes a departure has no row for it)."""
+    preset = load_preset(env).hyperparameters_for(algo)
+    overrides = ablation.get("hyperparameters", {})
+    return set(ablation) != {"hyperparameters"} or any(preset.get(key) != value for key, value in overrides.items())
+
+
 def build_jobs(args: argparse.Namespace, demo_paths: dict[tuple[str, int], str], references: dict) -> list[dict]:
     common = {"demo_episodes": args.demo_episodes, "episodes": args.episodes, "exploit_every": args.exploit_every}
     runs = [(algo, algo, env, {}) for env in args.envs for algo in args.algos]
     if args.ablations:
-        runs += [(name, algo, args.envs[0], extra) for name, (algo, extra) in ABLATIONS.items()]
+        env = args.envs[0]
+        runs += [(name, algo, env, extra) for name, (algo, extra) in ABLATIONS.items() if changes(extra, algo, env)]
     jobs = []
     for name, algo, env, extra in runs:
         for seed in args.seeds:

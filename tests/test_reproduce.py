@@ -329,3 +329,14 @@ def test_start_bearing_table_counts_late_trials_by_sector(tmp_path: Path) -> Non
         f"| {LABELS['q']} | 110.0 · 0 / 2 | 175.0 · 1 / 2 | 200.0 · 1 / 1 |",
         f"| {LABELS['pwcqlb']} | 85.0 · 0 / 2 | — | — |",
     ]
+
+
+def test_an_ablation_that_sets_only_the_presets_own_values_is_not_run() -> None:
+    """The kick-off ids' preset already replays in reverse, 10 passes: that ablation would repeat the preset."""
+    from sb3_pwcq.reproduce import changes
+
+    reverse = ABLATIONS["pwcqlb-reverse-replay"]
+    assert not changes(reverse[1], reverse[0], "OmniRobotKickoff-v0")
+    assert changes(reverse[1], reverse[0], "OmniRobotGoToBall-v0")
+    assert changes(ABLATIONS["pwcqlb-no-demos"][1], "pwcqlb", "OmniRobotKickoff-v0")  # not a hyperparameter
+    assert changes(ABLATIONS["pwcqlb-paper-exact"][1], "pwcqlb", "OmniRobotKickoff-v0")

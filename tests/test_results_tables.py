@@ -53,7 +53,7 @@ def test_a_stale_table_and_a_stale_readme_block_are_named(tmp_path: Path) -> Non
     readme.write_text(tables.with_readme_blocks(readme.read_text(), results))
     assert tables.stale(results, readme) == []
     table = results / "main-job.md"
-    table.write_text(table.read_text().replace("97.2", "79.2"))  # a number typed over
+    table.write_text(table.read_text().replace("86.0", "68.0"))  # a number typed over
     assert tables.stale(results, readme) == ["main-job.md", "README.md"]
 
 

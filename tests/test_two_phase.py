@@ -11,6 +11,7 @@ import pytest
 from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
 
+import sb3_pwcq_envs
 from sb3_pwcq import (
     PWCQ,
     PWCQLB,
@@ -345,15 +346,30 @@ def test_minari_round_trip(robot_demos: Demonstrations, tmp_path, monkeypatch) -
     assert model.policy.visits.sum() > 0
 
 
+def test_an_env_table_names_only_the_files_ids(tmp_path, monkeypatch) -> None:
+    from sb3_pwcq import presets
+
+    (tmp_path / "robot.toml").write_text(
+        'env_ids = ["A-v0"]\n[hyperparameters]\ngamma = 0.9\n[env_hyperparameters."B-v0"]\ngamma = 0.5\n'
+    )
+    monkeypatch.setattr(presets, "PRESET_DIR", tmp_path)
+    with pytest.raises(ValueError, match=r"\[env_hyperparameters\] names \['B-v0'\]"):
+        presets.load_preset("A-v0")
+
+
 def test_the_robot_preset_is_the_recommended_configuration_with_its_departures_named() -> None:
     from sb3_pwcq.experiment import ALGORITHMS
     from sb3_pwcq.presets import load_preset
 
-    preset = load_preset(ROBOT)
+    preset = load_preset("OmniRobotGoToBall-v0")  # the any-bearing task's
     pwcqlb = preset.hyperparameters_for("pwcqlb")
     assert "policy_kwargs" not in preset.per_algorithm  # a keyword table, not an algorithm's section
     assert pwcqlb["policy_kwargs"] == {"tie_break": "most_visited"}
     assert "demo_replay_order" not in pwcqlb and "demo_epochs" not in pwcqlb  # the paper's: chronological, once
+    for kickoff_id in sb3_pwcq_envs.KICKOFF_IDS:  # the paper's task: the same values but its reverse replay
+        for algo in ALGORITHMS:
+            theirs = load_preset(kickoff_id).hyperparameters_for(algo)
+            assert theirs == {**preset.hyperparameters_for(algo), "demo_replay_order": "reverse", "demo_epochs": 10}
     assert (pwcqlb["learning_rate"], pwcqlb["visit_decay"], pwcqlb["exploration_delta"]) == (0.05, 0.0, [2, 1, 2])
     eps = (pwcqlb["exploration_initial_eps"], pwcqlb["exploration_final_eps"], pwcqlb["exploration_fraction"])
     assert eps == (0.45, 0.3, 0.9)

@@ -31,11 +31,20 @@ class Preset:
 
 
 def load_preset(env_id: str) -> Preset:
-    """The preset whose ``env_ids`` lists ``env_id``, or an empty one (the algorithms' own defaults)."""
+    """The preset whose ``env_ids`` lists ``env_id``, or an empty one (the algorithms' own defaults).
+
+    A family's file may give some of its ids values of their own: a table ``[env_hyperparameters."<id>"]``
+    replaces those keys of ``[hyperparameters]`` for that id, for every algorithm (an algorithm's own section
+    still comes last).
+    """
     for path in sorted(PRESET_DIR.glob("*.toml")):
         data = tomllib.loads(path.read_text())
         if env_id in data.get("env_ids", []):
-            hyper = dict(data.get("hyperparameters", {}))
+            for_env = data.get("env_hyperparameters", {})
+            unknown = sorted(set(for_env) - set(data["env_ids"]))
+            if unknown:
+                raise ValueError(f"{path}: [env_hyperparameters] names {unknown}, which its env_ids do not list.")
+            hyper = {**data.get("hyperparameters", {}), **for_env.get(env_id, {})}
             # a table under [hyperparameters] is one algorithm's section, except the policy's keyword arguments
             sections = [key for key, value in hyper.items() if isinstance(value, dict) and key != "policy_kwargs"]
             per_algorithm = {key: hyper.pop(key) for key in sections}
