@@ -41,6 +41,10 @@ from sb3_pwcq.scaleout import process_pool
 
 ENV = "OmniRobotKickoff-v0"
 TIME_LIMIT, LATE_TRIAL = 200, 10  # late: after exploitation trial 10 (learning episode 50)
+#: every setting replays the demonstrations once, in order (the paper's, and the any-bearing preset's): the
+#: diagnosis was made before the kick-off ids' preset took ten reverse passes, with which Q-learning stays at
+#: its teacher from every start (docs/figure2.md)
+ONE_PASS = {"demo_replay_order": "chronological", "demo_epochs": 1}
 AHEAD = {"ball_bearing_deg": 0.0}
 #: name: (algorithm, overrides of the preset, keyword arguments of the env: another start)
 SETTINGS: dict[str, tuple[str, dict[str, Any], dict[str, float]]] = {
@@ -92,15 +96,10 @@ class StepShares(ExploitationTrials):
 def run(job: tuple[str, int]) -> dict[str, Any]:
     name, seed = job
     algo, overrides, env_kwargs = SETTINGS[name]
-    config = TwoPhaseConfig(algo=algo, env_id=ENV, seed=seed, hyperparameters=overrides, env_kwargs=env_kwargs)
-    made: list[StepShares] = []
-
-    def protocol(*args: Any, **kwargs: Any) -> StepShares:
-        made.append(StepShares(*args, **kwargs))
-        return made[0]
-
-    result = run_two_phase(config, record_demonstrations(config), {}, protocol_class=protocol)
-    steps, counts = [t.steps for t in result.trials], made[0].counts
+    hyperparameters = {**ONE_PASS, **overrides}
+    config = TwoPhaseConfig(algo=algo, env_id=ENV, seed=seed, hyperparameters=hyperparameters, env_kwargs=env_kwargs)
+    result = run_two_phase(config, record_demonstrations(config), {}, protocol_class=StepShares)
+    steps, counts = [t.steps for t in result.trials], result.protocol.counts
     return {
         "name": name,
         "seed": seed,
@@ -116,7 +115,7 @@ def diagnosis_table(data: Path) -> str:
     runs, seeds = saved["runs"], saved["seeds"]
     lines = [
         f"`{ENV}`, seeds {seeds[0]}–{seeds[-1]} (tuning seeds), one run each; the shares are over the steps of "
-        f"the greedy trials after the {LATE_TRIAL}th.",
+        f"the greedy trials after the {LATE_TRIAL}th; every setting replays the demonstrations once, in order.",
         "",
         "| setting | last-10 mean | late trials at 200 | " + " | ".join(SHARES.values()) + " |",
         "|---|---:|---:|" + "---:|" * len(SHARES),

@@ -154,20 +154,14 @@ def final_greedy_support(policy: Any, traces: list[dict]) -> list[int]:
 
 def traced_run(name: str, overrides: dict, seed: int, references: dict) -> dict[str, Any]:
     config = TwoPhaseConfig(env_id=ENV, seed=seed, hyperparameters=overrides)
-    made: list[TracedTrials] = []
-
-    def protocol(*args: Any, **kwargs: Any) -> TracedTrials:
-        made.append(TracedTrials(*args, **kwargs))
-        return made[0]
-
-    result = run_two_phase(config, record_demonstrations(config), references, protocol_class=protocol)
-    traces = made[0].traces
+    result = run_two_phase(config, record_demonstrations(config), references, protocol_class=TracedTrials)
+    traces = result.protocol.traces
     return {
         "setting": name,
         "seed": seed,
         "steps": [t.steps for t in result.trials],
         "traces": traces,
-        "reach": made[0].reach,
+        "reach": result.protocol.reach,
         "final greedy updates": final_greedy_support(result.model.policy, traces),
         "demonstrated": {int(c): int(a) for c, a in enumerate(result.model.policy.demonstrated) if a >= 0},
     }

@@ -85,6 +85,7 @@ class TwoPhaseResult:
     reference_steps: dict[str, float]
     learning_steps: int  #: env steps of the on-line phase (exploitation trials excluded)
     wall_seconds: float
+    protocol: ExploitationTrials | None = None  #: the exploitation protocol that ran (a subclass records more)
 
     @property
     def total_env_steps(self) -> int:
@@ -172,6 +173,7 @@ def run_two_phase(
         reference_steps=references,
         learning_steps=model.num_timesteps,
         wall_seconds=time.perf_counter() - start,
+        protocol=protocol,
     )
 
 

@@ -142,19 +142,14 @@ class StartRecordingTrials(ExploitationTrials):
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
     """One run of the two-phase experiment; returns plain data (the same whichever backend ran it)."""
     demos = Demonstrations.load(job["demos"]) if job["demos"] else None
-    made: list[StartRecordingTrials] = []
-
-    def protocol(*args: Any, **kwargs: Any) -> StartRecordingTrials:
-        made.append(StartRecordingTrials(*args, **kwargs))
-        return made[0]
-
-    result = run_two_phase(TwoPhaseConfig(**job["config"]), demos, job["references"], protocol_class=protocol)
+    config = TwoPhaseConfig(**job["config"])
+    result = run_two_phase(config, demos, job["references"], protocol_class=StartRecordingTrials)
     return {
         "name": job["name"],
         "env": job["config"]["env_id"],
         "seed": job["config"]["seed"],
         "trials": [trial.as_row() for trial in result.trials],
-        "starts": made[0].starts,
+        "starts": result.protocol.starts,
         "demo_steps": len(demos) if demos is not None else 0,
         "total_env_steps": result.total_env_steps,
         "wall_seconds": result.wall_seconds,
@@ -177,7 +172,7 @@ def expected_seconds(job: dict[str, Any]) -> float:
     return seconds * 1.1 if config["demo_episodes"] == 0 else seconds
 
 
-def changes(ablation: dict[str, Any], algo: str, env: str) -> bool:
+def changes_the_preset(ablation: dict[str, Any], algo: str, env: str) -> bool:
     """Whether an ablation changes anything against ``env``'s preset (one that only sets the preset's own values
     would repeat the preset's runs: an env whose preset already takes a departure has no row for it)."""
     preset = load_preset(env).hyperparameters_for(algo)
@@ -190,7 +185,11 @@ def build_jobs(args: argparse.Namespace, demo_paths: dict[tuple[str, int], str],
     runs = [(algo, algo, env, {}) for env in args.envs for algo in args.algos]
     if args.ablations:
         env = args.envs[0]
-        runs += [(name, algo, env, extra) for name, (algo, extra) in ABLATIONS.items() if changes(extra, algo, env)]
+        runs += [
+            (name, algo, env, extra)
+            for name, (algo, extra) in ABLATIONS.items()
+            if changes_the_preset(extra, algo, env)
+        ]
     jobs = []
     for name, algo, env, extra in runs:
         for seed in args.seeds:
@@ -664,10 +663,9 @@ def ablation_names(runs: Sequence[dict[str, Any]]) -> list[str]:
 
 # ----------------------------------------------------------------------------- the docs' tables
 # ``benchmarks/tables.py`` makes them from the committed copy of a grid's data (``write_grid_data``), one folder per
-# task: ``cp results/figure2/{trials.csv,runs.csv,references.json} docs/results/data/figure2-kickoff/``.
+# task: ``cp results/figure2/{trials.csv,runs.csv,starts.csv,references.json} docs/results/data/figure2-kickoff/``.
 #: each task's grid folder in the docs' data: the paper's task (the default grid) and the any-bearing one
 FIGURE2_DATA = {KICKOFF_IDS: "figure2-kickoff", ANY_BEARING_IDS: "figure2"}
-TASK_LABELS = {KICKOFF_IDS: "the paper's task (kick-off start)", ANY_BEARING_IDS: "the any-bearing task"}
 
 
 def grid_report(data: Path, task: tuple[str, str] = KICKOFF_IDS) -> Report:

@@ -333,7 +333,7 @@ def test_start_bearing_table_counts_late_trials_by_sector(tmp_path: Path) -> Non
 
 def test_an_ablation_that_sets_only_the_presets_own_values_is_not_run() -> None:
     """The kick-off ids' preset already replays in reverse, 10 passes: that ablation would repeat the preset."""
-    from sb3_pwcq.reproduce import changes
+    from sb3_pwcq.reproduce import changes_the_preset as changes
 
     reverse = ABLATIONS["pwcqlb-reverse-replay"]
     assert not changes(reverse[1], reverse[0], "OmniRobotKickoff-v0")
