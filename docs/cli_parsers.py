@@ -33,7 +33,7 @@ def _escape(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def sb3_pwcq_parser() -> argparse.ArgumentParser:
-    """``sb3-pwcq``'s parser (train, evaluate, show; reproduce and tune have their own)."""
+    """``sb3-pwcq``'s parser (train, evaluate, show, export; reproduce and tune have their own)."""
     return _escape(cli.build_parser())
 
 

@@ -1,38 +1,52 @@
-"""sb3-pwcq: piecewise-constant and lower-bound tabular Q-learning as Stable-Baselines3 algorithms."""
+"""sb3-pwcq: piecewise-constant and lower-bound tabular Q-learning as Stable-Baselines3 algorithms.
 
-import sb3_pwcq_envs  # noqa: F401  (registers the robot env ids; does not import pybullet)
-from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning, load_model
-from sb3_pwcq.demonstrations import DemonstrationFormatError, Demonstrations, collect_demonstrations
-from sb3_pwcq.policies import TabularPolicy
-from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
-from sb3_pwcq.tabular import TabularAlgorithm
+The public names are imported on first use (``from sb3_pwcq import PWCQLB``, ``sb3_pwcq.PWCQLB``), not by
+``import sb3_pwcq`` itself: an exported policy (:mod:`sb3_pwcq.deploy`) runs on a machine with numpy alone,
+and importing it runs this file. The first use of a public name also imports :mod:`sb3_pwcq_envs`, which
+registers the robot's env ids; so does ``import sb3_pwcq`` once gymnasium is imported.
+"""
+
+import importlib
+import sys
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "PWCDQN",  # lazy (module __getattr__ below)
-    "PWCQ",
-    "PWCQLB",
-    "PWCQRDQN",  # lazy: needs sb3-contrib
-    "QLB",
-    "DemonstrationFormatError",
-    "Demonstrations",
-    "ExploitationTrial",
-    "ExploitationTrials",
-    "QHat",
-    "QLearning",
-    "TabularAlgorithm",
-    "TabularPolicy",
-    "collect_demonstrations",
-    "load_model",
-]
+#: each public name and the module that defines it
+_HOMES = {
+    "PWCDQN": "sb3_pwcq.deep",  # imports neither sb3-contrib nor pybullet
+    "PWCQ": "sb3_pwcq.algorithms",
+    "PWCQLB": "sb3_pwcq.algorithms",
+    "PWCQRDQN": "sb3_pwcq.deep",  # needs sb3-contrib
+    "QLB": "sb3_pwcq.algorithms",
+    "DemonstrationFormatError": "sb3_pwcq.demonstrations",
+    "Demonstrations": "sb3_pwcq.demonstrations",
+    "ExploitationTrial": "sb3_pwcq.protocol",
+    "ExploitationTrials": "sb3_pwcq.protocol",
+    "QHat": "sb3_pwcq.algorithms",
+    "QLearning": "sb3_pwcq.algorithms",
+    "TabularAlgorithm": "sb3_pwcq.tabular",
+    "TabularPolicy": "sb3_pwcq.policies",
+    "collect_demonstrations": "sb3_pwcq.demonstrations",
+    "load_model": "sb3_pwcq.algorithms",
+}
+__all__ = list(_HOMES)
+
+if "gymnasium" in sys.modules:  # cheap then (sb3_pwcq_envs imports no pybullet): the ids, as before the lazy names
+    import sb3_pwcq_envs  # noqa: F401
 
 
 def __getattr__(name: str) -> object:
-    """``PWCDQN`` and ``PWCQRDQN`` from :mod:`sb3_pwcq.deep`, imported on first use (``import sb3_pwcq`` does not
-    import sb3-contrib)."""
-    if name in ("PWCDQN", "PWCQRDQN"):
-        from sb3_pwcq import deep
+    """A public name, imported from its module on first use (with :mod:`sb3_pwcq_envs`, which registers the robot's
+    env ids: code that imports a class from here and then makes ``OmniRobotKickoff-v0`` needs nothing else)."""
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import sb3_pwcq_envs  # noqa: F401
 
-        return getattr(deep, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(home), name)
+    globals()[name] = value  # later look-ups find it without this hook
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -1,9 +1,10 @@
-"""``sb3-pwcq``: train (the two-phase experiment), evaluate, show, reproduce and tune.
+"""``sb3-pwcq``: train (the two-phase experiment), evaluate, show, export, reproduce and tune.
 
     sb3-pwcq train --algo pwcqlb --env OmniRobotKickoff-v0 --demo-episodes 60 --episodes 150 \\
                    --exploit-every 5 --seed 0 --out results/pwcqlb-s0
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
+    sb3-pwcq export results/pwcqlb-s0/model.zip [--out policy.npz]
     sb3-pwcq reproduce [--backend ray] [--seeds 0 1 ... 19] ...
     sb3-pwcq tune [--algo pwcqlb] [--trials 50] [--workers 2] [--out results/tune] ...
 
@@ -31,6 +32,7 @@ import json
 import math
 import os
 import re
+import signal
 import statistics
 import sys
 import tempfile
@@ -54,6 +56,12 @@ if TYPE_CHECKING:
 
 console = Console()
 
+CHECKPOINT_FOLDER = "checkpoint"  #: ``train`` writes its checkpoints into OUT/checkpoint (:mod:`sb3_pwcq.checkpoints`)
+#: ``train``'s options that define a run: ``--resume`` takes them from the run instead
+RUN_OPTIONS = (
+    *("algo", "env", "seed", "out", "overrides", "env_kwargs"),
+    *("demo_episodes", "demos", "episodes", "exploit_every"),
+)
 MAX_SEED = 2**32 - 1  #: SB3 seeds numpy's legacy generator, which takes seeds in [0, 2**32)
 #: constructor parameters that ``--set`` does not take, and what sets them instead (None: nothing)
 NOT_HYPERPARAMETERS: dict[str, str | None] = {
@@ -154,7 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--exploit-every", type=integer_at_least(1), default=5, help="learning episodes between exploitation trials"
     )
     train.add_argument("--seed", type=parse_seed, default=0)
-    train.add_argument("--out", type=Path, required=True, help="output folder")
+    train.add_argument("--out", type=Path, help="output folder (required unless --resume)")
+    train.add_argument(
+        "--resume",
+        type=Path,
+        metavar="OUT",
+        help="continue the stopped run in OUT from its last checkpoint (its options are the run's own)",
+    )
     train.add_argument(
         "--set",
         dest="overrides",
@@ -179,6 +193,11 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", type=Path, help="output folder (default: the model's)")
     show.add_argument("--video", action="store_true", help="also a short greedy rollout as a GIF")
     show.add_argument("--env", help="env id for the rollout (default: the one the model was trained on)")
+    export = commands.add_parser("export", help="the greedy policy as a .npz that runs with numpy alone (no torch)")
+    export.add_argument("model", type=Path)
+    export.add_argument(
+        "--out", type=Path, help="the policy file, or a folder for its policy.npz (default: the model's folder)"
+    )
     reproduce = commands.add_parser(
         "reproduce", add_help=False, help="the Figure 2 grid (sb3-pwcq reproduce --help for its options)"
     )
@@ -537,10 +556,16 @@ def load_checked_demonstrations(path: Path) -> Demonstrations:
 # ----------------------------------------------------------------------------- train
 @dataclass
 class TrainPlan:
-    """What ``train`` checked: the run and the recording to reuse (None: record one)."""
+    """What ``train`` checked: the run, the recording to reuse (None: record one), and whether it resumes."""
 
     config: TwoPhaseConfig
     demonstrations: Demonstrations | None
+    out: Path
+    resume: bool = False
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.out / CHECKPOINT_FOLDER
 
 
 def check_train(args: argparse.Namespace) -> TrainPlan:
@@ -550,6 +575,14 @@ def check_train(args: argparse.Namespace) -> TrainPlan:
     """
     from sb3_pwcq.experiment import TwoPhaseConfig
 
+    if args.resume is not None:
+        return check_resume(args)
+    if args.out is None:
+        raise UsageError("the following arguments are required: --out (or --resume OUT to continue a run)")
+    if (args.out / CHECKPOINT_FOLDER / "run.json").exists():
+        raise UsageError(
+            f"--out {args.out} holds a stopped run; continue it with --resume {args.out}, or choose another --out."
+        )
     env_id = check_env_id(args.env, "--env")
     check_exploit_every(args.exploit_every, args.episodes)
     overrides = dict(args.overrides)
@@ -571,27 +604,97 @@ def check_train(args: argparse.Namespace) -> TrainPlan:
     )
     check_run(config, demonstrations)
     check_out_dir(args.out)
-    return TrainPlan(config, demonstrations)
+    return TrainPlan(config, demonstrations, args.out)
+
+
+def check_resume(args: argparse.Namespace) -> TrainPlan:
+    """``train --resume OUT``: no other option (the run's are in its checkpoint folder), a run that stopped
+    after learning began, and an OUT that can be written.
+
+    :raises UsageError: on the first mistake
+    """
+    from sb3_pwcq.checkpoints import CheckpointError, latest_name, read_run
+    from sb3_pwcq.experiment import TwoPhaseConfig
+
+    defaults = {name: args.parser.get_default(name) for name in RUN_OPTIONS}
+    given = [f"--{name.replace('_', '-')}" for name in RUN_OPTIONS if getattr(args, name) != defaults[name]]
+    if given:
+        raise UsageError(
+            f"--resume continues the run with its own options; drop {' '.join(given)} "
+            f"(they are in {args.resume / CHECKPOINT_FOLDER / 'run.json'})."
+        )
+    folder = args.resume / CHECKPOINT_FOLDER
+    if not folder.is_dir():
+        done = (args.resume / "model.zip").is_file()
+        what = "holds a finished run: nothing to resume" if done else "holds no stopped run of train"
+        raise UsageError(f"--resume {args.resume} {what}.")
+    try:
+        run, demonstrations = read_run(folder)
+    except CheckpointError as error:
+        raise UsageError(f"--resume {args.resume}: {error}") from None
+    if latest_name(folder) is None:
+        raise UsageError(
+            f"--resume {args.resume}: the run stopped before learning began; nothing was learned: start it again."
+        )
+    check_out_dir(args.resume, "--resume")
+    return TrainPlan(TwoPhaseConfig(**run), demonstrations, args.resume, resume=True)
 
 
 def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
-    from sb3_pwcq.experiment import run_two_phase
+    from sb3_pwcq.checkpoints import remove_checkpoints
+    from sb3_pwcq.experiment import resume_two_phase, run_two_phase
+    from sb3_pwcq.stopping import OperatorStop
 
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        disable=args.no_progress,
-    ) as progress:
-        task = progress.add_task(f"{args.algo} learning episodes", total=args.episodes)
-        result = run_two_phase(
-            plan.config, plan.demonstrations, on_episode=lambda episodes: progress.update(task, completed=episodes)
-        )
+    stop = OperatorStop()
+    with (
+        Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=console,
+            disable=args.no_progress,
+        ) as progress,
+        stop.catching_signals(),
+    ):
+        task = progress.add_task(f"{plan.config.algo} learning episodes", total=plan.config.episodes)
+
+        def on_episode(episodes: int) -> None:
+            progress.update(task, completed=episodes)
+
+        try:
+            if plan.resume:
+                result = resume_two_phase(plan.checkpoints, on_episode=on_episode, stop=stop)
+            else:
+                result = run_two_phase(
+                    plan.config, plan.demonstrations, on_episode=on_episode, checkpoints=plan.checkpoints, stop=stop
+                )
+        except KeyboardInterrupt as interrupt:  # outside learning: recording, or measuring the references
+            exit_stopped(args.parser, plan, str(interrupt) or "SIGINT", None)
+    if result.stopped is not None:
+        exit_stopped(args.parser, plan, result.stopped, stop.signal_number)
     console.print(summary_table(result))
-    paths = write_outputs_or_rescue(result, args.out, args.parser)
-    console.print(f"wrote {', '.join(str(p) for p in paths.values())} and {args.out / 'tensorboard'}")
+    paths = write_outputs_or_rescue(result, plan.out, args.parser)
+    remove_checkpoints(plan.checkpoints)  # the outputs supersede it
+    console.print(f"wrote {', '.join(str(p) for p in paths.values())} and {plan.out / 'tensorboard'}")
+
+
+def exit_stopped(parser: argparse.ArgumentParser, plan: TrainPlan, reason: str, number: int | None) -> NoReturn:
+    """The one line an operator's stop ends ``train`` with (exit status 128 + the signal's number, as a shell
+    reports a process a signal ended): what was kept, and the command that continues."""
+    from sb3_pwcq.checkpoints import latest_name
+
+    latest = latest_name(plan.checkpoints)
+    if latest is None:
+        kept = "before learning began: nothing was learned yet; run the same command again"
+    else:
+        episodes = int(latest.split("-")[1])
+        kept = (
+            f"after {episodes} learning episodes, all saved in {plan.checkpoints} (the episode in progress is not "
+            f"learned from); the robot was commanded to stand still; continue with: sb3-pwcq train --resume {plan.out}"
+        )
+    code = 128 + (number if number is not None else signal.SIGINT)
+    parser.exit(code, f"{parser.prog}: stopped by {reason} {kept}\n")
 
 
 def write_outputs_or_rescue(result: TwoPhaseResult, out: Path, parser: argparse.ArgumentParser) -> dict[str, Path]:
@@ -772,6 +875,46 @@ def run_show(args: argparse.Namespace, plan: ShowPlan) -> None:
     console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
+# ----------------------------------------------------------------------------- export
+@dataclass
+class ExportPlan:
+    """What ``export`` checked: the model, and the policy file to write (its folder writable)."""
+
+    model: TabularAlgorithm
+    out: Path
+
+
+def check_export(args: argparse.Namespace) -> ExportPlan:
+    """:raises UsageError: on a missing or unreadable model, or a policy file that cannot be written"""
+    path = check_model_path(args.model)
+    model = load_checked_model(path)
+    option = "--out" if args.out is not None else "the model's folder (the default --out)"
+    out = export_path(args.out, path)
+    check_out_dir(out.parent, option)
+    return ExportPlan(model, out)
+
+
+def export_path(out: Path | None, model_path: Path) -> Path:
+    """The policy file ``--out`` names: ``policy.npz`` in a folder (the model's by default); ``.npz`` appended to
+    a file name without it (``np.savez`` would append it anyway; the message then names the file written)."""
+    if out is None:
+        return model_path.resolve().parent / "policy.npz"
+    with contextlib.suppress(OSError):  # a folder that cannot be looked at: check_out_dir says why
+        if out.is_dir():
+            return out / "policy.npz"
+    return out if out.suffix == ".npz" else out.with_name(out.name + ".npz")
+
+
+def run_export(args: argparse.Namespace, plan: ExportPlan) -> None:
+    try:
+        path = plan.model.export_policy(plan.out)
+    except OSError as error:
+        args.parser.exit(1, f"{args.parser.prog}: error: writing {plan.out} failed ({one_line(error)}).\n")
+    n_states, n_actions = plan.model.q_table.shape
+    name = plan.model.algorithm_name
+    console.print(f"wrote {path} ({name}, {n_states} cells × {n_actions} actions; sb3_pwcq.deploy.load runs it)")
+
+
 # ----------------------------------------------------------------------------- reproduce
 def reproduce_parser() -> argparse.ArgumentParser:
     """``sb3_pwcq.reproduce``'s own parser, with one-line errors."""
@@ -875,8 +1018,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.command in delegated:
         delegated[args.command](args.arguments)
         return
-    checks = {"train": check_train, "evaluate": check_evaluate, "show": check_show}
-    runs = {"train": run_train, "evaluate": run_evaluate, "show": run_show}
+    checks = {"train": check_train, "evaluate": check_evaluate, "show": check_show, "export": check_export}
+    runs = {"train": run_train, "evaluate": run_evaluate, "show": run_show, "export": run_export}
     try:
         plan = checks[args.command](args)
     except UsageError as error:

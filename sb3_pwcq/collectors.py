@@ -11,6 +11,10 @@ performs one update with target ``return + discount · max Q(s', ·)`` (no boots
   case where ``s' = s`` is a time-limit truncation inside the start cell: the held action is closed there
   and bootstraps from the last observation, because the episode was cut, not finished.
 
+A learner with ``discount_by="elapsed_time"`` books each step with its own factor ``γ^(dt_i / period)``
+instead of ``γ`` (:meth:`Collector.add_with_discount`), so the segment's target becomes
+``Σ γ^(t_(i−1) / period) r_i + γ^(t_N / period) max Q(s', ·)``, ``t_i = dt_1 + … + dt_i``.
+
 Each sub-env of a VecEnv has its own segment. The exploration decision is taken when a segment begins
 (once per held action). Segments survive between ``learn()`` calls; they are dropped when the env is
 reset (``learn(reset_num_timesteps=True)``, loading a model).
@@ -57,12 +61,29 @@ class Collector:
         self.discounts[env_index] *= self.gamma
         self.steps[env_index] += 1
 
+    def accumulate_with_discount(self, env_index: int, reward: float, step_discount: float) -> None:
+        """:meth:`accumulate` with this step's own discount factor in place of γ (``γ^(dt / period)`` when
+        the learner discounts by elapsed time): the reward is weighted by the product of the earlier steps'
+        factors, the segment's discount multiplied by this one. With ``step_discount == γ`` the same floats
+        as :meth:`accumulate`."""
+        self.returns[env_index] += self.discounts[env_index] * reward
+        self.discounts[env_index] *= step_discount
+        self.steps[env_index] += 1
+
     def segment_ends(self, env_index: int, next_cell: int, done: bool) -> bool:
         raise NotImplementedError
 
     def add(self, env_index: int, reward: float, next_cell: int, done: bool) -> bool:
         """:meth:`accumulate` one step, then say whether the segment ends (:meth:`segment_ends`)."""
         self.accumulate(env_index, reward)
+        return self.segment_ends(env_index, next_cell, done)
+
+    def add_with_discount(
+        self, env_index: int, reward: float, next_cell: int, done: bool, step_discount: float
+    ) -> bool:
+        """:meth:`add` with this step's own discount factor (:meth:`accumulate_with_discount`). Both collectors
+        share it: a per-step segment was just begun, so its return is ``r`` and its discount ``step_discount``."""
+        self.accumulate_with_discount(env_index, reward, step_discount)
         return self.segment_ends(env_index, next_cell, done)
 
     def pop(self, env_index: int) -> tuple[int, int, float, float, int]:

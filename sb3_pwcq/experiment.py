@@ -13,6 +13,7 @@ The ε and α schedules run over ``episodes × time limit`` env steps, an upper 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -25,9 +26,11 @@ import numpy as np
 
 import sb3_pwcq_envs
 from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.checkpoints import Checkpointer, read_run, restore_checkpoint, write_run
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials, run_episode
+from sb3_pwcq.stopping import OperatorStop
 from sb3_pwcq.tabular import TabularAlgorithm
 
 #: the CLI's names of the five algorithms
@@ -86,6 +89,7 @@ class TwoPhaseResult:
     learning_steps: int  #: env steps of the on-line phase (exploitation trials excluded)
     wall_seconds: float
     protocol: ExploitationTrials | None = None  #: the exploitation protocol that ran (a subclass records more)
+    stopped: str | None = None  #: what stopped learning early (an operator stop: ``"SIGINT"``, ...), or None
 
     @property
     def total_env_steps(self) -> int:
@@ -137,6 +141,8 @@ def run_two_phase(
     references: dict[str, float] | None = None,
     on_episode: Callable[[int], None] | None = None,
     protocol_class: Callable[..., ExploitationTrials] = ExploitationTrials,
+    checkpoints: Path | None = None,
+    stop: OperatorStop | None = None,
 ) -> TwoPhaseResult:
     """Run the experiment: record (unless ``demonstrations`` are given), pretrain, learn with trials.
 
@@ -146,6 +152,10 @@ def run_two_phase(
     :param on_episode: called after each learning episode with their count (a progress bar)
     :param protocol_class: the exploitation protocol's class (a subclass of
         :class:`~sb3_pwcq.protocol.ExploitationTrials` that also records something, for a benchmark)
+    :param checkpoints: a folder to write a checkpoint into at every learning episode's end, for
+        :func:`resume_two_phase` (:mod:`sb3_pwcq.checkpoints`); None: none
+    :param stop: an operator stop (:class:`~sb3_pwcq.stopping.OperatorStop`) that can end learning early;
+        the result then says so in ``stopped`` and has no references
     """
     start = time.perf_counter()
     if demonstrations is None:
@@ -160,20 +170,82 @@ def run_two_phase(
         demonstrations=demonstrations,
         **config.hyperparameters,
     )  # learn() replays the demonstrations first
-    protocol = protocol_class(config.exploit_every, config.episodes, on_episode=on_episode)
+    protocol = make_protocol(config, on_episode, stop, protocol_class)
+    if checkpoints is not None:
+        write_run(checkpoints, dataclasses.asdict(config), demonstrations)
+    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start)
+
+
+def resume_two_phase(
+    checkpoints: Path,
+    references: dict[str, float] | None = None,
+    on_episode: Callable[[int], None] | None = None,
+    stop: OperatorStop | None = None,
+) -> TwoPhaseResult:
+    """Continue a run of :func:`run_two_phase` from its newest checkpoint, as if it had never stopped.
+
+    :param checkpoints: the folder the run wrote its checkpoints into
+    :param references: as for :func:`run_two_phase`
+    :param on_episode: as for :func:`run_two_phase` (first called with the episode after the checkpoint's)
+    :param stop: as for :func:`run_two_phase`
+    :raises ~sb3_pwcq.checkpoints.CheckpointError: if the folder holds no complete checkpoint
+    """
+    start = time.perf_counter()
+    run, demonstrations = read_run(checkpoints)
+    config = TwoPhaseConfig(**run)
+    protocol = make_protocol(config, on_episode, stop)
+    model = restore_checkpoint(checkpoints, gym.make(config.env_id, **config.env_kwargs), protocol)
+    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start)
+
+
+def make_protocol(
+    config: TwoPhaseConfig,
+    on_episode: Callable[[int], None] | None,
+    stop: OperatorStop | None,
+    protocol_class: Callable[..., ExploitationTrials] = ExploitationTrials,
+) -> ExploitationTrials:
+    """The run's exploitation protocol; an operator stop also abandons a trial in progress."""
+    abandon = stop.is_requested if stop is not None else None
+    return protocol_class(config.exploit_every, config.episodes, on_episode=on_episode, abandon=abandon)
+
+
+def learn_with_trials(
+    config: TwoPhaseConfig,
+    model: TabularAlgorithm,
+    protocol: ExploitationTrials,
+    demonstrations: Demonstrations | None,
+    references: dict[str, float] | None,
+    checkpoints: Path | None,
+    stop: OperatorStop | None,
+    start: float,
+) -> TwoPhaseResult:
+    """The on-line phase of a new or a resumed run (``model.num_timesteps`` says which), then the references."""
+    env = model.get_env().envs[0]
     time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
-    model.learn(total_timesteps=config.episodes * time_limit, callback=protocol, log_interval=config.exploit_every)
-    if references is None:
+    resumed = model.num_timesteps > 0 or protocol.learning_episodes > 0
+    if protocol.learning_episodes < config.episodes:
+        checkpointer = Checkpointer(checkpoints, protocol, stop) if checkpoints is not None else None
+        callbacks = [callback for callback in (stop, protocol, checkpointer) if callback is not None]
+        # the ε and α schedules run over the whole run's steps: a resumed learn() gets the rest of them
+        model.learn(
+            total_timesteps=config.episodes * time_limit - model.num_timesteps,
+            callback=callbacks if len(callbacks) > 1 else protocol,
+            log_interval=config.exploit_every,
+            reset_num_timesteps=not resumed,
+        )
+    stopped = stop.requested if stop is not None else None
+    if references is None and stopped is None:
         references = reference_steps(config.env_id, **config.env_kwargs)
     return TwoPhaseResult(
         config=config,
         model=model,
         demonstrations=demonstrations,
         trials=protocol.trials,
-        reference_steps=references,
+        reference_steps=references or {},
         learning_steps=model.num_timesteps,
         wall_seconds=time.perf_counter() - start,
         protocol=protocol,
+        stopped=stopped,
     )
 
 

@@ -10,6 +10,8 @@ State cells
     (a sensor that reads past its range still lands in the outermost cell). The cell index of an
     observation is the C-order ravel of its per-dimension cell indices (``np.ravel_multi_index``).
     A NaN or infinite Box observation raises ``ValueError``: a sensor fault is never filed into a cell.
+    The arithmetic is :mod:`sb3_pwcq.cells` (numpy alone), which an exported policy (:mod:`sb3_pwcq.deploy`)
+    shares.
 
 Actions
     ``Discrete(n)`` actions are their own index; ``MultiDiscrete(nvec)`` actions (one entry per actuator)
@@ -26,6 +28,8 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+
+from sb3_pwcq.cells import BOX, INDEX, MULTI_INDEX, CellMap
 
 BinsSpec = Sequence[int | Sequence[float]]
 #: action spaces up to this size keep one precomputed env action per table index
@@ -63,23 +67,23 @@ class StateGrid:
         if isinstance(observation_space, spaces.Discrete):
             self._reject_bins(bins, observation_space)
             self.shape: tuple[int, ...] = (int(observation_space.n),)
-            self._offset = np.asarray(observation_space.start, dtype=np.int64)
+            self.cell_map = CellMap(INDEX, self.shape, offset=observation_space.start)
         elif isinstance(observation_space, spaces.MultiDiscrete):
             self._reject_bins(bins, observation_space)
             if observation_space.nvec.ndim != 1:
                 raise _unsupported("observation", observation_space, "only 1-D MultiDiscrete is supported.")
             self.shape = tuple(int(n) for n in observation_space.nvec)
-            self._offset = np.asarray(observation_space.start, dtype=np.int64)
+            self.cell_map = CellMap(MULTI_INDEX, self.shape, offset=observation_space.start)
         elif isinstance(observation_space, spaces.MultiBinary):  # one 0/1 entry per bit, any shape, C order
             self._reject_bins(bins, observation_space)
             self.shape = (2,) * int(np.prod(observation_space.shape))
-            self._offset = np.zeros(len(self.shape), dtype=np.int64)
+            self.cell_map = CellMap(MULTI_INDEX, self.shape, offset=np.zeros(len(self.shape), dtype=np.int64))
         elif isinstance(observation_space, spaces.Box):
             self.edges = _box_edges(observation_space, bins)
-            # Inner edges only: searchsorted on them gives the cell, clipped into the outer cells for free.
-            self._inner_edges = [e[1:-1] for e in self.edges]
-            self._inner_edge_lists = [e.tolist() for e in self._inner_edges]
             self.shape = tuple(len(e) - 1 for e in self.edges)
+            self.cell_map = CellMap(BOX, self.shape, edges=self.edges)
+            # the inner edges (the outer ones clip) as lists, for the per-step path's bisections
+            self._inner_edge_lists = [e.tolist() for e in self.cell_map.inner_edges]
             self._row_shape = observation_space.shape
             if len(self.shape) == 2:  # the robot's (distance, angle): its per-step lookup, unrolled
                 self._pair_grid = (*self._inner_edge_lists, self.shape[1])
@@ -100,23 +104,8 @@ class StateGrid:
             raise ValueError(f"bins={bins!r} was given but the observation space {space} is already discrete.")
 
     def cells(self, observations: np.ndarray) -> np.ndarray:
-        """Cell index (int64, shape ``(n,)``) of each observation of a batch."""
-        obs = np.asarray(observations)
-        if isinstance(self.observation_space, spaces.Discrete):
-            return obs.reshape(-1).astype(np.int64) - self._offset
-        if isinstance(self.observation_space, spaces.MultiDiscrete | spaces.MultiBinary):
-            index = obs.reshape(-1, len(self.shape)).astype(np.int64) - self._offset
-            return np.ravel_multi_index(index.T, self.shape).astype(np.int64)
-        obs = obs.reshape(-1, len(self.shape))
-        if not np.isfinite(obs).all():
-            raise ValueError(
-                f"Observation {obs.tolist()} contains NaN or infinity; a sensor fault cannot be filed into "
-                "a state cell. Fix the sensor/env, or filter such observations in a wrapper."
-            )
-        if len(self.shape) == 1:
-            return np.searchsorted(self._inner_edges[0], obs[:, 0], side="right").astype(np.int64)
-        index = [np.searchsorted(e, obs[:, d], side="right") for d, e in enumerate(self._inner_edges)]
-        return np.ravel_multi_index(index, self.shape).astype(np.int64)
+        """Cell index (int64, shape ``(n,)``) of each observation of a batch (:meth:`sb3_pwcq.cells.CellMap.cells`)."""
+        return self.cell_map.cells(observations)
 
     def cell_list(self, observations: np.ndarray) -> list[int]:
         """Cells of a batch as a Python list (what the per-step loop indexes with).

@@ -54,6 +54,8 @@ class ExploitationTrials(BaseCallback):
     :param max_learning_episodes: stop training after this many learning episodes (and their trial);
         ``None`` lets ``total_timesteps`` decide
     :param on_episode: called with the number of learning episodes after each one (e.g. a progress bar)
+    :param abandon: polled at every step of a trial; True abandons the trial (it is not recorded) and stops
+        training (e.g. :meth:`sb3_pwcq.stopping.OperatorStop.is_requested`); None: trials always finish
     :param verbose: 1 prints each trial
     """
 
@@ -62,6 +64,7 @@ class ExploitationTrials(BaseCallback):
         every: int = 5,
         max_learning_episodes: int | None = None,
         on_episode: Callable[[int], None] | None = None,
+        abandon: Callable[[], bool] | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
@@ -72,6 +75,8 @@ class ExploitationTrials(BaseCallback):
         self.every = every
         self.max_learning_episodes = max_learning_episodes
         self.on_episode = on_episode
+        self.abandon = abandon
+        self.abandoned = False  #: a trial was abandoned (``abandon``): training stopped there
         self.learning_episodes = 0
         self.trials: list[ExploitationTrial] = []
 
@@ -90,10 +95,17 @@ class ExploitationTrials(BaseCallback):
             self.on_episode(self.learning_episodes)
         if self.learning_episodes % self.every == 0:
             self._run_trial(self.locals["new_obs"])
+        if self.abandoned:
+            return False
         return self.max_learning_episodes is None or self.learning_episodes < self.max_learning_episodes
 
     def _run_trial(self, observation: np.ndarray) -> None:
-        steps, episode_return, success, observation = greedy_episode(self.model, self.training_env, observation)
+        """Run, record and log one trial (if it is abandoned, nothing is recorded and :attr:`abandoned` is set)."""
+        played = greedy_episode(self.model, self.training_env, observation, self.abandon)
+        if played is None:
+            self.abandoned = True
+            return
+        steps, episode_return, success, observation = played
         trial = ExploitationTrial(
             len(self.trials) + 1, self.learning_episodes, steps, episode_return, success, self.num_timesteps
         )
@@ -147,14 +159,19 @@ def episode_success(info: Mapping[str, Any], attribute: Callable[[str], Any], fi
     return None if test is None else test(attribute, final)
 
 
-def greedy_episode(model: Any, env: VecEnv, observation: np.ndarray) -> tuple[int, float, bool | None, np.ndarray]:
+def greedy_episode(
+    model: Any, env: VecEnv, observation: np.ndarray, abandon: Callable[[], bool] | None = None
+) -> tuple[int, float, bool | None, np.ndarray] | None:
     """Run one greedy episode on a one-env VecEnv from ``observation``.
 
+    :param abandon: polled before every step; True ends the episode there (None is returned)
     :return: steps, return, success (:func:`episode_success`: the env's ``info["is_success"]``, None if
-        it does not say), and the observation after the VecEnv's automatic reset
+        it does not say), and the observation after the VecEnv's automatic reset; None if abandoned
     """
     steps, episode_return = 0, 0.0
     while True:
+        if abandon is not None and abandon():
+            return None
         action, _ = model.predict(observation, deterministic=True)
         observation, rewards, dones, infos = env.step(action)
         steps += 1

@@ -16,10 +16,15 @@ from __future__ import annotations
 
 import functools
 import inspect
+import io
+import json
+import pathlib
+import re
 import sys
 import time
 import warnings
-from collections.abc import Callable
+import zipfile
+from collections.abc import Callable, Iterable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -28,6 +33,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import LinearSchedule, configure_logger, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
@@ -41,11 +47,29 @@ from sb3_pwcq.presets import load_preset
 from sb3_pwcq.random_stream import RandomStream
 from sb3_pwcq.rules import MinimaxRule, StandardRule, UpdateRule
 from sb3_pwcq.vec_env import ArrayCopyDummyVecEnv, copy_infos, vectorize
+from sb3_pwcq.wrappers import ControlPeriod
 
 SelfTabularAlgorithm = TypeVar("SelfTabularAlgorithm", bound="TabularAlgorithm")
 
 #: the env hook: ``env.unwrapped.pwcq_defaults`` may hold any of these keys
 HOOK_KEYS = ("bins", "circular_actions", "max_reward")
+#: attributes that describe one ``learn()`` call, not the model: not saved (see :meth:`TabularAlgorithm.save`).
+#: SB3 rebuilds each of them when ``learn()`` starts; the episode windows start empty after a load.
+RUN_BOOKKEEPING = (
+    "start_time",
+    "_num_timesteps_at_start",
+    "ep_info_buffer",  # Monitor's episode records carry wall-clock times
+    "ep_success_buffer",
+    "_episodes_at_last_dump",
+    "_log_updates",
+    "_log_td_sum",
+    "_log_lower",
+    "_log_segments",
+    "_log_hold_steps",
+    "_step_periods",  # the env's control periods, read when learn() starts
+)
+#: the date every entry of a saved model carries (ZIP's earliest), so that saving is reproducible
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def _remember_explicit_arguments(init: Callable[..., None]) -> Callable[..., None]:
@@ -55,7 +79,8 @@ def _remember_explicit_arguments(init: Callable[..., None]) -> Callable[..., Non
 
     @functools.wraps(init)
     def wrapper(self: Any, *args: Any, **kwargs: Any) -> None:
-        self._explicit_arguments = set(signature.bind(self, *args, **kwargs).arguments) - {"self"}
+        # sorted, not a set: a set pickles in an order that varies between processes, and this is saved
+        self._explicit_arguments = tuple(sorted(set(signature.bind(self, *args, **kwargs).arguments) - {"self"}))
         init(self, *args, **kwargs)
 
     return wrapper
@@ -85,6 +110,14 @@ class TabularAlgorithm(BaseAlgorithm):
     :param learning_rate: the step size α: a float for a constant α, or a schedule (a function of the
         remaining progress, 1 → 0) as elsewhere in SB3. Ignored by ``QHat``.
     :param gamma: the discount factor γ, in [0, 1)
+    :param discount_by: what the discount counts: ``"steps"`` (the paper: a segment held for N steps is
+        discounted by ``γ^N``) or ``"elapsed_time"`` (a departure, for a real robot whose steps do not all
+        last a period: each step counts as its measured duration in periods, ``info["step_duration_s"] /
+        period_s``, so the reward of step i is discounted by ``γ^(time elapsed before it / period)`` and the
+        bootstrap by ``γ^(the segment's whole duration / period)``; exactly the step count when every step
+        lasts one period). ``"elapsed_time"`` needs every env wrapped in
+        :class:`~sb3_pwcq.wrappers.ControlPeriod`, whose ``period_s`` is the unit; the demonstrations'
+        replay (:meth:`pretrain`), whose recordings hold no durations, counts steps.
     :param visit_decay: exponent ω ≥ 0 of the per-pair decay: a pair already updated ``n`` times gets
         ``α = learning_rate / (1 + n)^ω``. 0 turns the decay off. The default 0.8 lies in (1/2, 1], where
         the step sizes satisfy Robbins–Monro (Σα = ∞, Σα² < ∞); below 1 it converges polynomially fast,
@@ -146,6 +179,7 @@ class TabularAlgorithm(BaseAlgorithm):
         policy: str | type[TabularPolicy] = "TabularPolicy",
         learning_rate: float | Schedule = 0.5,
         gamma: float = 0.99,
+        discount_by: str = "steps",
         visit_decay: float = 0.8,
         first_update: str = "step",
         q_init: float | None = None,
@@ -182,6 +216,7 @@ class TabularAlgorithm(BaseAlgorithm):
             seed=seed,
         )
         self.gamma = gamma
+        self.discount_by = discount_by
         self.visit_decay = visit_decay
         self.first_update = first_update
         self.q_init = q_init
@@ -204,6 +239,8 @@ class TabularAlgorithm(BaseAlgorithm):
         self._logger = Logger(folder=None, output_formats=[])
         self._rng_state: dict[str, Any] | None = None
         self._logger_from_pretrain = False
+        #: each sub-env's ControlPeriod period while learn() discounts by elapsed time, else None (by steps)
+        self._step_periods: list[float] | None = None
         self._n_updates = 0
         self._reset_log_accumulators()
         if self.env is not None:
@@ -284,6 +321,7 @@ class TabularAlgorithm(BaseAlgorithm):
             self.first_update in FIRST_UPDATES, f"first_update={self.first_update!r}: choose one of {FIRST_UPDATES}."
         )
         require(self.demo_rule in DEMO_RULES, f"demo_rule={self.demo_rule!r}: choose one of {DEMO_RULES}.")
+        require(self.discount_by in DISCOUNT_BY, f"discount_by={self.discount_by!r}: choose one of {DISCOUNT_BY}.")
         if self.q_init is not None:
             require(bool(np.isfinite(self.q_init)), f"q_init={self.q_init} must be finite.")
         if self.max_reward is not None:
@@ -292,6 +330,8 @@ class TabularAlgorithm(BaseAlgorithm):
             self.initial_q_value()  # raises for QHat without a start value
             StateGrid(self.observation_space, self.policy_kwargs.get("bins"))  # raises on a bad grid
             self._make_explorer(ActionCodec(self.action_space))  # raises on a bad δ / circular flags
+            if self.discount_by == "elapsed_time":
+                self._control_periods()  # raises for an env without a ControlPeriod wrapper
 
     def initial_q_value(self) -> float:
         """The value every table entry starts from."""
@@ -306,6 +346,19 @@ class TabularAlgorithm(BaseAlgorithm):
                 "or give the env a pwcq_defaults hook with 'max_reward'."
             )
         return float(self.max_reward) / (1.0 - self.gamma)
+
+    def _control_periods(self) -> list[float]:
+        """Each sub-env's :class:`~sb3_pwcq.wrappers.ControlPeriod` ``period_s``: the time unit of
+        ``discount_by="elapsed_time"`` (``ValueError`` naming the fix if a sub-env has no such wrapper)."""
+        wrapped = self.env.env_is_wrapped(ControlPeriod)
+        if not all(wrapped):
+            raise ValueError(
+                f"{type(self).__name__}: discount_by='elapsed_time' discounts each step by its measured duration, "
+                "info['step_duration_s'] of a ControlPeriod wrapper, in its periods; "
+                f"{wrapped.count(False)} of {len(wrapped)} envs have none. Wrap each env: "
+                "sb3_pwcq.wrappers.ControlPeriod(env, period_s=0.04), or keep discount_by='steps'."
+            )
+        return [float(period) for period in self.env.get_attr("period_s")]
 
     def _make_explorer(self, codec: ActionCodec) -> EpsilonGreedy:
         circular = False if self.circular_actions is None else self.circular_actions
@@ -347,11 +400,27 @@ class TabularAlgorithm(BaseAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         # Rebuilt by _setup_model; the random state is saved as a plain dict (_rng_state) instead.
         excluded = ["explorer", "rule", "collector", "_rng", "exploration_schedule", "demonstrations"]
-        return [*super()._excluded_save_params(), *excluded]
+        return [*super()._excluded_save_params(), *excluded, *RUN_BOOKKEEPING]
 
-    def save(self, *args: Any, **kwargs: Any) -> None:
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """SB3's ``save``, reproducibly: the same model gives the same bytes, whenever and in whichever process
+        it is saved. The archive is canonical (:func:`_canonical_archive`), and what only describes one ``learn()`` call
+        (:data:`RUN_BOOKKEEPING`: its wall clock, the log window, the log accumulators) is left out, so a run
+        resumed from a checkpoint saves the very bytes the uninterrupted run saves."""
         self._rng_state = self._rng.bit_generator.state
-        super().save(*args, **kwargs)
+        archive = io.BytesIO()
+        super().save(archive, exclude, include)
+        file = open_path(path, "w", verbose=0, suffix="zip")
+        try:
+            file.write(_canonical_archive(archive.getvalue()))
+        finally:
+            if isinstance(path, str | pathlib.Path):
+                file.close()
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
@@ -422,6 +491,18 @@ class TabularAlgorithm(BaseAlgorithm):
         chosen = [self.explorer.choose(a, self.exploration_rate, self._rng) for a in greedy]
         return self.policy.env_actions(np.array(chosen), vectorized), state
 
+    def export_policy(self, path: str | pathlib.Path) -> pathlib.Path:
+        """Write the greedy policy as a ``.npz`` that :func:`sb3_pwcq.deploy.load` runs with numpy alone (no
+        torch, SB3 nor gymnasium, no pickle); its ``predict`` returns what ``predict(obs, deterministic=True)``
+        returns here. The file format: :mod:`sb3_pwcq.deploy`.
+
+        :param path: the file to write (``.npz`` is appended if the name lacks it)
+        :return: the path written
+        """
+        from sb3_pwcq.deploy import export_policy
+
+        return export_policy(self, path)
+
     # ------------------------------------------------------------------ learning
     def learn(
         self: SelfTabularAlgorithm,
@@ -441,6 +522,9 @@ class TabularAlgorithm(BaseAlgorithm):
         :param reset_num_timesteps: False continues the previous ``learn()`` (counters, held actions)
         :param progress_bar: show a tqdm/rich progress bar
         """
+        # the env may have been set since construction: its periods are read (and checked) before any work
+        by_time = self.discount_by == "elapsed_time" and self.env is not None
+        self._step_periods = self._control_periods() if by_time else None
         if self.demonstrations is not None and not self._demonstrations_replayed:
             self.pretrain(self.demonstrations)  # the constructor's recording, before the first step
         env_is_reset = reset_num_timesteps or self._last_obs is None
@@ -499,7 +583,7 @@ class TabularAlgorithm(BaseAlgorithm):
             self._last_obs = None
             self.collector.reset()
             raise
-        observe = self._observe
+        observe = self._observe if self._step_periods is None else self._observe_elapsed
         if n_envs == 1:
             done = bool(dones[0])
             observe(0, next_cells[0], rewards.item(0), done, infos[0])
@@ -533,7 +617,8 @@ class TabularAlgorithm(BaseAlgorithm):
 
         With the per-step collector every segment is the step itself, so (unless a subclass replaced a link of
         the update chain) the step goes straight to ``_apply_segment`` with the collector's one-step segment,
-        and no segment is left open between steps.
+        and no segment is left open between steps. With ``discount_by="elapsed_time"`` every step takes the
+        general path, through :meth:`_observe_elapsed`.
         """
         env, policy, collector, rng = self.env, self.policy, self.collector, self._rng
         buffer, held, observe, apply_segment = (
@@ -545,6 +630,8 @@ class TabularAlgorithm(BaseAlgorithm):
         row_max, reached, one_step = policy.table.row_max, self._reached, getattr(collector, "one_step", None)
         if self._update_chain_replaced():
             one_step = None
+        if self._step_periods is not None:  # each step brings its own discount: the general path books it
+            observe, one_step = self._observe_elapsed, None
         batch_cell, to_env, sample_greedy, choose = (
             policy.grid.batch_cell,
             policy.codec.to_env_from_list,
@@ -597,6 +684,23 @@ class TabularAlgorithm(BaseAlgorithm):
         """Add one step to the env's segment and close it if the collector says so."""
         next_cell, terminated = self._reached(next_cell, done, info)
         if self.collector.add(env_index, reward, next_cell, done):
+            self._close_segment(next_cell, terminated, env_index)
+
+    def _observe_elapsed(self, env_index: int, next_cell: int, reward: float, done: bool, info: dict) -> None:
+        """:meth:`_observe` when discounting by elapsed time (it takes ``_observe``'s place in the update chain):
+        the step is booked with the factor ``γ^(info["step_duration_s"] / period_s)`` instead of ``γ``. With a
+        duration of exactly one period the factor is ``γ`` itself (``γ ** 1.0``), so the update is the same
+        floats as by steps."""
+        try:
+            duration = info["step_duration_s"]
+        except KeyError:
+            raise KeyError(
+                f"{type(self).__name__}: discount_by='elapsed_time' needs info['step_duration_s'] on every step; "
+                "this step's info has none (a wrapper outside ControlPeriod replaced the info?)."
+            ) from None
+        step_discount = self.gamma ** (duration / self._step_periods[env_index])
+        next_cell, terminated = self._reached(next_cell, done, info)
+        if self.collector.add_with_discount(env_index, reward, next_cell, done, step_discount):
             self._close_segment(next_cell, terminated, env_index)
 
     def _reached(self, next_cell: int, done: bool, info: dict) -> tuple[int, bool]:
@@ -788,6 +892,7 @@ class TabularAlgorithm(BaseAlgorithm):
 REPLAY_ORDERS = ("chronological", "reverse")
 FIRST_UPDATES = ("step", "replace")
 DEMO_RULES = ("same", "standard")
+DISCOUNT_BY = ("steps", "elapsed_time")
 
 
 def _check_replay(n_epochs: Any, order: Any, epochs_name: str, order_name: str) -> None:
@@ -817,3 +922,34 @@ def _env_id(env: Any) -> str | None:
     except AttributeError:
         return None
     return spec.id if spec is not None else None
+
+
+def _canonical_archive(archive: bytes) -> bytes:
+    """SB3's zip ``archive`` made canonical: every entry dated :data:`ZIP_DATE` (SB3 stamps some with the time
+    of saving), and the ``data`` entry's JSON with sorted keys (SB3 writes the model's attributes in the order
+    they were set, which a loaded model does not repeat) and without memory addresses (see
+    :func:`_without_addresses`); names, order of entries and contents are kept."""
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(archive)) as source, zipfile.ZipFile(out, "w") as target:
+        for info in source.infolist():
+            content = source.read(info.filename)
+            if info.filename == "data":  # SB3's own layout (indent 4), keys sorted
+                content = json.dumps(_without_addresses(json.loads(content)), indent=4, sort_keys=True).encode()
+            fixed = zipfile.ZipInfo(info.filename, ZIP_DATE)
+            fixed.compress_type, fixed.external_attr = info.compress_type, info.external_attr
+            target.writestr(fixed, content)
+    return out.getvalue()
+
+
+_ADDRESS = re.compile(r" at 0x[0-9a-f]+>")
+
+
+def _without_addresses(data: Any) -> Any:
+    """SB3's JSON of the saved attributes without memory addresses: beside each cloudpickled object (its
+    ``:serialized:`` entry, the only one SB3 reads back) it writes the ``repr`` of the object's attributes for
+    a human reader, and a ``repr`` such as ``<function f at 0x7f...>`` changes from process to process."""
+    if isinstance(data, dict):
+        return {key: _without_addresses(value) for key, value in data.items()}
+    if isinstance(data, list):
+        return [_without_addresses(value) for value in data]
+    return _ADDRESS.sub(">", data) if isinstance(data, str) else data

@@ -7,21 +7,33 @@
   :class:`gymnasium.wrappers.RescaleObservation`: the robot's raw observation is ``[0..600 cm, -180..180 deg]``,
   a range that makes MLPs with default initialisation learn slowly. It only rescales (an affine map per
   component): no clipping, no running statistics, no information added or removed.
+- :class:`PolarFeatures` turns the robot's ``[distance cm, angle deg]`` into ``[distance scaled to [-1, 1] by the
+  camera range, cos(angle), sin(angle)]``, ``Box(-1, 1, (3,), float32)``: the observation as a deep learner wants
+  it, with no jump where the angle wraps from 180 to -180 deg. For the discrete and the continuous-command robots
+  (``OmniRobotKickoffContinuous-v0``, ...: SAC, TD3 and PPO on a ``Box`` command).
 
     env = FlattenMultiDiscreteAction(scale_observation(gym.make("OmniRobotGoToBall-v0")))
     env.action_space  # Discrete(1296)
+    env = PolarFeatures(gym.make("OmniRobotKickoffContinuous-v0"))  # for SAC: Box(-1, 1, (3,)) in and out
+
+One more is for any learner on a real machine: :class:`ControlPeriod` keeps a fixed control period on the wall
+clock, reports each step's measured period in ``info["step_duration_s"]`` and counts the missed deadlines
+(:class:`sb3_pwcq.callbacks.ControlPeriodLogger` logs them).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import math
+import time
+from collections.abc import Callable
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.wrappers import RescaleObservation
 
-__all__ = ["FlattenMultiDiscreteAction", "scale_observation"]
+__all__ = ["ControlPeriod", "FlattenMultiDiscreteAction", "PeriodStats", "PolarFeatures", "scale_observation"]
 
 
 class FlattenMultiDiscreteAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
@@ -80,3 +92,240 @@ def scale_observation(env: gym.Env, low: float = -1.0, high: float = 1.0) -> gym
         raise TypeError(f"scale_observation needs a bounded Box observation space, got {space!r}.")
     shape = space.shape
     return RescaleObservation(env, np.full(shape, low, dtype=space.dtype), np.full(shape, high, dtype=space.dtype))
+
+
+class PolarFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """The robot's ``[distance cm, angle deg]`` as ``[distance in [-1, 1], cos(angle), sin(angle)]``, float32.
+
+    The distance is mapped affinely from the space's bounds, ``[0, 600]`` cm on the robot (600 is the camera's
+    range: the ball beyond it reads 1), to ``[-1, 1]``. The angle becomes its cosine and sine: -180 and 180 deg
+    are the same bearing, which as one input an MLP would see at the two ends of its range. Nothing is lost
+    (``atan2(sin, cos)`` is the angle again) and nothing is clipped beyond float rounding.
+
+    :param env: an env whose observation space is a ``Box`` of shape (2,), ``[distance, angle deg]``, with finite
+        distance bounds and angle bounds ``[-180, 180]``: the robot's, with either action type
+    :raises TypeError: for any other observation space
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        low, high = _polar_bounds(env.observation_space)
+        self._distance_low = low
+        self._distance_scale = 2.0 / (high - low)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        distance, angle = np.asarray(observation, dtype=np.float64).tolist()
+        scaled = (distance - self._distance_low) * self._distance_scale - 1.0
+        radians = math.radians(angle)
+        return np.array((min(max(scaled, -1.0), 1.0), math.cos(radians), math.sin(radians)), dtype=np.float32)
+
+
+def _polar_bounds(space: spaces.Space) -> tuple[float, float]:
+    """The distance bounds of a ``[distance, angle deg]`` Box (``TypeError`` for any other space)."""
+    if not isinstance(space, spaces.Box) or space.shape != (2,):
+        raise TypeError(
+            f"PolarFeatures needs the robot's observation, a Box of shape (2,) [distance, angle deg]; got {space!r}."
+        )
+    (d_low, a_low), (d_high, a_high) = space.low.tolist(), space.high.tolist()
+    if not (math.isfinite(d_low) and math.isfinite(d_high) and d_low < d_high):
+        raise TypeError(
+            f"PolarFeatures needs finite distance bounds to scale by; got [{d_low}, {d_high}] in {space!r}."
+        )
+    if (a_low, a_high) != (-180.0, 180.0):
+        raise TypeError(
+            f"PolarFeatures needs an angle in degrees, bounds [-180, 180]; got [{a_low}, {a_high}] in {space!r}."
+        )
+    return d_low, d_high
+
+
+class PeriodStats:
+    """A running summary of measured periods in O(1) memory, however long the robot runs.
+
+    ``count``, ``mean``, ``std`` (the jitter: the population standard deviation, by Welford's update, which
+    stays exact over millions of steps where a running sum of squares would cancel), ``min``, ``max`` and
+    ``max_deviation`` (the largest ``|period − nominal|``). Before the first value the statistics are NaN.
+
+    :param nominal: the period the measurements should have, in seconds
+    """
+
+    def __init__(self, nominal: float) -> None:
+        self.nominal = nominal
+        self.count = 0
+        self._mean = 0.0
+        self._m2 = 0.0  # Σ (x − mean)², kept up to date by Welford's update
+        self.min = math.inf
+        self.max = -math.inf
+        self._max_deviation = 0.0
+
+    def add(self, value: float) -> None:
+        """Take one measured period (s) in."""
+        self.count += 1
+        delta = value - self._mean
+        self._mean += delta / self.count
+        self._m2 += delta * (value - self._mean)
+        self.min = min(self.min, value)
+        self.max = max(self.max, value)
+        self._max_deviation = max(self._max_deviation, abs(value - self.nominal))
+
+    @property
+    def mean(self) -> float:
+        return self._mean if self.count else math.nan
+
+    @property
+    def std(self) -> float:
+        return math.sqrt(self._m2 / self.count) if self.count else math.nan
+
+    @property
+    def max_deviation(self) -> float:
+        return self._max_deviation if self.count else math.nan
+
+    @classmethod
+    def merged(cls, parts: list[PeriodStats]) -> PeriodStats:
+        """One summary of several (the sub-envs of a VecEnv), as if all their values had been added to one
+        (Chan et al.'s pairwise combination of the means and the sums of squares). ``nominal`` is theirs if
+        they share it, else NaN; ``max_deviation`` is the largest of theirs, each from its own nominal."""
+        nominals = {part.nominal for part in parts}
+        out = cls(nominals.pop() if len(nominals) == 1 else math.nan)
+        for part in parts:
+            if not part.count:
+                continue
+            count = out.count + part.count
+            delta = part._mean - out._mean
+            out._m2 += part._m2 + delta * delta * out.count * part.count / count
+            out._mean += delta * part.count / count
+            out.count = count
+            out.min, out.max = min(out.min, part.min), max(out.max, part.max)
+            out._max_deviation = max(out._max_deviation, part._max_deviation)
+        return out
+
+    def as_dict(self) -> dict[str, float]:
+        """The summary in seconds, for a JSON record."""
+        return {
+            "count": self.count,
+            "mean_s": self.mean,
+            "std_s": self.std,
+            "min_s": self.min if self.count else math.nan,
+            "max_s": self.max if self.count else math.nan,
+            "max_deviation_s": self.max_deviation,
+        }
+
+    def __repr__(self) -> str:
+        return f"PeriodStats(count={self.count}, mean={self.mean:.6f}, std={self.std:.6f}, nominal={self.nominal})"
+
+
+class ControlPeriod(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Keep a fixed control period on the wall clock, as a real robot is commanded: one step every ``period_s``.
+
+    **The schedule.** ``reset()`` anchors it when the wrapped env's reset returns: whatever the reset took (a
+    robot driven back to its start) is not a period. Step ``k`` of the episode is due at ``anchor + k ·
+    period_s``, its *deadline*: ``step()`` waits for the deadline, then calls the wrapped ``step``. Deadlines
+    advance by exactly ``period_s`` (``deadline += period_s``), never from the moment a wait ended, so a late
+    wake-up does not shift the steps after it: the schedule does not drift. When a deadline is missed — the
+    wrapped step, or the work between two steps (the learner's), took longer than the period — that is an
+    *overrun*: it is counted, and the schedule is re-anchored at that moment (the late step runs at once, the
+    next one a full period after it). It never catches up with a burst of short periods: that would command
+    the robot faster than its rate.
+
+    **What it measures.**
+
+    - ``info["step_duration_s"]``: the wall time from the start of the previous step's wrapped ``step`` (for
+      the first step of an episode, from the end of ``reset()``) to the start of this one's. It is the time
+      between the two observations of the transition this step reports, as the robot lives it, and the time
+      the previous action was held: ``period_s`` while the schedule is kept, more after an overrun.
+    - ``overruns``: missed deadlines, each counted once and as soon as it is known: when a step returns after
+      the next deadline (its own work took longer than its period), or else when ``step()`` is called after
+      its deadline (the work between the steps did). Not reset by ``reset()``.
+    - ``durations``: a :class:`PeriodStats` of every ``step_duration_s`` since construction (mean, ``std`` as
+      the jitter, largest deviation from ``period_s``), in constant memory.
+
+    **Waiting precisely.** ``time.sleep`` wakes late by the OS's timer granularity and scheduling: here
+    (Linux) typically 50–300 µs, on Windows up to a millisecond or more. So the wait sleeps until ``spin_s``
+    before the deadline and spins on the clock for the rest: a step starts within microseconds of its
+    deadline, for the CPU time of ``spin_s`` per period (2.5 % of a core at 1 ms in 40 ms). Raise ``spin_s``
+    on a loaded or Windows machine; ``spin_s=0`` only sleeps.
+
+    :param env: the env to pace (a robot; any gymnasium env)
+    :param period_s: the control period in seconds, > 0 (the simulated robot's is 0.04: 25 Hz)
+    :param spin_s: the last stretch of each wait spent spinning instead of sleeping, in seconds, ≥ 0
+    :param clock: the clock, in seconds (``time.perf_counter``: monotonic, the finest there is); tests give a fake
+    :param sleep: how to sleep a number of seconds (``time.sleep``); tests give a fake that advances their clock
+    :raises ValueError: if ``period_s`` is not a positive finite number or ``spin_s`` a finite one ≥ 0
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        period_s: float,
+        spin_s: float = 0.001,
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        # the clock and the sleep are not recorded: an env re-created from its spec runs on the real ones
+        gym.utils.RecordConstructorArgs.__init__(self, period_s=period_s, spin_s=spin_s)
+        gym.Wrapper.__init__(self, env)
+        if not _is_seconds(period_s) or period_s <= 0:
+            raise ValueError(
+                f"ControlPeriod: period_s={period_s!r} must be a positive, finite number of seconds (0.04 is 25 Hz)."
+            )
+        if not _is_seconds(spin_s) or spin_s < 0:
+            raise ValueError(
+                f"ControlPeriod: spin_s={spin_s!r} must be a finite number of seconds ≥ 0 (0: only sleep)."
+            )
+        self.period_s = float(period_s)
+        self.spin_s = float(spin_s)
+        self.overruns = 0
+        self.durations = PeriodStats(self.period_s)
+        self._clock, self._sleep = clock, sleep
+        self._deadline: float | None = None  # when the next step is due; None until the first reset
+        self._last_start = 0.0  # when the previous step started (or the reset ended)
+        self._overrun_counted = False  # the next step's deadline is already known missed, and counted
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        result = self.env.reset(**kwargs)
+        self._last_start = self._clock()  # the schedule starts now: the reset's own time is not a period
+        self._deadline = self._last_start + self.period_s
+        self._overrun_counted = False
+        return result
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._deadline is None:
+            raise gym.error.ResetNeeded("ControlPeriod: call reset() before step(); it starts the schedule.")
+        self._wait_for_deadline()
+        start = self._clock()
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        duration = start - self._last_start
+        self._last_start = start
+        self._deadline += self.period_s
+        if self._clock() > self._deadline:  # this step's own work ran past the next deadline: known now
+            self.overruns += 1
+            self._overrun_counted = True
+        self.durations.add(duration)
+        info["step_duration_s"] = duration
+        return observation, reward, terminated, truncated, info
+
+    def _wait_for_deadline(self) -> None:
+        """Return at the step's deadline; if it has passed, count the overrun (once) and re-anchor there."""
+        assert self._deadline is not None
+        deadline = self._deadline
+        now = self._clock()
+        if now > deadline:
+            if not self._overrun_counted:
+                self.overruns += 1
+            self._deadline = now  # re-anchor: the following deadlines count from this late start
+        while now < deadline:
+            remaining = deadline - now
+            if remaining > self.spin_s:
+                self._sleep(remaining - self.spin_s)  # leaves spin_s for the OS's late wake-up
+            now = self._clock()  # within spin_s of the deadline this loop spins
+        self._overrun_counted = False
+
+
+def _is_seconds(value: Any) -> bool:
+    """Whether ``value`` is a finite real number (a bool is not a duration)."""
+    return (
+        isinstance(value, int | float | np.integer | np.floating)
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )

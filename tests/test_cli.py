@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -343,6 +344,9 @@ def test_a_failed_write_after_training_keeps_the_model(capfd, monkeypatch, tmp_p
     assert f"saved to {rescue} instead" in err
     assert load_model(rescue / "model.zip").num_timesteps == 12 and len(read_trials_csv(rescue / "exploit.csv")) == 3
 
+    # the run's checkpoint stays until its outputs are written (`train --resume` would write them): a new run
+    # into the same folder is refused while it is there
+    shutil.rmtree(tmp_path / "out" / "checkpoint")
     monkeypatch.setattr("sb3_pwcq.experiment.write_outputs", lambda *args: 1 / 0)  # a bug: its traceback, and a rescue
     with pytest.raises(ZeroDivisionError, match="division by zero"):
         main(argv)

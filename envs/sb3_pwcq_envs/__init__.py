@@ -1,6 +1,6 @@
 """Simulated robots for sb3_pwcq: the paper's omnidirectional RoboCup robot going to the ball.
 
-Importing this package registers four gymnasium ids (each with a 200-step ``TimeLimit``), two tasks
+Importing this package registers seven gymnasium ids (each with a 200-step ``TimeLimit``): two tasks
 on two robots:
 
 - ``OmniRobotKickoff-v0``: the paper's task. Every trial starts from the kick-off spot with the ball
@@ -12,6 +12,17 @@ on two robots:
   spot, the ball 250 cm away at a uniform random bearing, a new one every trial;
 - ``OmniRobotGoToBallNonStationary-v0``: the any-bearing task with the battery draining and a stronger
   wheel fault (grip 0.6) from episode 101 on.
+
+and three continuous-command ids for SB3's continuous learners (SAC, TD3, PPO), ``CONTINUOUS_IDS``. Each is
+its discrete sibling (``CONTINUOUS_SIBLINGS``) with the same kwargs, time limit and physics plus
+``action_type="continuous"``: its action is a ``Box(-1, 1, (3,), float32)`` velocity command applied to the
+wheels as given (see :class:`~sb3_pwcq_envs.go_to_ball.OmniRobotGoToBallEnv`):
+
+- ``OmniRobotKickoffContinuous-v0``, ``OmniRobotKickoffNonStationaryContinuous-v0``,
+  ``OmniRobotGoToBallContinuous-v0``.
+
+The reference controllers act in the discrete set; :func:`~sb3_pwcq_envs.actions.action_to_box` turns their
+actions into the box commands that drive a continuous id the same way.
 
 How the kick-off start's bearing, error and fault were chosen (from the reference controllers alone):
 ``benchmarks/kickoff_start.py``.
@@ -26,7 +37,7 @@ from typing import Any
 
 import gymnasium
 
-from .actions import action_to_command, command_to_action, validate_action
+from .actions import action_to_box, action_to_command, box_to_command, command_to_action, validate_action
 from .constants import (
     BATTERY_DRAIN_PER_METER,
     KICKOFF_BALL_BEARING_DEG,
@@ -39,12 +50,16 @@ from .controllers import ExpertController, RushController, SuboptimalController
 
 __all__ = [
     "ANY_BEARING_IDS",
+    "CONTINUOUS_IDS",
+    "CONTINUOUS_SIBLINGS",
     "KICKOFF_IDS",
     "ExpertController",
     "OmniRobotGoToBallEnv",
     "RushController",
     "SuboptimalController",
+    "action_to_box",
     "action_to_command",
+    "box_to_command",
     "command_to_action",
     "validate_action",
 ]
@@ -59,6 +74,14 @@ KICKOFF_KWARGS = {
 #: the ids of the paper's task and of the any-bearing task, each on the stationary and the non-stationary robot
 KICKOFF_IDS = ("OmniRobotKickoff-v0", "OmniRobotKickoffNonStationary-v0")
 ANY_BEARING_IDS = ("OmniRobotGoToBall-v0", "OmniRobotGoToBallNonStationary-v0")
+#: each continuous-command id and the discrete id whose kwargs and time limit it shares
+CONTINUOUS_SIBLINGS = {
+    "OmniRobotKickoffContinuous-v0": KICKOFF_IDS[0],
+    "OmniRobotKickoffNonStationaryContinuous-v0": KICKOFF_IDS[1],
+    "OmniRobotGoToBallContinuous-v0": ANY_BEARING_IDS[0],
+}
+#: the ids whose action is a ``Box`` velocity command (for SB3's continuous learners)
+CONTINUOUS_IDS = tuple(CONTINUOUS_SIBLINGS)
 
 
 def _register() -> None:
@@ -69,6 +92,8 @@ def _register() -> None:
         ANY_BEARING_IDS[0]: {},
         ANY_BEARING_IDS[1]: NON_STATIONARY_KWARGS,
     }
+    for env_id, sibling in CONTINUOUS_SIBLINGS.items():
+        specs[env_id] = {**specs[sibling], "action_type": "continuous"}
     for env_id, kwargs in specs.items():
         if env_id not in gymnasium.envs.registry:
             gymnasium.register(

@@ -10,10 +10,13 @@ import numpy as np
 from gymnasium import spaces
 
 from . import constants as C
-from .actions import ACTION_NVEC, validate_action
+from .actions import ACTION_NVEC, validate_action, validate_box
 from .physics import Physics
 from .robot import OmniRobot
-from .task import GoToBallTask
+from .task import GoToBallTask, Start
+
+ACTION_TYPES = ("discrete", "continuous")
+"""The env's ``action_type`` values: the paper's ``MultiDiscrete([6, 24, 9])`` or a ``Box`` velocity command."""
 
 
 class OmniRobotGoToBallEnv(gym.Env):
@@ -29,6 +32,16 @@ class OmniRobotGoToBallEnv(gym.Env):
     -20, -15, ..., 20 % of ``max_rotation_speed`` (counter-clockwise positive). An action outside
     the space raises ``ValueError``. See :mod:`sb3_pwcq_envs.actions` for the mapping to and from
     continuous commands.
+
+    With ``action_type="continuous"`` (the ``...Continuous-v0`` ids) the action is instead a box command
+    ``Box(-1, 1, (3,), float32)``, ``(vx, vy, omega)``: the body-frame velocity ahead and to the left as
+    fractions of ``max_speed``, the translation scaled onto the unit disk if beyond it (the discrete set's
+    velocities fill the disk of radius ``max_speed``), and the rotation rate as a fraction of the discrete
+    set's top rate, 20 % of ``max_rotation_speed``, clipped to ``[-1, 1]``. It reaches the wheels as given,
+    not snapped to the 1296 actions; from the wheel commands on (grip, battery, noise, physics) the step is
+    the discrete one. A wrong shape or a non-finite value raises ``ValueError``.
+    :func:`~sb3_pwcq_envs.actions.action_to_box` converts a discrete action (the reference controllers') to
+    the box command that drives the robot the same way.
 
     **Reward** -1 per step; +10 and ``terminated`` when the perceived distance is < 50 cm and the
     perceived angle is in [-15, 15). Registered ids add a 200-step ``TimeLimit``. Every step's info
@@ -81,22 +94,35 @@ class OmniRobotGoToBallEnv(gym.Env):
         fault_grip: float = C.FAULT_GRIP,
         render_width: int = C.RENDER_WIDTH,
         render_height: int = C.RENDER_HEIGHT,
+        action_type: str = "discrete",
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if action_type not in ACTION_TYPES:
+            raise ValueError(
+                f"action_type must be 'discrete' (MultiDiscrete([6, 24, 9])) or 'continuous' (a Box(-1, 1, (3,)) "
+                f"velocity command), got {action_type!r}"
+            )
         self.render_mode = render_mode
+        self.action_type = action_type
         self.observation_space = spaces.Box(
             low=np.array([0.0, -180.0], dtype=np.float32),
             high=np.array([C.CAMERA_RANGE_CM, 180.0], dtype=np.float32),
             dtype=np.float32,
         )
-        self.action_space = spaces.MultiDiscrete(list(ACTION_NVEC))
         # the hook the core package reads so PWCQLB(env) and QHat(env) need no arguments
         self.pwcq_defaults = {
             "bins": [list(C.DISTANCE_BINS_CM), list(C.ANGLE_BINS_DEG)],
             "circular_actions": [False, True, False],
             "max_reward": C.SUCCESS_REWARD,
         }
+        if action_type == "discrete":
+            self.action_space = spaces.MultiDiscrete(list(ACTION_NVEC))
+            self._wheel_command = self._discrete_wheel_command
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+            self._wheel_command = self._box_wheel_command
+            del self.pwcq_defaults["circular_actions"]  # it names the discrete actuators: a Box has none
         self.control_dt = control_dt
         self.n_substeps = max(1, round(control_dt * physics_hz))
         self.substep_dt = control_dt / self.n_substeps
@@ -117,6 +143,8 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.physics.timestep = self.substep_dt  # exact, even if control_dt * physics_hz is not whole
         self._pose = (0.0, 0.0, 0.0)
         self._ball = (0.0, 0.0)
+        self._start: Start | None = None  # the last reset's start (checkpoint_state)
+        self._stepped = False  # stepped since the last reset
 
     # ------------------------------------------------------------------ non-stationarity
     @property
@@ -137,6 +165,48 @@ class OmniRobotGoToBallEnv(gym.Env):
         for wheel in range(3):
             self.robot.set_grip(wheel, 1.0)
 
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint_state(self) -> dict[str, Any]:
+        """The env's state right after a reset, as JSON data, for :meth:`restore_checkpoint_state`: the
+        random generator, the episode count (the wheel fault's clock), the robot's drive state and the
+        episode's start. Between two episodes that is all there is: a reset builds the world afresh.
+
+        :raises RuntimeError: if the env was stepped since its last reset (a world in motion is not captured)
+        """
+        if self._start is None or self._stepped:
+            raise RuntimeError("checkpoint_state() captures the env right after a reset; reset it first.")
+        start = self._start
+        return {
+            "format": "OmniRobotGoToBallEnv/1",
+            "np_random": self.np_random.bit_generator.state,
+            "episodes": self.episodes,
+            "robot": self.robot.state(),
+            "start": {"robot_xy": list(start.robot_xy), "robot_yaw": start.robot_yaw, "ball_xy": list(start.ball_xy)},
+        }
+
+    def restore_checkpoint_state(self, state: dict[str, Any]) -> None:
+        """Make this env (reset at least once, e.g. a fresh one in a new process) what it was when
+        :meth:`checkpoint_state` was taken: the next step is the one it would have taken then. The reset's
+        observation is not rebuilt (its noise was drawn then): the learner keeps it in its checkpoint."""
+        if state.get("format") != "OmniRobotGoToBallEnv/1":
+            raise ValueError(f"not a checkpoint state of this env (format {state.get('format')!r}).")
+        self.np_random.bit_generator.state = state["np_random"]
+        self.episodes = int(state["episodes"])
+        self.robot.set_state(state["robot"])
+        start = state["start"]
+        rx, ry = start["robot_xy"]
+        bx, by = start["ball_xy"]
+        self._start = Start((float(rx), float(ry)), float(start["robot_yaw"]), (float(bx), float(by)))
+        self.physics.build(self._start.ball_xy, self._start.robot_xy, self._start.robot_yaw)
+        self._pose, self._ball = self.physics.robot_pose(), self.physics.ball_position()
+        self._stepped = False
+
+    def stop_motion(self) -> None:
+        """The operator's stop: command standstill at once. A real robot's env sends its motors zero here
+        (it may be called from a signal handler, between any two lines of a step). The simulated world only
+        moves inside :meth:`step`, so here it is the command that becomes zero."""
+        self.robot.reset_motion()
+
     # ------------------------------------------------------------------ gymnasium API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -146,17 +216,19 @@ class OmniRobotGoToBallEnv(gym.Env):
         if self.wheel_fault_after_episodes is not None and self.episodes > self.wheel_fault_after_episodes:
             self.inject_wheel_fault()
         self.robot.reset_motion()
-        start = self.task.start(self.np_random, options)
+        self._stepped = False
+        self._start = start = self.task.start(self.np_random, options)
         self.physics.build(start.ball_xy, start.robot_xy, start.robot_yaw)
         n0, n1 = self.np_random.standard_normal(2).tolist()
         return self._observe(n0, n1)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        act = validate_action(action)
+        c0, c1, c2 = self._wheel_command(action)  # validated before any draw, so a refused action costs none
+        self._stepped = True
         robot, dt = self.robot, self.substep_dt
         # one draw per step for all noise: three wheels, then the camera's distance and angle
         n0, n1, n2, n3, n4 = self.np_random.standard_normal(5).tolist()
-        robot.command(act, n0, n1, n2)
+        robot.drive(c0, c1, c2, n0, n1, n2)
         robot.drain(self.control_dt)
         set_velocity, step, body = self.physics.set_velocity_fn, self.physics.step_fn, self.physics.robot
         accelerate, cos, sin = robot.accelerate, math.cos, math.sin
@@ -173,6 +245,14 @@ class OmniRobotGoToBallEnv(gym.Env):
         reward, terminated = self.task.reward(obs)
         info["is_success"] = terminated  # the episode ends only by reaching the ball (or the time limit)
         return obs, reward, terminated, False, info
+
+    def _discrete_wheel_command(self, action: Any) -> list[float]:
+        """The commanded wheel speeds of a ``MultiDiscrete`` action (``ValueError`` outside the space)."""
+        return self.robot.wheel_command(validate_action(action))
+
+    def _box_wheel_command(self, action: Any) -> tuple[float, float, float]:
+        """The commanded wheel speeds of a box command, clipped to the robot's limits, not snapped to the grid."""
+        return self.robot.twist_wheel_command(*self.robot.box_twist(validate_box(action)))
 
     def _observe(self, n_distance: float, n_angle: float) -> tuple[np.ndarray, dict[str, Any]]:
         self._pose = pose = self.physics.robot_pose()

@@ -1,7 +1,10 @@
 """The omnidirectional robot's drive: three-omniwheel kinematics, wheel grip, battery, noise.
 
-Pure Python and numpy (no pybullet): it turns an action into the body twist the base actually
-moves with, and the physics layer applies that twist every substep.
+Pure Python and numpy (no pybullet): it turns a command into the body twist the base actually
+moves with, and the physics layer applies that twist every substep. A command is a discrete action
+(its wheel speeds looked up in :func:`wheel_command_table`) or a box command of the continuous ids
+(:meth:`OmniRobot.box_twist`, then the inverse kinematics); from the commanded wheel speeds on, grip,
+battery, noise and acceleration are one code path (:meth:`OmniRobot.drive`).
 
 Conventions: the body frame has x ahead, y to the robot's left, z up; a twist is
 ``(vx, vy, omega)`` in m/s and rad/s, counter-clockwise positive. Wheel ``i`` sits at angle
@@ -13,11 +16,12 @@ forward kinematics inverts that 3 x 3 matrix.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from . import constants as C
-from .actions import ACTION_NVEC, DIRECTION_VALUES, ROTATION_VALUES, SPEED_VALUES
+from .actions import ACTION_NVEC, BOX_ROTATION_PCT, DIRECTION_VALUES, ROTATION_VALUES, SPEED_VALUES
 
 
 def kinematics_matrix(
@@ -93,6 +97,8 @@ class OmniRobot:
         self.battery_min = battery_min
         self.max_linear_acceleration = max_linear_acceleration
         self.max_angular_acceleration = max_angular_acceleration
+        #: rad/s at a box command's omega = 1: the discrete set's top rotation rate
+        self.box_rotation_speed = BOX_ROTATION_PCT / 100.0 * max_rotation_speed
         self._wheel_lists = wheel_command_table(max_speed, max_rotation_speed).tolist()
         self._fk = FK_MATRIX.tolist()
         self._ik = IK_MATRIX.tolist()
@@ -112,6 +118,25 @@ class OmniRobot:
         self.work = 0.0
         self.battery = 1.0
 
+    def state(self) -> dict[str, Any]:
+        """What changes while the robot drives (motion, grips, battery), as JSON data (:meth:`set_state`)."""
+        return {
+            "motion": [self.vx, self.vy, self.omega],
+            "target": list(self.target),
+            "grips": list(self._grips),
+            "work": self.work,
+            "battery": self.battery,
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put the robot back into a :meth:`state`."""
+        self.vx, self.vy, self.omega = (float(v) for v in state["motion"])
+        t0, t1, t2 = (float(v) for v in state["target"])
+        self.target = (t0, t1, t2)
+        g0, g1, g2 = (float(g) for g in state["grips"])
+        self._grips = (g0, g1, g2)
+        self.work, self.battery = float(state["work"]), float(state["battery"])
+
     @property
     def grips(self) -> tuple[float, float, float]:
         """Grip of each wheel: the fraction of its commanded rim speed it delivers."""
@@ -125,17 +150,50 @@ class OmniRobot:
         grips[wheel] = float(grip)
         self._grips = (grips[0], grips[1], grips[2])
 
+    # ------------------------------------------------------------------ commands
+    def wheel_command(self, action: tuple[int, int, int]) -> list[float]:
+        """Commanded wheel rim speeds (m/s) of an action index: a lookup in :func:`wheel_command_table`."""
+        return self._wheel_lists[action[0]][action[1]][action[2]]
+
+    def box_twist(self, box: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Body twist ``(vx, vy, omega)`` of a box command already clipped (:func:`~.actions.validate_box`).
+
+        :param box: ``(vx, vy)`` as fractions of ``max_speed``, ``omega`` of :attr:`box_rotation_speed`.
+        """
+        return box[0] * self.max_speed, box[1] * self.max_speed, box[2] * self.box_rotation_speed
+
+    def twist_wheel_command(self, vx: float, vy: float, omega: float) -> tuple[float, float, float]:
+        """Commanded wheel rim speeds (m/s) of a body twist: the inverse kinematics, on plain floats."""
+        i = self._ik
+        return (
+            i[0][0] * vx + i[0][1] * vy + i[0][2] * omega,
+            i[1][0] * vx + i[1][1] * vy + i[1][2] * omega,
+            i[2][0] * vx + i[2][1] * vy + i[2][2] * omega,
+        )
+
     # ------------------------------------------------------------------ per control step
     def command(self, action: tuple[int, int, int], n0: float, n1: float, n2: float) -> tuple[float, float, float]:
-        """Set the target twist of one control step from an action index.
+        """Set the target twist of one control step from an action index (:meth:`drive` of its wheel command)."""
+        c0, c1, c2 = self._wheel_lists[action[0]][action[1]][action[2]]
+        return self.drive(c0, c1, c2, n0, n1, n2)
+
+    def command_velocity(
+        self, vx: float, vy: float, omega: float, n0: float, n1: float, n2: float
+    ) -> tuple[float, float, float]:
+        """Set the target twist of one control step from a commanded body twist (:meth:`drive` of its wheels)."""
+        c0, c1, c2 = self.twist_wheel_command(vx, vy, omega)
+        return self.drive(c0, c1, c2, n0, n1, n2)
+
+    def drive(self, c0: float, c1: float, c2: float, n0: float, n1: float, n2: float) -> tuple[float, float, float]:
+        """Set the target twist of one control step from the commanded wheel rim speeds (m/s).
 
         Each wheel delivers ``grip_i * battery * (1 + noise_i)`` of its command; the forward
         kinematics of the delivered speeds is the twist the base heads for. Plain floats, not
         numpy: on three numbers numpy's per-call overhead would dominate the step.
 
+        :param c0, c1, c2: commanded rim speed of each wheel.
         :param n0, n1, n2: standard-normal draws for the three wheels (scaled by ``actuator_noise``).
         """
-        c0, c1, c2 = self._wheel_lists[action[0]][action[1]][action[2]]
         g0, g1, g2 = self._grips
         k, sigma = self.battery, self.actuator_noise
         w0 = c0 * g0 * k * (1.0 + sigma * n0)

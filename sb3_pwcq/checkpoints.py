@@ -1,0 +1,205 @@
+"""Checkpoints of a learning run, written at every episode's end, and an exact resume from the last one.
+
+A learning run on a robot takes hours and can be stopped at any moment (a battery swap, the operator's stop
+of :mod:`sb3_pwcq.stopping`, a crash). :class:`Checkpointer` is an SB3 callback that writes, when learning
+starts and after every learning episode (and its exploitation trial), everything the rest of the run depends
+on:
+
+- ``model.zip``: the table and visit counts, the ε and α schedules' progress, the learner's random stream,
+  the step and episode counters, the observation the next episode starts from (a reproducible save:
+  :meth:`~sb3_pwcq.tabular.TabularAlgorithm.save`);
+- ``state.json``: the exploitation protocol's counters and trials, and the env's own state between two
+  episodes where the env offers one (``checkpoint_state()``/``restore_checkpoint_state()``, as the simulated
+  robot does: its random generator, episode count, battery and grips, and the next episode's start).
+
+The interrupted episode itself is not learned from: a resumed run starts again at the episode that was in
+progress. In exchange a simulated run resumed in a new process is bit for bit the run that was never stopped
+(the same table, trials and random state). A real robot's env has no state to restore (the world moved on):
+the resumed run starts a fresh episode from the robot's reset, and learning continues from the same table
+and schedules.
+
+Layout (``folder`` is ``OUT/checkpoint`` for ``sb3-pwcq train``)::
+
+    run.json            what the run is (written once, before learning starts; see sb3_pwcq.experiment)
+    demonstrations.npz  its recording, if any (once)
+    latest              the name of the newest complete checkpoint, replaced atomically
+    episode-00070/      model.zip, state.json: the newest complete checkpoint (older ones are removed)
+
+A checkpoint folder is complete before it gets its name (written under a temporary name, synced to disk, then
+renamed), and ``latest`` names it only after that, so a power cut at any moment leaves the previous or the new
+checkpoint, never a half-written one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_pwcq.algorithms import load_model
+from sb3_pwcq.demonstrations import Demonstrations
+from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
+from sb3_pwcq.scaleout import write_text_atomically
+from sb3_pwcq.stopping import OperatorStop
+from sb3_pwcq.tabular import TabularAlgorithm
+
+FORMAT = "sb3-pwcq-checkpoint/1"
+RUN_FILE, DEMONSTRATIONS_FILE, LATEST_FILE = "run.json", "demonstrations.npz", "latest"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint folder that cannot be resumed (missing, incomplete, or not one of ours)."""
+
+
+# ----------------------------------------------------------------------------------------------- the run
+def write_run(folder: Path, run: dict[str, Any], demonstrations: Demonstrations | None) -> None:
+    """Start a checkpoint folder: what the run is (JSON data) and its recording.
+
+    :raises TypeError: if ``run`` is not JSON data (a hyperparameter that is a function, say): a run that
+        cannot be written down cannot be resumed
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    text = json.dumps({"format": FORMAT, "run": run}, indent=1, sort_keys=True) + "\n"
+    if demonstrations is not None:
+        demonstrations.save(folder / DEMONSTRATIONS_FILE)
+    write_text_atomically(folder / RUN_FILE, text)
+
+
+def read_run(folder: Path) -> tuple[dict[str, Any], Demonstrations | None]:
+    """What :func:`write_run` wrote.
+
+    :raises CheckpointError: if ``folder`` holds no run of ours
+    """
+    try:
+        record = json.loads((folder / RUN_FILE).read_text())
+    except (OSError, ValueError) as error:
+        raise CheckpointError(f"{folder} holds no checkpointed run ({error}).") from None
+    if not isinstance(record, dict) or record.get("format") != FORMAT:
+        raise CheckpointError(f"{folder / RUN_FILE} is not an sb3-pwcq checkpoint ({FORMAT}).")
+    recording = folder / DEMONSTRATIONS_FILE
+    return record["run"], Demonstrations.load(recording) if recording.exists() else None
+
+
+# ----------------------------------------------------------------------------------------------- writing
+class Checkpointer(BaseCallback):
+    """Writes a checkpoint when learning starts and after every learning episode's end (after the protocol's
+    trial: put it after the :class:`~sb3_pwcq.protocol.ExploitationTrials` in the callback list).
+
+    :param folder: the checkpoint folder (:func:`write_run` started it)
+    :param protocol: the exploitation protocol whose counters and trials go into each checkpoint
+    :param stop: an operator stop: once it is requested, nothing more is written (the episode in progress was
+        interrupted, so the last checkpoint stays the newest complete one)
+    """
+
+    def __init__(self, folder: Path, protocol: ExploitationTrials, stop: OperatorStop | None = None) -> None:
+        super().__init__()
+        self.folder = Path(folder)
+        self.protocol = protocol
+        self.stop = stop
+        self.written = 0  #: checkpoints written by this callback
+
+    def _on_training_start(self) -> None:
+        if latest_name(self.folder) != checkpoint_name(self.protocol):  # a resumed run starts where it was
+            self._write()
+
+    def _on_step(self) -> bool:
+        if self.locals["dones"][0] and not self.protocol.abandoned and not (self.stop and self.stop.requested):
+            self._write()
+        return True
+
+    def _write(self) -> None:
+        write_checkpoint(self.folder, self.model, self.protocol)
+        self.written += 1
+
+
+def checkpoint_name(protocol: ExploitationTrials) -> str:
+    return f"episode-{protocol.learning_episodes:05d}"
+
+
+def latest_name(folder: Path) -> str | None:
+    """The newest complete checkpoint's name, or None."""
+    try:
+        return (folder / LATEST_FILE).read_text().strip() or None
+    except OSError:
+        return None
+
+
+def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: ExploitationTrials) -> Path:
+    """Write one checkpoint of ``model`` between two episodes and make it the newest; returns its folder."""
+    name = checkpoint_name(protocol)
+    final = folder / name
+    partial = folder / f".{name}.{os.getpid()}.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    model.save(partial / "model.zip")
+    state = {
+        "format": FORMAT,
+        "learning_episodes": protocol.learning_episodes,
+        "trials": [trial.as_row() for trial in protocol.trials],
+        "env": _env_state(model),
+    }
+    (partial / "state.json").write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
+    for path in (partial / "model.zip", partial / "state.json", partial):
+        _sync(path)
+    if final.exists():  # left by a crash between the rename and `latest`: `latest` does not name it
+        shutil.rmtree(final)
+    partial.rename(final)
+    _sync(folder)
+    write_text_atomically(folder / LATEST_FILE, name + "\n")
+    for old in folder.glob("episode-*"):
+        if old.name != name:
+            shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def _env_state(model: TabularAlgorithm) -> Any:
+    """The learning env's ``checkpoint_state()``, or None for an env that has none."""
+    try:
+        return model.get_env().env_method("checkpoint_state", indices=[0])[0]
+    except AttributeError:
+        return None
+
+
+def _sync(path: Path) -> None:
+    """Flush a file or folder to the disk (a power cut after a rename must not leave an empty file)."""
+    descriptor = os.open(path, os.O_RDONLY)
+    try:
+        with contextlib.suppress(OSError):  # some filesystems cannot sync a folder
+            os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+
+
+# ----------------------------------------------------------------------------------------------- resuming
+def restore_checkpoint(folder: Path, env: gym.Env, protocol: ExploitationTrials) -> TabularAlgorithm:
+    """The model of the newest checkpoint in ``folder``, on ``env`` (a fresh env of the run's id), with the env
+    and ``protocol`` put back to where they were: ``model.learn(..., reset_num_timesteps=False)`` then goes on
+    as the run would have.
+
+    :raises CheckpointError: if there is no complete checkpoint
+    """
+    name = latest_name(folder)
+    if name is None or not (folder / name / "state.json").is_file():
+        raise CheckpointError(f"{folder} has no complete checkpoint yet: the run stopped before learning began.")
+    state = json.loads((folder / name / "state.json").read_text())
+    model = load_model(folder / name / "model.zip", env=env, force_reset=False)
+    venv = model.get_env()
+    first_observation = venv.reset()  # the wrappers (time limit, monitor) must see a reset before a step
+    if state["env"] is None:  # a real robot: the resumed run starts a fresh episode from the robot's reset
+        model._last_obs = first_observation
+    else:
+        venv.env_method("restore_checkpoint_state", state["env"], indices=[0])
+    protocol.learning_episodes = state["learning_episodes"]
+    protocol.trials = [ExploitationTrial(**row) for row in state["trials"]]
+    return model
+
+
+def remove_checkpoints(folder: Path) -> None:
+    """Remove a finished run's checkpoint folder (its outputs supersede it)."""
+    shutil.rmtree(folder, ignore_errors=True)
