@@ -1,13 +1,13 @@
 """sb3-pwcq: piecewise-constant and lower-bound tabular Q-learning as Stable-Baselines3 algorithms.
 
 The public names are imported on first use (``from sb3_pwcq import PWCQLB``, ``sb3_pwcq.PWCQLB``), not by
-``import sb3_pwcq`` itself: an exported policy (:mod:`sb3_pwcq.deploy`) runs on a machine with numpy alone,
-and importing it runs this file. The first use of a public name also imports :mod:`sb3_pwcq_envs`, which
-registers the robot's env ids; so does ``import sb3_pwcq`` once gymnasium is imported.
+``import sb3_pwcq`` itself: an exported policy (:mod:`sb3_pwcq.deploy`) runs on a machine without torch and
+Stable-Baselines3, and importing it runs this file. ``import sb3_pwcq`` registers the robot's env ids
+(:mod:`sb3_pwcq_envs`: gymnasium, no pybullet) where gymnasium is installed, and skips them where it is not.
 """
 
+import contextlib
 import importlib
-import sys
 
 __version__ = "0.1.0"
 
@@ -31,7 +31,9 @@ _HOMES = {
 }
 __all__ = list(_HOMES)
 
-if "gymnasium" in sys.modules:  # cheap then (sb3_pwcq_envs imports no pybullet): the ids, as before the lazy names
+# the robot's ids, as `import sb3_pwcq` always registered them (gymnasium and numpy, no pybullet); on a robot's
+# computer with numpy alone there is no gymnasium, and the exported policy needs no ids
+with contextlib.suppress(ImportError):
     import sb3_pwcq_envs  # noqa: F401
 
 

@@ -306,13 +306,14 @@ def run_python(code: str, cwd: Path) -> str:
     return done.stdout
 
 
-#: a finder first on ``sys.meta_path`` that makes ``import torch`` and ``import stable_baselines3`` fail
+#: a finder first on ``sys.meta_path`` that makes ``import torch``, ``stable_baselines3`` and ``gymnasium`` fail:
+#: a robot's Python with numpy alone
 BLOCK_TORCH_AND_SB3 = """
 import sys
 
 class Unavailable:
     def find_spec(self, name, path=None, target=None):
-        if name.partition(".")[0] in ("torch", "stable_baselines3"):
+        if name.partition(".")[0] in ("torch", "stable_baselines3", "gymnasium"):
             raise ImportError(f"{name} is not installed on this robot")
         return None
 
@@ -328,7 +329,7 @@ def test_loads_and_predicts_where_torch_and_sb3_cannot_be_imported(robot: PWCQLB
         BLOCK_TORCH_AND_SB3
         + textwrap.dedent(
             """
-        for name in ("torch", "stable_baselines3"):
+        for name in ("torch", "stable_baselines3", "gymnasium"):
             try:
                 __import__(name)
             except ImportError:
@@ -361,16 +362,15 @@ def test_the_package_stays_lazy_and_still_registers_the_robot(tmp_path: Path) ->
         import sys
         import sb3_pwcq
         import sb3_pwcq.deploy
-        print(sorted(m for m in ("torch", "stable_baselines3", "gymnasium", "sb3_pwcq_envs") if m in sys.modules))
-        from sb3_pwcq import PWCQLB  # the first public name: the algorithms, and the robot's ids
-        import gymnasium
-        print("OmniRobotKickoff-v0" in gymnasium.registry, set(sb3_pwcq.__all__) <= set(dir(sb3_pwcq)))
+        print(sorted(m for m in ("torch", "stable_baselines3", "pybullet") if m in sys.modules))
+        import gymnasium  # `import sb3_pwcq` registered the robot's ids, as it always did
+        print("OmniRobotKickoff-v0" in gymnasium.registry)
+        from sb3_pwcq import PWCQLB  # the first public name: the algorithms
+        print(set(sb3_pwcq.__all__) <= set(dir(sb3_pwcq)), "torch" in sys.modules)
         """,
         tmp_path,
     )
-    assert out.split("\n")[:2] == ["[]", "True True"]
-    out = run_python("import gymnasium, sb3_pwcq; print('OmniRobotKickoff-v0' in gymnasium.registry)", tmp_path)
-    assert out.strip() == "True"  # gymnasium first: `import sb3_pwcq` registers the ids, as it always did
+    assert out.split("\n")[:3] == ["[]", "True", "True True"]
 
 
 # ----------------------------------------------------------------------------- sb3-pwcq export
