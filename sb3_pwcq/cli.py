@@ -2,6 +2,7 @@
 
     sb3-pwcq train --algo pwcqlb --env OmniRobotKickoff-v0 --demo-episodes 60 --episodes 150 \\
                    --exploit-every 5 --seed 0 --out results/pwcqlb-s0
+    sb3-pwcq train --resume results/pwcqlb-s0  # after a stop (Ctrl-C, SIGTERM, the robot's e-stop)
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
     sb3-pwcq export results/pwcqlb-s0/model.zip [--out policy.npz]
