@@ -1,32 +1,30 @@
-"""SB3's deep baselines (DQN, PPO, A2C) on the go-to-ball robot, under the paper's exploitation protocol.
+"""SB3's deep learners against PWC-Q_LB on the paper's task, under the paper's protocol (issue 26).
 
-Question: with the same env steps as a tabular PWC-Q_LB run (demonstrations included), and with 10× that,
-how good are the greedy exploitation trials of a deep RL baseline? Every run trains on one env (one robot),
-with an :class:`~sb3_pwcq.protocol.ExploitationTrials` callback running a greedy episode every 5 learning
-episodes, exactly as the tabular runs do.
+Question: given the robot's env steps of a PWC-Q_LB run (1×, demonstrations included) or ten times that (10×),
+how good are the greedy exploitation trials of a tuned deep learner, and how much robot time does it take to
+beat the demonstrator or to come within 1.2× the expert?
 
-- DQN sees the 1296 actions flattened to ``Discrete(1296)`` (SB3's DQN supports only ``Discrete``);
-- PPO and A2C use the native ``MultiDiscrete([6, 24, 9])`` (one categorical head per actuator);
-- all three see the continuous observation rescaled to [-1, 1] (an affine map, nothing else);
-- ``dqn-demos`` is DQN whose replay buffer starts with the tabular runs' recording (60 sub-optimal episodes,
-  the same seed), so the learners are also compared on the same data; the recording's steps count in its
-  budget, as they do for the tabular runs.
+The methods are those of :mod:`sb3_pwcq.baselines` (``ppo``, ``sac``, ``td3``, ``dqn``, ``sac_demos``, ``pwc_dqn``):
+one env (one robot) per run, a greedy trial every 5 learning episodes, every env step counted in the budget
+(recording, learning, trials). The budget is computed from the Figure 2 kick-off grid's committed data
+(:func:`sb3_pwcq.baselines.budget_steps`); the hyperparameters are each method's tuned YAML
+(``sb3_pwcq/zoo_hyperparams/baselines_<method>.yml``, written by ``benchmarks/tune_baselines.py``). A run
+without one is refused, unless ``--untuned`` (SB3's defaults; its data then go to ``OUT/data``, not the docs).
 
-Budgets: ``1x`` = the tabular run's total env steps (mean ``total_env_steps`` of ``--tabular-results``, else
-37,000, a PWCQLB run's measured total), ``10x`` = ``--budget-multiplier`` times that. A run learns for the
-budget minus its recording's steps (``dqn-demos``; none for the others): the exploitation trials come on top,
-as they do for the tabular runs' ``learning_timesteps`` (but the tabular budget counts its trials, so the
-baselines get slightly more steps).
+    python benchmarks/baselines.py run --plan --workers 2                     # the bars' runs (PLAN), longest first
+    python benchmarks/baselines.py run --methods sac --budgets 1x --seeds 0 1 2 --workers 2
+    python benchmarks/baselines.py report                                     # table and figure from the data
+    python benchmarks/baselines.py throughput --seconds 30                    # env steps/s per method and net
 
-    python benchmarks/baselines.py                       # 4 methods x 2 budgets x 5 seeds, 2 workers
-    python benchmarks/baselines.py --which 1x --methods dqn-demos --seeds 0 1 2
-    python benchmarks/baselines.py --which 1x --seeds 0 1 2 3 4
-    python benchmarks/baselines.py --report-only         # rebuild table and plot from the CSVs in --out
-    python benchmarks/baselines.py --tabular-results results/tabular   # budget from, and overlay of, PWCQLB
-
-Outputs in ``--out``: ``{method}-{budget}-s{seed}.csv`` (one row per trial, ExploitationTrial's fields),
-``runs.json`` (per-run metadata: budget, wall time), ``baselines.csv`` (every trial of every run),
-``baselines.md`` (the table) and ``baselines.png`` (exploitation steps against env steps).
+Resumable, and nothing finished is lost: each run's record and trials CSV (``OUT/records/``, ``OUT/runs/``) are
+written when it finishes, and a rerun with the same ``--out`` skips what finished with the same config
+(:class:`~sb3_pwcq.scaleout.ResultStore`); an off-policy run also checkpoints every ``--checkpoint-every`` env
+steps into ``OUT/work/<run>/`` and a rerun continues it from there, bit-identical to an uninterrupted run.
+Stop it with Ctrl-C (or kill it) at any time. Each finished run is published at once into ``--data``
+(``docs/results/data/baselines/``): its row of ``runs.csv`` and its ``trials/<run>.csv`` (one row per
+exploitation trial, with ``env_steps``: the robot's env steps when the trial began). ``report`` then renders
+``docs/results/deep-baselines.md`` (``benchmarks/tables.py``, as every docs table) and
+``benchmarks/figures/baselines.png``.
 """
 
 from __future__ import annotations
@@ -34,476 +32,493 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import multiprocessing
 import os
-import re
+import platform
+import statistics
 import time
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.utils import LinearSchedule
 
-import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)
-from sb3_pwcq.demonstrations import Demonstrations
-from sb3_pwcq.experiment import (
-    TwoPhaseConfig,
-    read_trials_csv,
-    record_demonstrations,
-    reference_steps,
-    write_trials_csv,
-)
-from sb3_pwcq.plots import draw_references
-from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
-from sb3_pwcq.scaleout import Grid
-from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, scale_observation
+from sb3_pwcq import baselines as B
+from sb3_pwcq import stats
+from sb3_pwcq.experiment import read_trials_csv, trial_from_row
+from sb3_pwcq.protocol import ExploitationTrial
+from sb3_pwcq.scaleout import Grid, Job, JobFailure, ResultStore, replacing
 
-DEFAULT_ENV = "OmniRobotGoToBall-v0"
-DEFAULT_BUDGET = 37_000  # total env steps of a tabular PWCQLB run (60 demo + 150 learning episodes + trials)
-TIME_LIMIT = 200  # the robot env's TimeLimit: a trial of 200 steps failed
-EXPERT_FACTOR = 1.2  # "close to the expert": within 1.2x its mean steps
-LAST_TRIALS = 10
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "results" / "data"  #: the docs' data folder (the grid's data and ours)
+OURS = "baselines"  #: our folder in it
+FIGURE = ROOT / "benchmarks" / "figures" / "baselines.png"
+TABLE = "deep-baselines.md"
+TRIAL_FIELDS = [*ExploitationTrial.__dataclass_fields__, "env_steps"]
+#: env steps/s per worker (two workers on this 2-core machine), to submit the longest runs first
+SPEED = {"ppo": 700.0, "dqn": 400.0, "pwc_dqn": 400.0, "sac": 60.0, "td3": 80.0, "sac_demos": 25.0}
 
 
-# ----------------------------------------------------------------------------------------------- hyperparameters
-# rl-zoo3 (DLR-RM/rl-baselines3-zoo) has no entry for this env; its tuned entries for LunarLander-v2 (a small
-# discrete-action task with 200-1000-step episodes, dense step costs and a terminal bonus) are the closest.
-# Deviations, each for a stated reason: n_envs = 1 everywhere (the protocol has one robot, and the trials need
-# the one training env), and DQN's net_arch.
-HYPERPARAMETERS: dict[str, dict[str, Any]] = {
-    # rl-zoo3 hyperparams/dqn.yml, LunarLander-v2 ("Tuned"), n_timesteps 1e5:
-    "dqn": {
-        "learning_rate": 6.3e-4,
-        "batch_size": 128,
-        "buffer_size": 50_000,
-        "learning_starts": 0,
-        "gamma": 0.99,
-        "target_update_interval": 250,
-        "train_freq": 4,
-        "gradient_steps": -1,  # as many gradient steps as env steps collected
-        "exploration_fraction": 0.12,
-        "exploration_final_eps": 0.1,
-        # the zoo uses net_arch=[256, 256]; with 1296 Q-outputs one gradient step of that net takes ~12 ms on
-        # this 2-core CPU (~4x the [64, 64] net's ~3.4 ms), which would make a 10x run take hours. SB3's default
-        # [64, 64] keeps the zoo's replay ratio (one gradient step per env step) affordable.
-        "policy_kwargs": {"net_arch": [64, 64]},
-    },
-    # rl-zoo3 hyperparams/ppo.yml, LunarLander-v2 (n_envs 16 there; 1 here, so 1024 steps per rollout):
-    "ppo": {
-        "n_steps": 1024,
-        "batch_size": 64,
-        "gae_lambda": 0.98,
-        "gamma": 0.999,
-        "n_epochs": 4,
-        "ent_coef": 0.01,
-    },
-    # rl-zoo3 hyperparams/a2c.yml, LunarLander-v2 (n_envs 8 there; 1 here):
-    "a2c": {
-        "gamma": 0.995,
-        "n_steps": 5,
-        "learning_rate": LinearSchedule(0.00083, 0.0, 1.0),  # rl-zoo3 lin_0.00083: linear to 0
-        "ent_coef": 0.00001,
-    },
-}
-#: DQN with the tabular runs' recording in its replay buffer (the same 60 sub-optimal episodes, the same seed):
-#: the learners compared on the same data, not only the whole recipes. The recording's steps count in the
-#: budget, as they do for the tabular runs; the buffer (50k) holds them for the whole 1x run.
-DEMO_VARIANTS = {"dqn-demos": "dqn"}  #: method -> the method it is, with demonstrations
-METHODS = (*HYPERPARAMETERS, *DEMO_VARIANTS)
-DEMO_EPISODES = 60  # as the Figure 2 runs
-
-
-# ----------------------------------------------------------------------------------------------- one run
-def make_env(method: str, env_id: str) -> gym.Env:
-    """The robot env as ``method`` sees it: observations in [-1, 1], flattened actions for DQN."""
-    env = scale_observation(gym.make(env_id))
-    return FlattenMultiDiscreteAction(env) if DEMO_VARIANTS.get(method, method) == "dqn" else env
-
-
-def as_dqn_sees(env: gym.Env, demos: Demonstrations) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The recording's observations, next observations and actions as ``env`` (``make_env``'s for DQN)
-    shows them: observations rescaled, actions flattened."""
-    rescale, flatten = env.get_wrapper_attr("observation"), env.get_wrapper_attr("to_flat")
-    observations = np.array([rescale(o) for o in demos.observations])
-    next_observations = np.array([rescale(o) for o in demos.next_observations])
-    return observations, next_observations, np.array([flatten(a) for a in demos.actions])
-
-
-def seed_replay_buffer(model: OffPolicyAlgorithm, env: gym.Env, demos: Demonstrations) -> None:
-    """Every recorded transition into ``model``'s replay buffer, as ``env`` shows them to it (``as_dqn_sees``);
-    a time-limit end is stored as a timeout, as SB3 does."""
-    observations, next_observations, actions = as_dqn_sees(env, demos)
-    dones = demos.terminated | demos.truncated
-    for i in range(len(demos)):
-        model.replay_buffer.add(
-            observations[i : i + 1],
-            next_observations[i : i + 1],
-            actions[i : i + 1],
-            demos.rewards[i : i + 1],
-            dones[i : i + 1],
-            [{"TimeLimit.truncated": bool(demos.truncated[i] and not demos.terminated[i])}],
+# ----------------------------------------------------------------------------------------------- the runs to make
+def hyperparameters_for(method: str, untuned: bool) -> tuple[dict[str, Any], str]:
+    """The method's tuned values and where they come from; SB3's defaults with ``untuned``."""
+    if untuned:
+        return {}, "untuned: SB3's defaults"
+    record = B.read_tuned(method)
+    if record is None:
+        raise SystemExit(
+            f"{method} has no tuned hyperparameters ({B.hyperparams_file(method)}): run "
+            f"benchmarks/tune_baselines.py --methods {method} first, or pass --untuned (SB3's defaults, not published)."
         )
+    source = f"{B.hyperparams_file(method).name}: study {record['study']}, best of {record['trials']} trials"
+    return dict(record["hyperparameters"]), source
 
 
-def run_baseline(
-    method: str,
-    env_id: str,
-    seed: int,
-    budget: int,
-    out_dir: Path | None = None,
-    budget_name: str | None = None,
-    demo_episodes: int = DEMO_EPISODES,
-) -> tuple[list[ExploitationTrial], int]:
-    """Train ``method`` for ``budget`` env steps with an exploitation trial every 5 learning episodes.
-
-    :param out_dir: if given, the trials are written to ``out_dir / f"{method}-{budget_name}-s{seed}.csv"``
-    :param budget_name: the file name's budget label (default: the budget itself)
-    :param demo_episodes: episodes of the recording a ``DEMO_VARIANTS`` method starts from
-    :return: the exploitation trials, in order (``learning_timesteps`` = env steps learned before each), and
-        the recording's steps (0 without one; they count in the budget)
-    """
-    # imported here so a worker process pays for torch only when it runs something
-    import torch
-    from stable_baselines3 import A2C, DQN, PPO
-
-    torch.set_num_threads(1)  # the machine is shared: one core per worker
-    base = DEMO_VARIANTS.get(method, method)
-    algorithm = {"dqn": DQN, "ppo": PPO, "a2c": A2C}[base]
-    env = make_env(method, env_id)
-    env.reset(seed=seed)  # seeds the env's random stream, as run_two_phase does for the tabular runs
-    model = algorithm("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **HYPERPARAMETERS[base])
-    demo_steps = 0
-    if method in DEMO_VARIANTS:
-        demos = record_demonstrations(TwoPhaseConfig(env_id=env_id, seed=seed, demo_episodes=demo_episodes))
-        if demos is not None:
-            seed_replay_buffer(model, env, demos)
-            demo_steps = len(demos)
-        if budget <= demo_steps:
-            raise ValueError(f"budget {budget} <= the recording's {demo_steps} steps: raise it or record fewer.")
-    protocol = ExploitationTrials(every=5)
-    model.learn(total_timesteps=budget - demo_steps, callback=protocol)
-    env.close()
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        write_trials_csv(protocol.trials, out_dir / f"{method}-{budget_name or budget}-s{seed}.csv")
-    return protocol.trials, demo_steps
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One run of the grid."""
-
-    method: str
-    env_id: str
-    seed: int
-    budget: int
-    budget_name: str  #: "1x" or "10x" (or whatever multiplier)
-    demo_episodes: int = DEMO_EPISODES  #: for a DEMO_VARIANTS method
-
-    @property
-    def name(self) -> str:
-        return f"{self.method}-{self.budget_name}-s{self.seed}"
-
-
-def run_file(spec: RunSpec, out_dir: Path) -> dict[str, Any]:
-    """Run one spec in a worker, write its CSV, return its metadata (for ``runs.json``)."""
-    start = time.perf_counter()
-    trials, demo_steps = run_baseline(
-        spec.method, spec.env_id, spec.seed, spec.budget, out_dir, spec.budget_name, spec.demo_episodes
-    )
-    wall = time.perf_counter() - start
-    return {
-        "name": spec.name,
-        "method": spec.method,
-        "env_id": spec.env_id,
-        "seed": spec.seed,
-        "budget": spec.budget,
-        "budget_name": spec.budget_name,
-        "wall_seconds": wall,
-        "trials": len(trials),
-        "demo_steps": demo_steps,
-        "learning_steps": trials[-1].learning_timesteps if trials else 0,
-        "trial_steps": sum(t.steps for t in trials),
-    }
-
-
-def run_job(job: dict[str, Any]) -> dict[str, Any]:
-    """A :class:`~sb3_pwcq.scaleout.Grid` job: ``{"spec": RunSpec, "out_dir": Path}``."""
-    return run_file(job["spec"], job["out_dir"])
-
-
-def run_grid(specs: list[RunSpec], out_dir: Path, workers: int) -> None:
-    """Run every spec on a local process pool, merging each finished run into ``runs.json`` as it completes."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-
-    def save(_: int, meta: dict[str, Any]) -> None:
-        runs = load_runs(out_dir)
-        runs[meta["name"]] = meta
-        (out_dir / "runs.json").write_text(json.dumps(runs, indent=1, sort_keys=True))
-        print(
-            f"[{time.perf_counter() - start:7.0f} s] {meta['name']}: {meta['trials']} trials, "
-            f"{meta['wall_seconds']:.0f} s",
-            flush=True,
-        )
-
-    with Grid("local", workers, show_progress=False) as grid:
-        grid.map(run_job, [{"spec": spec, "out_dir": out_dir} for spec in specs], on_result=save)
-    print(f"grid of {len(specs)} runs: {time.perf_counter() - start:.0f} s wall with {workers} workers")
-
-
-def load_runs(out_dir: Path) -> dict[str, dict[str, Any]]:
-    path = out_dir / "runs.json"
-    return json.loads(path.read_text()) if path.exists() else {}
-
-
-# ----------------------------------------------------------------------------------------------- tabular results
-@dataclass
-class TabularRuns:
-    """PWCQLB's results for the budget and the overlay: per seed, the trials and the demonstration steps."""
-
-    trials: dict[int, list[ExploitationTrial]]
-    demo_steps: dict[int, int]
-    total_env_steps: list[int]
-    wall_seconds: list[float]
-
-
-def load_tabular(path: Path, env_id: str, algo: str, demo_steps: int | None) -> TabularRuns:
-    """Read tabular results: a JSON/CSV summary with ``total_env_steps`` (and optionally ``demo_steps``,
-    ``wall_seconds``, ``seed``), or a folder holding such a summary and/or ``{algo}-{env}-s{seed}.csv`` trials.
-    """
-    summaries: list[dict[str, Any]] = []
-    trial_files: list[Path] = []
-    files = sorted(path.iterdir()) if path.is_dir() else [path]
-    pattern = re.compile(rf"^{re.escape(algo)}-{re.escape(env_id)}-s(\d+)\.csv$")
-    for file in files:
-        if pattern.match(file.name):
-            trial_files.append(file)
-        elif file.suffix == ".json":
-            data = json.loads(file.read_text())
-            rows = data if isinstance(data, list) else list(data.values()) if "total_env_steps" not in data else [data]
-            summaries += [r for r in rows if isinstance(r, dict) and "total_env_steps" in r]
-        elif file.suffix == ".csv":
-            with file.open(newline="") as handle:
-                summaries += [r for r in csv.DictReader(handle) if r.get("total_env_steps")]
-    # a summary of several algorithms: keep this algorithm's rows (and env's, if the summary says)
-    summaries = [r for r in summaries if r.get("algo", algo) == algo and r.get("env_id", env_id) == env_id]
-    demo = {int(r["seed"]): int(float(r["demo_steps"])) for r in summaries if "seed" in r and r.get("demo_steps")}
-    trials = {}
-    for file in trial_files:
-        seed = int(pattern.match(file.name).group(1))
-        trials[seed] = read_trials_csv(file)
-        if demo_steps is not None:
-            demo[seed] = demo_steps
-    return TabularRuns(
-        trials=trials,
-        demo_steps=demo,
-        total_env_steps=[int(float(r["total_env_steps"])) for r in summaries],
-        wall_seconds=[float(r["wall_seconds"]) for r in summaries if r.get("wall_seconds")],
-    )
-
-
-# ----------------------------------------------------------------------------------------------- table
-def summarise(runs: list[tuple[list[ExploitationTrial], np.ndarray, float | None]], expert: float) -> dict[str, str]:
-    """One table row from per-seed ``(trials, env steps at each trial, wall seconds)``.
-
-    Last-10 statistics pool the last 10 trials of every seed, so the ± shows trial-to-trial spread too (the
-    paper's point is the alternation of good and bad trials, which a mean over seeds would hide).
-    """
-    last = [t for trials, _, _ in runs for t in trials[-LAST_TRIALS:]]
-    last_steps = np.array([t.steps for t in last], dtype=float)
-    hits = sum(t.steps >= TIME_LIMIT for trials, _, _ in runs for t in trials)
-    n_trials = sum(len(trials) for trials, _, _ in runs)
-    firsts = []
-    for trials, x, _ in runs:
-        close = [i for i, t in enumerate(trials) if t.steps <= EXPERT_FACTOR * expert]
-        if close:
-            firsts.append((trials[close[0]].index, x[close[0]]))
-    walls = [w for _, _, w in runs if w is not None]
-    if firsts:
-        first = (
-            f"trial {np.median([f[0] for f in firsts]):.0f} / {np.median([f[1] for f in firsts]) / 1000:.1f}k steps "
-            f"({len(firsts)}/{len(runs)} seeds)"
-        )
+def planned(args: argparse.Namespace) -> list[B.RunSpec]:
+    """The runs asked for: ``--plan`` (the bars, :data:`sb3_pwcq.baselines.PLAN`) or methods × budgets × seeds."""
+    if args.plan:
+        wanted = [(method, budget, range(n)) for (method, budget), n in B.PLAN.items()]
     else:
-        first = f"never (0/{len(runs)} seeds)"
-    return {
-        "seeds": str(len(runs)),
-        "trials/run": f"{n_trials / len(runs):.0f}",
-        "last-10 steps": f"{last_steps.mean():.1f} ± {last_steps.std():.1f}" if len(last) else "–",
-        "last-10 success": f"{np.mean([t.success for t in last]):.0%}" if len(last) else "–",
-        "200-step trials": f"{hits} / {n_trials}",
-        f"first ≤ {EXPERT_FACTOR}× expert (median)": first,
-        "wall s/run": f"{np.mean(walls):.0f} ± {np.std(walls):.0f}" if walls else "–",
-    }
+        wanted = [(method, budget, args.seeds) for method in args.methods for budget in args.budgets]
+    specs = []
+    for method, budget, seeds in wanted:
+        hyperparameters, source = hyperparameters_for(method, args.untuned)
+        steps = B.budget_steps(args.grid_data, budget) if args.budget_steps is None else args.budget_steps
+        specs += [B.RunSpec(method, seed, budget, steps, hyperparameters, source, args.demo_episodes) for seed in seeds]
+    return specs
 
 
-def markdown_table(rows: list[dict[str, str]]) -> str:
-    header = list(rows[0])
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(row[h] for h in header) + " |" for row in rows]
-    return "\n".join(lines)
+def expected_seconds(spec: B.RunSpec) -> float:
+    return spec.budget / SPEED.get(spec.method, 50.0)
 
 
-# ----------------------------------------------------------------------------------------------- plot
-def binned_mean(xs: list[np.ndarray], ys: list[np.ndarray], x_max: float, bins: int = 25) -> tuple[np.ndarray, ...]:
-    """Mean of every seed's trials falling in each of ``bins`` equal env-step bins (empty bins dropped)."""
-    x, y = np.concatenate(xs), np.concatenate(ys)
-    edges = np.linspace(0, x_max, bins + 1)
-    which = np.clip(np.digitize(x, edges) - 1, 0, bins - 1)
-    centres, means = [], []
-    for b in range(bins):
-        if np.any(which == b):
-            centres.append(0.5 * (edges[b] + edges[b + 1]))
-            means.append(y[which == b].mean())
-    return np.array(centres), np.array(means)
+# ----------------------------------------------------------------------------------------------- running them
+def run_job(job: Job) -> dict[str, Any]:
+    """One run (in a worker): continues from its checkpoint in ``job["work"]`` if there is one."""
+    spec = B.RunSpec(**job["spec"])
+    result = B.run(spec, Path(job["work"]), job["checkpoint_every"])
+    return {"summary": result.summary(), "trials": [trial.as_row() for trial in result.trials]}
 
 
-def plot(
-    curves: dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]],
-    budgets: dict[str, int],
-    references: dict[str, float],
-    path: Path,
-    env_id: str,
-) -> Path:
-    """One panel per budget; in each, every method's binned mean (bold) and seeds (thin) on one axis."""
-    import matplotlib
+class RunStore(ResultStore):
+    """Finished runs: trials in ``OUT/runs/<run>.csv``, the summary in the record; each is published into the
+    data folder as it finishes."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    def __init__(self, out: Path, data: Path) -> None:
+        super().__init__(out / "records", key=lambda job: job["key"], config=lambda job: job["config"])
+        self.runs, self.data = out / "runs", data
 
-    names = sorted((b for b in budgets if any(b in per_budget for per_budget in curves.values())), key=budgets.get)
-    fig, axes = plt.subplots(1, len(names), figsize=(6.5 * len(names), 4.5), squeeze=False)
-    colours = {m: f"C{i}" for i, m in enumerate(curves)}
-    for ax, budget_name in zip(axes[0], names, strict=True):
-        x_max = budgets[budget_name]
-        panel = {m: per_budget.get(budget_name) or per_budget.get("*") for m, per_budget in curves.items()}
-        panel = {m: runs for m, runs in panel.items() if runs}
-        # a tabular run can exceed the mean budget (the "*" curves are drawn on every panel)
-        x_right = max([x_max] + [float(x.max(initial=0)) for runs in panel.values() for x, _ in runs])
-        for method, runs in panel.items():
-            for x, y in runs:
-                ax.plot(x, y, color=colours[method], alpha=0.15, linewidth=0.7)
-            cx, cy = binned_mean([x for x, _ in runs], [y for _, y in runs], x_right)
-            ax.plot(cx, cy, color=colours[method], linewidth=2, label=f"{method} ({len(runs)} seeds)")
-        draw_references(ax, references, TIME_LIMIT)
-        ax.set_xlim(0, x_right)
-        ax.set_ylim(0, TIME_LIMIT * 1.05)
-        ax.set_xlabel("env steps (demonstrations, if any, + learning)")
-        ax.set_ylabel("exploitation trial steps")
-        ax.set_title(f"{env_id}, budget {budget_name} = {x_max:,} steps")
-        ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    def write(self, job: Job, result: dict[str, Any]) -> tuple[dict[str, Any], list[Path]]:
+        path = self.runs / f"{job['key']}.csv"
+        write_trials(result["trials"], int(result["summary"]["demo_steps"]), path)
+        return result["summary"], [path]
+
+    def read(self, job: Job, stored: dict[str, Any]) -> dict[str, Any]:
+        trials = [t.as_row() for t in read_trials_csv(self.runs / f"{job['key']}.csv")]
+        return {"summary": stored, "trials": trials}
+
+    def save(self, job: Job, result: dict[str, Any]) -> None:
+        super().save(job, result)
+        publish([result], self.data)
+
+
+def write_trials(trials: Sequence[dict[str, Any]], offset: int, path: Path) -> None:
+    """A run's trials, one row each, with the env steps the robot had taken when it began."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with replacing(path) as temporary, temporary.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=TRIAL_FIELDS)
+        writer.writeheader()
+        for row, x in zip(trials, B.trial_x(trials, offset), strict=True):
+            writer.writerow({**row, "env_steps": x})
+
+
+def run_all(specs: Sequence[B.RunSpec], args: argparse.Namespace) -> list[Any]:
+    """Every run not finished before, longest first, on ``--workers`` processes."""
+    store = RunStore(args.out, args.data)
+    jobs = [
+        {
+            "key": spec.key,
+            "config": spec.config(),
+            "spec": {**spec.__dict__, "hyperparameters": dict(spec.hyperparameters)},
+            "work": str(args.out / "work" / spec.key),
+            "checkpoint_every": args.checkpoint_every,
+        }
+        for spec in sorted(specs, key=expected_seconds, reverse=True)
+    ]
+    print(f"{len(jobs)} runs on {args.workers} workers (os.nice {os.nice(0)}); out {args.out}, data {args.data}")
+    with Grid("local", args.workers, show_progress=not args.no_progress) as grid:
+        results = store.map(grid, run_job, jobs, "baseline runs")
+    failures = [r for r in results if isinstance(r, JobFailure)]
+    for failure in failures:
+        print(f"failed: {failure.job}: {failure.error} (rerun the same command to retry it)")
+    return results
+
+
+# ----------------------------------------------------------------------------------------------- the committed data
+def publish(results: Iterable[dict[str, Any]], data: Path) -> None:
+    """Each finished run into the data folder: its trials file and its ``runs.csv`` row (replacing the row of the
+    same algorithm, budget and seed; the other rows stay, whichever invocation made them)."""
+    references = B.grid_references(DATA)
+    rows = {(r["algorithm"], r["budget"], r["seed"]): r for r in read_runs(data)}
+    for result in results:
+        summary = result["summary"]
+        key = f"{summary['method']}-{summary['budget_name']}-s{summary['seed']}"
+        write_trials(result["trials"], int(summary["demo_steps"]), data / "trials" / f"{key}.csv")
+        row = {k: str(v) for k, v in B.run_row(summary, result["trials"], references).items()}
+        rows[(row["algorithm"], row["budget"], row["seed"])] = row
+    order = {name: i for i, name in enumerate(B.METHODS)}
+    ordered = sorted(rows.values(), key=lambda r: (r["budget"], order.get(r["algorithm"], 99), int(r["seed"])))
+    data.mkdir(parents=True, exist_ok=True)
+    with replacing(data / "runs.csv") as temporary, temporary.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=B.RUN_FIELDS)
+        writer.writeheader()
+        writer.writerows(ordered)
+
+
+def read_runs(data: Path) -> list[dict[str, str]]:
+    path = Path(data) / "runs.csv"
+    if not path.exists():
+        return []
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def read_run_trials(data: Path, row: dict[str, str]) -> list[dict[str, Any]]:
+    """A run's trials from ``trials/<run>.csv``, as the grid's runs hold theirs (ints, floats)."""
+    path = Path(data) / "trials" / f"{row['algorithm']}-{row['budget']}-s{row['seed']}.csv"
+    with path.open(newline="") as handle:
+        return [{**trial_from_row(raw).as_row(), "env_steps": int(raw["env_steps"])} for raw in csv.DictReader(handle)]
+
+
+# ----------------------------------------------------------------------------------------------- the table
+def robot_time(steps: float) -> str:
+    """Env steps as robot minutes at 40 ms a step."""
+    return f"{steps * B.SECONDS_PER_STEP / 60:.0f} min"
+
+
+def time_to(values: Sequence[int | None]) -> str:
+    """The median over runs of the env steps until a bar was first reached, a run that never did counting as
+    never (so the median is "never" when half the runs or more never got there), with robot minutes."""
+    reached = sorted(v for v in values if v is not None)
+    n, k = len(values), len(reached)
+    if 2 * k <= n:  # the median run never got there
+        median = "never" if k == 0 or 2 * k < n else f"≥ {reached[-1]:,}"
+        return f"{median} ({k}/{n} runs)"
+    median = statistics.median(reached + [float("inf")] * (n - k))
+    return f"{median:,.0f} · {robot_time(median)} ({k}/{n} runs)"
+
+
+def grid_rows(data: Path) -> list[dict[str, Any]]:
+    """The reported PWC-Q_LB runs as ours are read: seed, trials, recording steps."""
+    return [{"seed": r["seed"], "trials": r["trials"], "demo_steps": r["demo_steps"]} for r in B.pwcqlb_runs(data)]
+
+
+def scores(runs: Sequence[dict[str, Any]]) -> stats.RunScores:
+    """Per-run scores as the Figure 2 tables compute them (late trials: after learning episode 50)."""
+    from sb3_pwcq.reproduce import run_scores
+
+    return run_scores(runs)
+
+
+def row_cells(runs: Sequence[dict[str, Any]], pwcqlb: stats.RunScores | None, references: dict[str, float]) -> list:
+    """A table row's cells (after the method and budget): runs, IQM, mean, late 200-step trials, P(PWC-Q_LB
+    better), steps to the demonstrator and to the expert level."""
+    mine = scores(runs)
+    summary = stats.summarize(mine, references)
+    p = stats.improvement(pwcqlb, mine) if pwcqlb is not None else None
+    beat = [B.first_reaching(r["trials"], r["demo_steps"], references["sub_optimal"], True) for r in runs]
+    bar = B.EXPERT_FACTOR * references["expert"]
+    expert = [B.first_reaching(r["trials"], r["demo_steps"], bar, False) for r in runs]
+    return [
+        summary.iqm.format(),
+        summary.mean.format(),
+        f"{summary.late_timeouts} / {summary.late_trials}",
+        p.steps.format(2) if p else "—",
+        p.timeouts.format(2) if p else "—",
+        time_to(beat),
+        time_to(expert),
+    ]
+
+
+HEADER = [
+    "method",
+    "budget",
+    "runs",
+    "last-10 IQM [95 % CI]",
+    "last-10 mean [95 % CI]",
+    "late trials at 200",
+    "P(PWC-Q_LB better): last-10 steps",
+    "P(PWC-Q_LB better): late 200-step rate",
+    "env steps to beat the demonstrator (median)",
+    "env steps to ≤ 1.2× expert (median)",
+    "hyperparameters",
+]
+
+
+def baselines_table(data: Path) -> str:
+    """``deep-baselines.md``: each method × budget of ``baselines/runs.csv`` beside PWC-Q_LB's reported runs."""
+    references = B.grid_references(data)
+    budget = B.budget_steps(data)
+    rows = read_runs(data / OURS)
+    pwcqlb = grid_rows(data)
+    pwc_scores = scores(pwcqlb)
+    lines = [
+        f"`{B.KICKOFF}` and its continuous-command twin `{B.CONTINUOUS}`; budget 1× = {budget:,} env steps (the mean "
+        f"of the {len(pwcqlb)} reported PWC-Q_LB runs, recording and trials included), 10× = "
+        f"{B.budget_steps(data, '10x'):,}. Reference controllers: demonstrator {references['sub_optimal']:.1f}, "
+        f"expert {references['expert']:.1f} (the bar: {B.EXPERT_FACTOR}× = {B.EXPERT_FACTOR * references['expert']:.1f}"
+        f") steps. {stats_note()}",
+        "",
+        "| " + " | ".join(HEADER) + " |",
+        "|---|---|---|" + "---:|" * (len(HEADER) - 4) + "---|",
+    ]
+    pwc = ["PWC-Q_LB (tabular, 60 demonstrations)", "own", f"{len(pwcqlb)} (seeds 0–19)"]
+    lines.append("| " + " | ".join([*pwc, *row_cells(pwcqlb, None, references), "the preset"]) + " |")
+    for (method, budget_name), runs in grouped(rows, data).items():
+        planned_runs = B.PLAN.get((method, budget_name))
+        count = f"{len(runs)} of {planned_runs} seeds" if planned_runs else f"{len(runs)} seeds"
+        label = B.METHODS[method].label if method in B.METHODS else method
+        cells = row_cells(runs, pwc_scores, references) if runs else ["—"] * 7
+        source = tuned_cell(method, rows)
+        lines.append("| " + " | ".join([label, budget_name, count, *cells, source]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def stats_note() -> str:
+    return (
+        "Per run: the mean steps of its last 10 greedy trials, its late trials (after learning episode "
+        f"{B.LATE_EPISODE}) at the {B.TIME_LIMIT}-step limit, and the env steps taken (recording and trials included) "
+        "before its first trial below the demonstrator's mean and its first within 1.2× the expert's; robot time at "
+        "40 ms a step. Over runs: IQM and mean with 95 % stratified bootstrap CIs and P(PWC-Q_LB better) with theirs "
+        "(rliable, the Figure 2 tables' functions); a comparison is decided only when its CI excludes 0.5. A median "
+        "of env steps counts a run that never got there as never."
+    )
+
+
+def grouped(rows: Sequence[dict[str, str]], data: Path) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """The planned rows first (empty ones too: "0 of N seeds"), then any other method × budget with runs."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {key: [] for key in B.PLAN}
+    for row in rows:
+        trials = read_run_trials(data / OURS, row)
+        if trials:  # a run too short for a trial has no score
+            run = {"seed": int(row["seed"]), "trials": trials, "demo_steps": int(row["demo_steps"])}
+            groups.setdefault((row["algorithm"], row["budget"]), []).append(run)
+    return groups
+
+
+def tuned_cell(method: str, rows: Sequence[dict[str, str]]) -> str:
+    sources = sorted({r["hyperparameters"] for r in rows if r["algorithm"] == method})
+    return "; ".join(sources) if sources else "—"
+
+
+# ----------------------------------------------------------------------------------------------- the figure
+def curve(runs: Sequence[dict[str, Any]], points: np.ndarray) -> np.ndarray:
+    """Each run's greedy-trial steps at each env-step point: the mean of its trials since the previous point, or
+    (none there) its value at the previous point; NaN before its first trial and after its last. Shape (runs,
+    points)."""
+    values = np.full((len(runs), len(points)), np.nan)
+    for i, run in enumerate(runs):
+        xs = np.array(B.trial_x(run["trials"], run["demo_steps"]), dtype=float)
+        ys = np.array([t["steps"] for t in run["trials"]], dtype=float)
+        previous, last = 0.0, np.nan
+        for j, point in enumerate(points):
+            if previous >= xs.max():  # the run had ended
+                break
+            inside = (xs > previous) & (xs <= point)
+            last = ys[inside].mean() if inside.any() else last
+            values[i, j], previous = last, point
+    return values
+
+
+def iqm_band(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per point, the IQM over the runs that have a value there and its 95 % stratified bootstrap CI."""
+    from rliable import metrics
+
+    middle, low, high = (np.full(values.shape[1], np.nan) for _ in range(3))
+    for j in range(values.shape[1]):
+        column = values[:, j][~np.isnan(values[:, j])]
+        if len(column) >= 2:
+            found = stats.interval(column, metrics.aggregate_iqm, reps=500)
+            middle[j], low[j], high[j] = found.value, found.low, found.high
+        elif len(column) == 1:  # one run: its curve, no band
+            middle[j] = column[0]
+    return middle, low, high
+
+
+def plot_sample_efficiency(data: Path, path: Path) -> Path:
+    """Greedy-trial steps against the robot's env steps: every method × budget and PWC-Q_LB on one plot (log x),
+    the IQM over runs with its bootstrap band."""
+    from sb3_pwcq.plots import draw_references, plt
+
+    references = B.grid_references(data)
+    groups = {("pwcqlb", "own"): grid_rows(data), **grouped(read_runs(data / OURS), data)}
+    top = B.budget_steps(data, "10x")
+    points = np.geomspace(1_000, top, 40)
+    fig, ax = plt.subplots(figsize=(9, 5), constrained_layout=True)
+    # not orange, green or red: the reference lines' colours
+    palette = ["tab:blue", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black"]
+    colours = dict(zip(["pwcqlb", *B.METHODS], palette, strict=True))
+    for (method, budget_name), runs in groups.items():
+        if not runs:
+            continue
+        middle, low, high = iqm_band(curve(runs, points))
+        label = "PWC-Q_LB" if method == "pwcqlb" else f"{B.METHODS[method].label}, {budget_name}"
+        style = "--" if budget_name == "10x" else "-"
+        ax.plot(points, middle, style, color=colours[method], label=f"{label} ({len(runs)} runs)", linewidth=1.8)
+        ax.fill_between(points, low, high, color=colours[method], alpha=0.15, linewidth=0)
+    draw_references(ax, references, B.TIME_LIMIT)
+    ax.axvline(B.budget_steps(data), color="grey", linewidth=0.8, linestyle=":")
+    ax.set(xscale="log", xlabel="the robot's env steps (recording, learning and greedy trials)", ylim=(0, 210))
+    ax.set_xlim(points[0], top * 1.05)  # to the 10x budget (the dotted line: 1x)
+    ax.set(ylabel="greedy-trial steps: IQM over runs, 95 % CI", title=f"{B.KICKOFF}: sample efficiency")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-# ----------------------------------------------------------------------------------------------- report
-def report(out_dir: Path, env_id: str, tabular: TabularRuns | None, budgets: dict[str, int]) -> str:
-    """Write ``baselines.csv``, ``baselines.md`` and ``baselines.png`` from the runs in ``out_dir``."""
-    runs = [r for r in load_runs(out_dir).values() if r["env_id"] == env_id]
-    references = reference_steps(env_id)
-    expert = references["expert"]
-    for r in runs:  # budgets of runs made by earlier invocations count too
-        budgets.setdefault(r["budget_name"], r["budget"])
+# ----------------------------------------------------------------------------------------------- throughput
+#: where the time goes: (method, hyperparameters) pairs measured by ``throughput``; ``gradient_steps=0`` is the
+#: collection alone (acting, the env, the buffer), the rest of a run's time is its gradient steps
+THROUGHPUT_CASES: list[tuple[str, dict[str, Any]]] = [
+    *[("ppo", {"net_arch": net}) for net in ([64, 64], [256, 256])],
+    *[("dqn", {"net_arch": net, "train_freq": tf}) for net in ([64, 64], [256, 256]) for tf in (1, 4)],
+    ("dqn", {"net_arch": [64, 64], "gradient_steps": 0}),
+    *[("sac", {"net_arch": net, "batch_size": 256}) for net in B.NET_ARCHS],
+    ("sac", {"net_arch": [64, 64], "batch_size": 64}),
+    ("sac", {"net_arch": [64, 64], "gradient_steps": 0}),
+    *[("sac_demos", {"net_arch": net, "batch_size": 256, "gradient_steps": 4}) for net in ([64, 64], [256, 256])],
+    ("sac_demos", {"net_arch": [64, 64], "batch_size": 256, "gradient_steps": 2}),
+]
 
-    fields = ["method", "budget_name", "budget", "seed", "wall_seconds", *ExploitationTrial.__dataclass_fields__]
-    rows, curves, grouped = [], {}, {}
-    for r in sorted(runs, key=lambda r: (r["method"], r["budget"], r["seed"])):
-        trials = read_trials_csv(out_dir / f"{r['name']}.csv")
-        x = np.array([r.get("demo_steps", 0) + t.learning_timesteps for t in trials], dtype=float)
-        y = np.array([t.steps for t in trials], dtype=float)
-        curves.setdefault(r["method"], {}).setdefault(r["budget_name"], []).append((x, y))
-        grouped.setdefault((r["method"], r["budget_name"]), []).append((trials, x, r["wall_seconds"]))
-        rows += [{**{k: r[k] for k in fields[:5]}, **t.as_row()} for t in trials]
-    with (out_dir / "baselines.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
 
-    table = []
-    if tabular is not None and tabular.trials:
-        tab_runs = []
-        for seed, trials in sorted(tabular.trials.items()):
-            x = np.array([tabular.demo_steps.get(seed, 0) + t.learning_timesteps for t in trials], dtype=float)
-            tab_runs.append((trials, x, None))
-            y = np.array([t.steps for t in trials], dtype=float)
-            curves.setdefault("pwcqlb (tabular)", {}).setdefault("*", []).append((x, y))
-        row = summarise(tab_runs, expert)
-        if tabular.wall_seconds:
-            row["wall s/run"] = f"{np.mean(tabular.wall_seconds):.0f} ± {np.std(tabular.wall_seconds):.0f}"
-        steps = f"{np.mean(tabular.total_env_steps):,.0f}" if tabular.total_env_steps else "–"
-        table.append({"method": "PWCQLB (tabular)", "budget": f"own ({steps} total)", **row})
-    for (method, budget_name), group in sorted(grouped.items(), key=lambda kv: (budgets[kv[0][1]], kv[0][0])):
-        label = f"{budget_name} ({budgets[budget_name]:,})"
-        table.append({"method": method.upper(), "budget": label, **summarise(group, expert)})
-    text = (
-        f"Deep baselines on `{env_id}` under the exploitation protocol (a greedy trial every 5 learning episodes). "
-        f"Reference controllers' mean steps: "
-        + ", ".join(f"{k} {v:.1f}" for k, v in references.items())
-        + f"; the expert bar is {EXPERT_FACTOR}× expert = {EXPERT_FACTOR * expert:.1f} steps. "
-        f"Last-10 columns pool the last {LAST_TRIALS} trials of every seed (mean ± std over those trials).\n\n"
-        + markdown_table(table)
-        + "\n"
+def measure(case: dict[str, Any]) -> dict[str, Any]:
+    """One timing (in a worker): env steps/s of ``learn`` on the method's robot for ``case["seconds"]``, after a
+    warm-up past ``learning_starts``, one torch thread; and of the bare env loop (random actions) beside it."""
+    import torch
+
+    torch.set_num_threads(1)
+    method = B.METHODS[case["method"]]
+    env = B.make_env(method)
+    hyperparameters = dict(case["hyperparameters"])
+    if method.off_policy:
+        hyperparameters["learning_starts"] = 0
+    demos = B.as_box_commands(B.recording(0, 5), env) if method.demonstrations else None
+    model = B.build_model(method, env, 0, B.model_kwargs(method, hyperparameters, 10**6), demos)
+    chunk = model.n_steps if method.name == "ppo" else 200  # whole rollouts for PPO
+    model.learn(chunk)
+    start, steps = time.perf_counter(), 0
+    while time.perf_counter() - start < case["seconds"]:
+        model.learn(chunk, reset_num_timesteps=False)
+        steps += chunk
+    learn = steps / (time.perf_counter() - start)
+    bare, start = B.make_env(method), time.perf_counter()
+    bare.reset(seed=0)
+    for _ in range(2000):
+        _, _, terminated, truncated, _ = bare.step(bare.action_space.sample())
+        if terminated or truncated:
+            bare.reset()
+    return {
+        **case,
+        "steps": steps,
+        "steps_per_second": learn,
+        "bare_steps_per_second": 2000 / (time.perf_counter() - start),
+    }
+
+
+def throughput(args: argparse.Namespace) -> Path:
+    """Every case of :data:`THROUGHPUT_CASES` on ``--workers`` processes at once (as the runs share the machine),
+    written to ``DATA/baselines-throughput.json`` and its table."""
+    from tables import publish as publish_table
+
+    cases = [{"method": m, "hyperparameters": h, "seconds": args.seconds} for m, h in THROUGHPUT_CASES]
+    with Grid("local", args.workers, show_progress=not args.no_progress) as grid:
+        samples = grid.map(measure, cases, "throughput")
+    result = {
+        "seconds": args.seconds,
+        "workers": args.workers,
+        "date": time.strftime("%Y-%m-%d"),
+        "processor": platform.machine(),
+        "cpus": multiprocessing.cpu_count(),
+        "samples": samples,
+    }
+    text = publish_table(
+        result, "baselines-throughput.json", "baselines-throughput.md", THROUGHPUT_GENERATOR, DATA.parent
     )
-    (out_dir / "baselines.md").write_text(text)
-    plot(curves, budgets, references, out_dir / "baselines.png", env_id)
-    return text
+    print(text)
+    return DATA / "baselines-throughput.json"
+
+
+THROUGHPUT_GENERATOR = "benchmarks/baselines.py:throughput_table"
+
+
+def throughput_table(data: Path) -> str:
+    """``baselines-throughput.md`` from ``baselines-throughput.json``."""
+    result = json.loads((data / "baselines-throughput.json").read_text())
+    lines = [
+        f"`learn()` env steps/s per worker, {result['workers']} workers at once on {result['cpus']} cores, one torch "
+        f"thread each, for {result['seconds']} s after a warm-up past `learning_starts`, the greedy trials not "
+        f"included; the bare env loop (random actions) beside; {result['date']}, {result['processor']}. The 1× run's "
+        "minutes are the budget at that rate (a recording's steps are not learned: `sac_demos` learns fewer).",
+        "",
+        "| method | hyperparameters | learn() steps/s | bare env steps/s | 1× run (min) |",
+        "|---|---|---:|---:|---:|",
+    ]
+    budget = B.budget_steps(data)
+    for sample in result["samples"]:
+        shown = ", ".join(f"{k}={v}" for k, v in sample["hyperparameters"].items())
+        minutes = budget / sample["steps_per_second"] / 60
+        lines.append(
+            f"| {sample['method']} | {shown} | {sample['steps_per_second']:,.0f} | "
+            f"{sample['bare_steps_per_second']:,.0f} | {minutes:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 # ----------------------------------------------------------------------------------------------- main
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--env-id", default=DEFAULT_ENV)
-    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    parser.add_argument("--budget", type=int, default=None, help="1x budget (default: tabular results, else 37000)")
-    parser.add_argument("--budget-multiplier", type=int, default=10)
-    parser.add_argument("--which", choices=["both", "1x", "multiplied"], default="both", help="budgets to run")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument(
-        "--demo-episodes", type=int, default=DEMO_EPISODES, help="recording of the *-demos methods (in the budget)"
-    )
-    parser.add_argument("--out", type=Path, default=Path("results/baselines"))
-    parser.add_argument("--tabular-results", type=Path, default=None, help="summary JSON/CSV or folder of runs")
-    parser.add_argument("--tabular-algo", default="pwcqlb")
-    parser.add_argument("--tabular-demo-steps", type=int, default=None, help="demonstration steps per tabular run")
-    parser.add_argument("--report-only", action="store_true", help="only rebuild baselines.{csv,md,png}")
-    return parser.parse_args(argv)
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="make runs (resumable)")
+    run.add_argument("--plan", action="store_true", help="the bars' runs (sb3_pwcq.baselines.PLAN)")
+    run.add_argument("--methods", nargs="+", choices=list(B.METHODS), default=["ppo", "dqn", "sac", "sac_demos"])
+    run.add_argument("--budgets", nargs="+", choices=list(B.BUDGETS), default=["1x"])
+    run.add_argument("--seeds", nargs="+", type=int, default=list(range(5)))
+    run.add_argument("--workers", type=int, default=2)
+    run.add_argument("--checkpoint-every", type=int, default=20_000, help="env steps between checkpoints (0: none)")
+    run.add_argument("--untuned", action="store_true", help="SB3's defaults; data to OUT/data unless --data")
+    run.add_argument("--budget-steps", type=int, help="override the computed budget (tests, smoke runs)")
+    run.add_argument("--demo-episodes", type=int, default=B.DEMO_EPISODES, help="sac_demos' recording (tests)")
+    run.add_argument("--out", type=Path, default=Path("results/baselines"))
+    run.add_argument("--data", type=Path, help="published data (default: docs/results/data/baselines)")
+    run.add_argument("--grid-data", type=Path, default=DATA, help="the folder holding figure2-kickoff/")
+    run.add_argument("--no-progress", action="store_true")
+    report = commands.add_parser("report", help="the table and the figure from the committed data")
+    report.add_argument("--figure", type=Path, default=FIGURE)
+    speed = commands.add_parser("throughput", help="env steps/s per method and net size")
+    speed.add_argument("--seconds", type=float, default=30.0, help="timed seconds per case")
+    speed.add_argument("--workers", type=int, default=2)
+    speed.add_argument("--no-progress", action="store_true")
+    return parser
 
 
-def main(argv: list[str] | None = None) -> None:
-    args = parse_args(argv)
-    tabular = None
-    if args.tabular_results is not None:
-        tabular = load_tabular(args.tabular_results, args.env_id, args.tabular_algo, args.tabular_demo_steps)
-    budget = args.budget
-    if budget is None:  # the tabular runs' mean total env steps, demonstrations and trials included
-        measured = tabular is not None and tabular.total_env_steps
-        budget = round(float(np.mean(tabular.total_env_steps))) if measured else DEFAULT_BUDGET
-    budgets = {"1x": budget, f"{args.budget_multiplier}x": budget * args.budget_multiplier}
-    chosen = {"both": list(budgets), "1x": ["1x"], "multiplied": [f"{args.budget_multiplier}x"]}[args.which]
-    longest_recording = args.demo_episodes * TIME_LIMIT
-    if set(args.methods) & set(DEMO_VARIANTS) and min(budgets[name] for name in chosen) <= longest_recording:
-        raise SystemExit(
-            f"A budget of {min(budgets[n] for n in chosen)} steps may not outlast {args.demo_episodes} recorded "
-            f"episodes (up to {longest_recording} steps): raise --budget or lower --demo-episodes."
-        )
-    if not args.report_only:
-        # longest runs first, so the pool does not end on one long run with the other worker idle
-        specs = [
-            RunSpec(method, args.env_id, seed, budgets[name], name, args.demo_episodes)
-            for name in reversed(chosen)
-            for method in sorted(args.methods, key=lambda m: DEMO_VARIANTS.get(m, m) != "dqn")
-            for seed in args.seeds
-        ]
-        print(f"{len(specs)} runs, budgets {budgets}, {args.workers} workers, os.nice={os.nice(0)}", flush=True)
-        run_grid(specs, args.out, args.workers)
-    print(report(args.out, args.env_id, tabular, {k: budgets[k] for k in chosen}))
+def main(argv: Sequence[str] | None = None) -> Any:
+    args = build_parser().parse_args(argv)
+    if args.command == "run":
+        if args.data is None:  # untuned runs never reach the docs' data unless asked
+            args.data = args.out / "data" if args.untuned else DATA / OURS
+        return run_all(planned(args), args)
+    if args.command == "report":
+        from tables import write_table
+
+        print(write_table(TABLE, "benchmarks/baselines.py:baselines_table").read_text())
+        print(f"wrote {plot_sample_efficiency(DATA, args.figure)}")
+        return None
+    return throughput(args)
 
 
 if __name__ == "__main__":
-    main()
+    # through the module, not __main__: spawned workers then unpickle baselines.* by that name
+    import baselines
+
+    baselines.main()

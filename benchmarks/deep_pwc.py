@@ -42,8 +42,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-import baselines  # benchmarks/baselines.py (the script's folder is on sys.path): the robot protocol, table, plot
 import gymnasium as gym
+import legacy_baselines as baselines  # benchmarks/legacy_baselines.py (the script's folder is on sys.path)
 import numpy as np
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)

@@ -7,7 +7,7 @@ tabular preset starts every entry at q_init = -100 = -1 / (1 - gamma), the value
 so an untried entry never rises above a tried one: after pretraining the greedy action is a recorded one.
 
 Measured on the recorded states of one 60-episode recording (the Figure 2 runs' recording for the seed):
-- DQN (``benchmarks/baselines.py``'s hyperparameters) trained on the recording alone, one gradient step per
+- DQN (``benchmarks/legacy_baselines.py``'s hyperparameters) trained on the recording alone, one gradient step per
   recorded step (the zoo's replay ratio), the target network copied every 250 steps as in learning;
 - PWC-Q_LB from the robot preset after ``pretrain`` on the same recording.
 For each: the share of recorded states whose greedy action is the one recorded there, the share whose
@@ -23,7 +23,7 @@ import argparse
 import gymnasium as gym
 import numpy as np
 import torch
-from baselines import HYPERPARAMETERS, as_dqn_sees, make_env, seed_replay_buffer
+from legacy_baselines import HYPERPARAMETERS, as_dqn_sees, make_env, seed_replay_buffer
 from stable_baselines3 import DQN
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import polyak_update

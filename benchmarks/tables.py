@@ -126,7 +126,8 @@ def stale(results: Path = RESULTS, readme: Path = README) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- tables whose runs were not kept
-# The deep runs take 2–65 min each here and their per-run files were not kept; what remains is the table their
+# PWC-DQN's runs take 2–65 min each here and their per-run files were not kept (the deep baselines' table is
+# made from its runs' data instead: benchmarks/baselines.py:baselines_table); what remains is the table their
 # script printed, as data (``{"recorded": the command, "columns": [...], "rows": [[...]]}``). Rerunning that
 # command (and pointing these at its output) is what turns them back into tables of runs.
 def recorded_table(path: Path) -> str:
@@ -134,10 +135,6 @@ def recorded_table(path: Path) -> str:
     lines = ["| " + " | ".join(saved["columns"]) + " |", "|" + "---|" * len(saved["columns"])]
     lines += ["| " + " | ".join(row) + " |" for row in saved["rows"]]
     return "\n".join([*lines, "", f"Recorded: {saved['recorded']}."]) + "\n"
-
-
-def deep_baselines_table(data: Path) -> str:
-    return recorded_table(data / "deep-baselines.json")
 
 
 def pwc_dqn_mountaincar_table(data: Path) -> str:

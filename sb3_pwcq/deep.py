@@ -29,11 +29,19 @@ for plain DQN it stores per-step transitions, so DQN and PWC-DQN can be compared
     from sb3_pwcq import PWCDQN
     model = PWCDQN("MlpPolicy", "MountainCar-v0", bins=[8, 8], learning_starts=1000)
     model.learn(50_000)
+
+A recording beside the on-line data, RLPD's recipe (Ball, Smith, Kostrikov & Levine, ICML 2023) on SB3's actor-critics:
+:class:`DemoSAC` and :class:`DemoTD3` keep it in a second replay buffer (:class:`DemoReplayBuffer`) and draw half of
+every batch from it, their critics normalise every hidden layer (:class:`LayerNormContinuousCritic`), and their
+``gradient_steps`` per env step is the update-to-data ratio; :class:`DemoSAC` says what of RLPD is kept.
+
+    model = DemoSAC("MlpPolicy", env, demonstrations=demos, gradient_steps=4)
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
@@ -43,14 +51,19 @@ import numpy as np
 import stable_baselines3
 import torch as th
 from gymnasium import spaces
-from stable_baselines3 import DQN
+from stable_baselines3 import DQN, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.td3.policies import TD3Policy
 
 from sb3_pwcq.collectors import Collector, PiecewiseConstantCollector
 from sb3_pwcq.demonstrations import Demonstrations, DemonstrationSource, as_demonstrations, space_to_json
@@ -61,6 +74,13 @@ from sb3_pwcq.wrappers import FlattenMultiDiscreteAction
 __all__ = [
     "PWCDQN",
     "PWCQRDQN",  # noqa: F822  (defined on first use by the module's __getattr__: sb3-contrib is optional)
+    "DemoMixin",
+    "DemoReplayBuffer",
+    "DemoSAC",
+    "DemoTD3",
+    "LayerNormContinuousCritic",
+    "LayerNormSACPolicy",
+    "LayerNormTD3Policy",
     "PWCMixin",
     "SegmentReplayBuffer",
     "Segments",
@@ -533,19 +553,7 @@ class PWCMixin:
 
     # ------------------------------------------------------------------ demonstrations
     def _as_model_demonstrations(self, source: DemonstrationSource) -> Demonstrations:
-        demonstrations = as_demonstrations(source, self.observation_space, self.action_space)
-        if _same_spaces(demonstrations, self.observation_space, self.action_space):
-            return demonstrations
-        first = _first_env(self.env) if self.env is not None else None
-        if first is not None:
-            demonstrations = convert_demonstrations(demonstrations, first)
-            if _same_spaces(demonstrations, self.observation_space, self.action_space):
-                return demonstrations
-        raise ValueError(
-            f"The demonstrations' spaces ({demonstrations.observation_space}, {demonstrations.action_space}) are not "
-            f"this model's ({self.observation_space}, {self.action_space}); record them on the same env, or convert "
-            "them with sb3_pwcq.deep.convert_demonstrations(demonstrations, env)."
-        )
+        return model_demonstrations(self, source)
 
     def demonstration_segments(self, demonstrations: Demonstrations) -> Segments:
         """Cut a recording (in the model's spaces) into this model's segments, in time order.
@@ -621,6 +629,285 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+# ----------------------------------------------------------------------------------------------- RLPD's recipe
+class DemoReplayBuffer(ReplayBuffer):
+    """SB3's replay buffer for the on-line data, beside a fixed second buffer holding a recording; every sample
+    draws ``demo_fraction`` of its batch from the recording and the rest from the on-line data (RLPD's
+    "symmetric sampling" at 0.5: Ball, Smith, Kostrikov & Levine, ICML 2023).
+
+    The on-line part is SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer` itself (``add``, ``size``,
+    ``buffer_size`` are about it alone): the recording never ages out of the buffer, whatever the run's length.
+    Until the recording is set (:meth:`set_demonstrations`) it samples as SB3's buffer; while the on-line part is
+    empty, the whole batch comes from the recording. A sample's rows are the on-line ones first, then the
+    recorded ones. ``save_replay_buffer`` / ``load_replay_buffer`` keep both parts (one pickle).
+
+    :param buffer_size: on-line transitions held (the oldest are overwritten)
+    :param observation_space: the observation space
+    :param action_space: the action space
+    :param device: PyTorch device of the samples
+    :param n_envs: sub-envs collecting (on-line part)
+    :param optimize_memory_usage: SB3's option, for the on-line part
+    :param handle_timeout_termination: a time-limit end bootstraps (both parts)
+    :param demo_fraction: the share of each batch drawn from the recording, rounded to whole rows (in [0, 1])
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        demo_fraction: float = 0.5,
+    ) -> None:
+        if not 0.0 <= demo_fraction <= 1.0:
+            raise ValueError(f"demo_fraction={demo_fraction} must be in [0, 1].")
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device,
+            n_envs=n_envs,
+            optimize_memory_usage=optimize_memory_usage,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+        self.demo_fraction = float(demo_fraction)
+        self.demos: ReplayBuffer | None = None  #: the recording, one transition per recorded step
+
+    def set_demonstrations(self, demonstrations: Demonstrations) -> int:
+        """Hold ``demonstrations`` (in this buffer's spaces; actions as the buffer stores them) as the recorded
+        part, replacing any earlier one; returns the number of transitions."""
+        demos = ReplayBuffer(
+            max(len(demonstrations), 1),
+            self.observation_space,
+            self.action_space,
+            self.device,
+            n_envs=1,
+            handle_timeout_termination=self.handle_timeout_termination,
+        )
+        stored = _add_steps(demos, demonstrations) if len(demonstrations) else 0
+        self.demos = demos if stored else None
+        return stored
+
+    @property
+    def demo_size(self) -> int:
+        return 0 if self.demos is None else self.demos.size()
+
+    def demo_rows(self, batch_size: int) -> int:
+        """How many rows of a batch of ``batch_size`` come from the recording."""
+        if self.demo_size == 0:
+            return 0
+        if self.size() == 0:
+            return batch_size
+        return round(batch_size * self.demo_fraction)
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        recorded = self.demo_rows(batch_size)
+        parts = []
+        if batch_size > recorded:
+            parts.append(super().sample(batch_size - recorded, env=env))
+        if recorded:
+            parts.append(self.demos.sample(recorded, env=env))
+        return parts[0] if len(parts) == 1 else _concatenate(parts)
+
+
+def _concatenate(parts: Sequence[ReplayBufferSamples]) -> ReplayBufferSamples:
+    """One batch of the rows of ``parts``, in order (a per-row discount only if every part has one)."""
+    fields = {}
+    for name in ReplayBufferSamples._fields:
+        values = [getattr(part, name) for part in parts]
+        if any(value is None for value in values):
+            if not all(value is None for value in values):
+                raise ValueError(f"Cannot join samples where only some carry {name}.")
+            fields[name] = None
+        else:
+            fields[name] = th.cat(values, dim=0)
+    return ReplayBufferSamples(**fields)
+
+
+def layer_norm_mlp(input_dim: int, net_arch: Sequence[int], activation_fn: type[th.nn.Module]) -> th.nn.Sequential:
+    """A Q-network with one output: each hidden layer is ``Linear → LayerNorm → activation`` (where RLPD puts it)."""
+    layers: list[th.nn.Module] = []
+    for width in net_arch:
+        layers += [th.nn.Linear(input_dim, width), th.nn.LayerNorm(width), activation_fn()]
+        input_dim = width
+    layers.append(th.nn.Linear(input_dim, 1))
+    return th.nn.Sequential(*layers)
+
+
+class LayerNormContinuousCritic(ContinuousCritic):
+    """SB3's ``ContinuousCritic`` (SAC, TD3) whose Q-networks normalise every hidden layer (LayerNorm): RLPD's
+    guard against the values of actions far from the data growing without bound. Everything else is SB3's
+    (``n_critics``, a shared features extractor, ``forward`` / ``q1_forward``)."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[th.nn.Module] = th.nn.ReLU,
+        normalize_images: bool = True,
+        n_critics: int = 2,
+        share_features_extractor: bool = True,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            net_arch,
+            features_extractor,
+            features_dim,
+            activation_fn,
+            normalize_images,
+            n_critics,
+            share_features_extractor,
+        )
+        input_dim = features_dim + get_action_dim(action_space)
+        for index in range(n_critics):  # replaces SB3's plain networks under the same names
+            q_net = layer_norm_mlp(input_dim, net_arch, activation_fn)
+            self.add_module(f"qf{index}", q_net)
+            self.q_networks[index] = q_net
+
+
+class LayerNormSACPolicy(SACPolicy):
+    """SAC's ``MlpPolicy`` with :class:`LayerNormContinuousCritic` critics (the actor is SB3's)."""
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return LayerNormContinuousCritic(**critic_kwargs).to(self.device)
+
+
+class LayerNormTD3Policy(TD3Policy):
+    """TD3's ``MlpPolicy`` with :class:`LayerNormContinuousCritic` critics (the actor is SB3's)."""
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return LayerNormContinuousCritic(**critic_kwargs).to(self.device)
+
+
+class DemoMixin:
+    """A recording in a second replay buffer of an SB3 actor-critic, sampled ``demo_fraction`` of every batch
+    (put it first: ``class DemoSAC(DemoMixin, SAC)``). Only the buffer changes: the gradient step is the base
+    algorithm's own.
+
+    :param policy: as for the base algorithm; ``"MlpPolicy"`` is the LayerNorm-critic policy
+    :param env: as for the base algorithm
+    :param args: the base algorithm's positional arguments
+    :param demonstrations: a recording (a :class:`~sb3_pwcq.demonstrations.Demonstrations`, a path to its
+        ``.npz``, ...) in the model's spaces, or in those of the env before its observation / action wrappers
+        (converted through them, :func:`convert_demonstrations`); None: none (then it learns as the base
+        algorithm with LayerNorm critics)
+    :param demo_fraction: the share of each batch drawn from the recording (RLPD: 0.5)
+    :param kwargs: the base algorithm's keyword arguments (``gradient_steps`` with ``train_freq=1`` is the
+        update-to-data ratio)
+    """
+
+    def __init__(
+        self,
+        policy: str | type[BasePolicy],
+        env: GymEnv | str | None,
+        *args: Any,
+        demonstrations: DemonstrationSource | None = None,
+        demo_fraction: float = 0.5,
+        **kwargs: Any,
+    ) -> None:
+        self.demonstrations = demonstrations  # put into the buffer by _setup_model
+        if kwargs.get("replay_buffer_class") is None:
+            kwargs["replay_buffer_class"] = DemoReplayBuffer
+        kwargs["replay_buffer_kwargs"] = {**(kwargs.get("replay_buffer_kwargs") or {}), "demo_fraction": demo_fraction}
+        super().__init__(policy, env, *args, **kwargs)
+
+    @property
+    def demo_fraction(self) -> float:
+        return float(self.replay_buffer_kwargs["demo_fraction"])
+
+    def _setup_model(self) -> None:
+        if not issubclass(self.replay_buffer_class, DemoReplayBuffer):
+            raise ValueError(
+                f"{type(self).__name__} samples a recording beside the on-line data: replay_buffer_class must be "
+                f"DemoReplayBuffer (or a subclass), not {self.replay_buffer_class}."
+            )
+        super()._setup_model()
+        if self.demonstrations is not None:
+            recording = model_demonstrations(self, self.demonstrations)
+            self.replay_buffer.set_demonstrations(buffer_actions(self, recording))
+            self.demonstrations = None  # the buffer holds it now (and save_replay_buffer saves it)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "demonstrations"]
+
+
+class DemoSAC(DemoMixin, SAC):
+    """SAC learning from a recording as RLPD does (Ball, Smith, Kostrikov & Levine, "Efficient Online Reinforcement
+    Learning with Offline Data", ICML 2023), on SB3's own SAC.
+
+    Kept from RLPD: the recording in a second buffer, never overwritten, and every batch half recorded, half
+    on-line (``demo_fraction=0.5``); LayerNorm in every hidden layer of the critics (``"MlpPolicy"`` is
+    :class:`LayerNormSACPolicy`); an update-to-data ratio above 1 (``train_freq=1`` and ``gradient_steps`` > 1:
+    that many gradient steps per env step); no pretraining, no behaviour-cloning or pessimism term.
+    Not kept: the ensemble of 10 critics with a random pair for the target (SB3's two critics and their
+    minimum instead: ten cost five times the critic's gradient step on this CPU) and RLPD's UTD of 20 (what
+    this machine affords is searched instead, see ``benchmarks/tune_baselines.py``); SB3's entropy-regularised
+    target and its automatic temperature are unchanged.
+
+    Takes SAC's arguments plus ``demonstrations`` and ``demo_fraction`` (see :class:`DemoMixin`).
+
+        model = DemoSAC("MlpPolicy", env, demonstrations=demos, gradient_steps=4, learning_starts=0)
+        model.learn(20_000)
+        model.save("sac_demos"); model.save_replay_buffer("sac_demos_buffer")  # the buffer keeps the recording
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {**SAC.policy_aliases, "MlpPolicy": LayerNormSACPolicy}
+
+    def __init__(
+        self, policy: str | type[BasePolicy], env: GymEnv | str | None, *args: Any, gradient_steps: int = 4, **kwargs
+    ) -> None:
+        super().__init__(policy, env, *args, gradient_steps=gradient_steps, **kwargs)
+
+
+class DemoTD3(DemoMixin, TD3):
+    """TD3 with a recording in a second buffer, sampled half and half, and LayerNorm critics: the mechanism of
+    :class:`DemoSAC` on SB3's TD3 (its deterministic actor, target smoothing and delayed policy updates).
+
+    Takes TD3's arguments plus ``demonstrations`` and ``demo_fraction`` (see :class:`DemoMixin`).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {**TD3.policy_aliases, "MlpPolicy": LayerNormTD3Policy}
+
+
+def buffer_actions(model: BaseAlgorithm, demonstrations: Demonstrations) -> Demonstrations:
+    """The recorded actions as ``model``'s buffer stores on-line ones: a ``Box`` action rescaled to [-1, 1] by its
+    policy (SB3's SAC, TD3 and DDPG store scaled actions); other actions as they are."""
+    if not isinstance(model.action_space, spaces.Box):
+        return demonstrations
+    scaled = model.policy.scale_action(np.asarray(demonstrations.actions, dtype=np.float32))
+    return dataclasses.replace(demonstrations, actions=scaled)
+
+
+def model_demonstrations(model: BaseAlgorithm, source: DemonstrationSource) -> Demonstrations:
+    """A recording in ``model``'s spaces: as given if it is in them, else converted through the observation and
+    action wrappers of the model's (first) env (:func:`convert_demonstrations`).
+
+    :raises ValueError: if neither gives the model's spaces
+    """
+    demonstrations = as_demonstrations(source, model.observation_space, model.action_space)
+    if _same_spaces(demonstrations, model.observation_space, model.action_space):
+        return demonstrations
+    first = _first_env(model.env) if model.env is not None else None
+    if first is not None:
+        demonstrations = convert_demonstrations(demonstrations, first)
+        if _same_spaces(demonstrations, model.observation_space, model.action_space):
+            return demonstrations
+    raise ValueError(
+        f"The demonstrations' spaces ({demonstrations.observation_space}, {demonstrations.action_space}) are not "
+        f"this model's ({model.observation_space}, {model.action_space}); record them on the same env, or convert "
+        "them with sb3_pwcq.deep.convert_demonstrations(demonstrations, env)."
+    )
+
+
 # ----------------------------------------------------------------------------------------------- demonstrations
 def convert_demonstrations(demonstrations: Demonstrations, env: gym.Env) -> Demonstrations:
     """The recording as ``env``'s outermost wrapper shows it: observations through every observation wrapper,
@@ -671,10 +958,12 @@ def convert_demonstrations(demonstrations: Demonstrations, env: gym.Env) -> Demo
 def add_demonstrations(model: OffPolicyAlgorithm, demonstrations: Demonstrations, gradient_steps: int = 0) -> int:
     """Put a recording into ``model``'s replay buffer, then take ``gradient_steps`` gradient steps on it.
 
-    A :class:`PWCMixin` model stores it as segments (:meth:`PWCMixin.demonstration_segments`); any other SB3
-    off-policy model (DQN, QR-DQN, ...) as per-step transitions, a time-limit end stored as SB3 stores one
-    (a timeout, which bootstraps). Call it before ``learn()`` for a plain model (``PWCDQN`` calls it at its first
-    ``learn()``). Target networks (DQN, QR-DQN) are updated every ``target_update_interval`` gradient steps.
+    A :class:`PWCMixin` model stores it as segments (:meth:`PWCMixin.demonstration_segments`); a model with a
+    :class:`DemoReplayBuffer` (:class:`DemoSAC`, :class:`DemoTD3`) as its second, recorded part (replacing an
+    earlier recording); any other SB3 off-policy model (DQN, QR-DQN, ...) as per-step transitions, a time-limit
+    end stored as SB3 stores one (a timeout, which bootstraps). Call it before ``learn()`` for a plain model
+    (``PWCDQN`` calls it at its first ``learn()``). Target networks (DQN, QR-DQN) are updated every
+    ``target_update_interval`` gradient steps.
     Logs ``pretrain/transitions``, ``pretrain/gradient_steps`` (and ``pretrain/hold_steps_mean`` for segments).
 
     :param model: the model (its replay buffer must exist: any constructed SB3 off-policy model)
@@ -699,6 +988,8 @@ def add_demonstrations(model: OffPolicyAlgorithm, demonstrations: Demonstrations
         if stored:
             model.logger.record("pretrain/hold_steps_mean", float(segments.steps.mean()))
         model._demonstrations_replayed = True
+    elif isinstance(buffer, DemoReplayBuffer):  # its second buffer, sampled beside the on-line data
+        stored = buffer.set_demonstrations(buffer_actions(model, demonstrations))
     else:
         stored = _add_steps(buffer, demonstrations)
     model.logger.record("pretrain/transitions", stored)
@@ -802,10 +1093,12 @@ def rescale_bins(bins: BinsSpec, from_space: spaces.Box, to_space: spaces.Box) -
 def register_zoo() -> None:
     """Add ``pwc_dqn`` (and, with sb3-contrib, ``pwc_qrdqn``) to rl-zoo3's algorithm table; then
     ``python -m sb3_pwcq.zoo train --algo pwc_dqn --env ... -conf FILE.yml`` runs them (rl-zoo3's YAML for
-    ``dqn`` works too, with ``-params bins:"[8, 8]"`` for a Box observation without ``pwcq_defaults``)."""
+    ``dqn`` works too, with ``-params bins:"[8, 8]"`` for a Box observation without ``pwcq_defaults``). Also
+    ``sac_demos`` (:class:`DemoSAC`; a recording in the model's spaces goes in as ``demonstrations: FILE.npz``)."""
     from rl_zoo3 import utils
 
     utils.ALGOS["pwc_dqn"] = PWCDQN
+    utils.ALGOS["sac_demos"] = DemoSAC
     with contextlib.suppress(ImportError):  # sb3-contrib is rl-zoo3's dependency
         utils.ALGOS["pwc_qrdqn"] = __getattr__("PWCQRDQN")
 

@@ -1,4 +1,6 @@
-"""The wrappers that let SB3's deep baselines run on the robot, and a smoke run of ``benchmarks/baselines.py``."""
+"""The wrappers that let SB3's deep baselines run on the robot, and a smoke run of the first baseline harness,
+``benchmarks/legacy_baselines.py`` (PWC-DQN's robot benchmark runs through it; ``tests/test_baselines.py`` tests the
+harness the docs report)."""
 
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from sb3_pwcq.protocol import ExploitationTrial
 from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, scale_observation
 
 NVEC = sb3_pwcq_envs.actions.ACTION_NVEC  # (6, 24, 9)
-BASELINES = Path(__file__).resolve().parents[1] / "benchmarks" / "baselines.py"
+BASELINES = Path(__file__).resolve().parents[1] / "benchmarks" / "legacy_baselines.py"
 
 
 class RecordingEnv(gym.Env):
@@ -118,7 +120,7 @@ def load_baselines() -> Any:
     the process pool's spawned workers can import it by the same name."""
     if str(BASELINES.parent) not in sys.path:
         sys.path.insert(0, str(BASELINES.parent))
-    return importlib.import_module("baselines")
+    return importlib.import_module("legacy_baselines")
 
 
 def assert_trial_rows(rows: list[dict[str, str]]) -> None:
