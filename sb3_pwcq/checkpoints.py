@@ -12,11 +12,17 @@ on:
   episodes where the env offers one (``checkpoint_state()``/``restore_checkpoint_state()``, as the simulated
   robot does: its random generator, episode count, battery and grips, and the next episode's start).
 
-The interrupted episode itself is not learned from: a resumed run starts again at the episode that was in
-progress. In exchange a simulated run resumed in a new process is bit for bit the run that was never stopped
-(the same table, trials and random state). A real robot's env has no state to restore (the world moved on):
-the resumed run starts a fresh episode from the robot's reset, and learning continues from the same table
-and schedules.
+What happens to the episode in progress when an operator stops the run (:mod:`sb3_pwcq.stopping`) depends on
+whether the env can be put back:
+
+- **An env with a state** (the simulated robot): the interrupted episode is not learned from, and a resumed
+  run starts again at the episode that was in progress (after a stop during an exploitation trial, at the
+  episode before that trial). In exchange a run resumed in a new process is bit for bit the run that was
+  never stopped (the same table, trials and random state): nothing is lost, it is done again exactly.
+- **An env without one** (a real robot: the world moved on): the episode in progress ends as truncated (the
+  held action's segment bootstraps from the cell it reached, as at a time limit) and a last checkpoint,
+  ``episode-000NN-stopped``, keeps everything learned up to the stop. The resumed run starts a fresh episode
+  from the robot's reset, and learning goes on from the same table and schedules.
 
 Layout (``folder`` is ``OUT/checkpoint`` for ``sb3-pwcq train``)::
 
@@ -26,8 +32,9 @@ Layout (``folder`` is ``OUT/checkpoint`` for ``sb3-pwcq train``)::
     episode-00070/      model.zip, state.json: the newest complete checkpoint (older ones are removed)
 
 A checkpoint folder is complete before it gets its name (written under a temporary name, synced to disk, then
-renamed), and ``latest`` names it only after that, so a power cut at any moment leaves the previous or the new
-checkpoint, never a half-written one.
+renamed), and ``latest`` names it only after that (synced too), so a power cut at any moment leaves the
+previous or the new checkpoint, never a half-written one; should ``latest`` itself be lost, the newest
+complete folder is taken.
 """
 
 from __future__ import annotations
@@ -45,12 +52,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_pwcq.algorithms import load_model
 from sb3_pwcq.demonstrations import Demonstrations
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
-from sb3_pwcq.scaleout import write_text_atomically
+from sb3_pwcq.scaleout import replacing
 from sb3_pwcq.stopping import OperatorStop
 from sb3_pwcq.tabular import TabularAlgorithm
 
 FORMAT = "sb3-pwcq-checkpoint/1"
-RUN_FILE, DEMONSTRATIONS_FILE, LATEST_FILE = "run.json", "demonstrations.npz", "latest"
+RUN_FILE, DEMONSTRATIONS_FILE, LATEST_FILE, STATE_FILE = "run.json", "demonstrations.npz", "latest", "state.json"
 
 
 class CheckpointError(ValueError):
@@ -64,11 +71,16 @@ def write_run(folder: Path, run: dict[str, Any], demonstrations: Demonstrations 
     :raises TypeError: if ``run`` is not JSON data (a hyperparameter that is a function, say): a run that
         cannot be written down cannot be resumed
     """
+    text = run_text(run)
     folder.mkdir(parents=True, exist_ok=True)
-    text = json.dumps({"format": FORMAT, "run": run}, indent=1, sort_keys=True) + "\n"
     if demonstrations is not None:
-        demonstrations.save(folder / DEMONSTRATIONS_FILE)
-    write_text_atomically(folder / RUN_FILE, text)
+        _sync(demonstrations.save(folder / DEMONSTRATIONS_FILE))  # on disk before the run that names it
+    _write_durably(folder / RUN_FILE, text)
+
+
+def run_text(run: dict[str, Any]) -> str:
+    """``run.json``'s text (``TypeError`` if ``run`` is not JSON data: check it before any work)."""
+    return json.dumps({"format": FORMAT, "run": run}, indent=1, sort_keys=True) + "\n"
 
 
 def read_run(folder: Path) -> tuple[dict[str, Any], Demonstrations | None]:
@@ -93,28 +105,39 @@ class Checkpointer(BaseCallback):
 
     :param folder: the checkpoint folder (:func:`write_run` started it)
     :param protocol: the exploitation protocol whose counters and trials go into each checkpoint
-    :param stop: an operator stop: once it is requested, nothing more is written (the episode in progress was
-        interrupted, so the last checkpoint stays the newest complete one)
+    :param stop: an operator stop: once it is requested, no episode's checkpoint is written (the episode in
+        progress was interrupted); for an env without a state, the stop's own checkpoint is (see the module)
+    :param resumed: the run continues from this folder's newest checkpoint (none is written when it starts)
     """
 
-    def __init__(self, folder: Path, protocol: ExploitationTrials, stop: OperatorStop | None = None) -> None:
+    def __init__(
+        self, folder: Path, protocol: ExploitationTrials, stop: OperatorStop | None = None, resumed: bool = False
+    ) -> None:
         super().__init__()
         self.folder = Path(folder)
         self.protocol = protocol
         self.stop = stop
+        self.resumed = resumed
         self.written = 0  #: checkpoints written by this callback
 
     def _on_training_start(self) -> None:
-        if latest_name(self.folder) != checkpoint_name(self.protocol):  # a resumed run starts where it was
+        if not self.resumed:
             self._write()
 
     def _on_step(self) -> bool:
-        if self.locals["dones"][0] and not self.protocol.abandoned and not (self.stop and self.stop.requested):
+        stopped = self.stop is not None and self.stop.requested is not None
+        if self.locals["dones"][0] and not self.protocol.abandoned and not stopped:
             self._write()
-        return True
+        return not stopped
 
-    def _write(self) -> None:
-        write_checkpoint(self.folder, self.model, self.protocol)
+    def _on_training_end(self) -> None:
+        if self.stop is None or self.stop.requested is None or _has_state(self.model):
+            return
+        self.model.truncate_open_segments()  # a real robot: keep what the interrupted episode taught
+        self._write("-stopped")
+
+    def _write(self, suffix: str = "") -> None:
+        write_checkpoint(self.folder, self.model, self.protocol, suffix)
         self.written += 1
 
 
@@ -123,19 +146,25 @@ def checkpoint_name(protocol: ExploitationTrials) -> str:
 
 
 def latest_name(folder: Path) -> str | None:
-    """The newest complete checkpoint's name, or None."""
-    try:
-        return (folder / LATEST_FILE).read_text().strip() or None
-    except OSError:
-        return None
+    """The newest complete checkpoint's name (``latest``; if that was lost, the newest complete folder), or None."""
+    with contextlib.suppress(OSError):
+        name = (folder / LATEST_FILE).read_text().strip()
+        if name and (folder / name / STATE_FILE).is_file():
+            return name
+    complete = sorted(path.name for path in folder.glob("episode-*") if (path / STATE_FILE).is_file())
+    return complete[-1] if complete else None
 
 
-def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: ExploitationTrials) -> Path:
-    """Write one checkpoint of ``model`` between two episodes and make it the newest; returns its folder."""
-    name = checkpoint_name(protocol)
+def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: ExploitationTrials, suffix: str = "") -> Path:
+    """Write one checkpoint of ``model`` and make it the newest; returns its folder.
+
+    :param suffix: added to the name (``-stopped``: an operator's stop on an env without a state)
+    """
+    name = checkpoint_name(protocol) + suffix
     final = folder / name
     partial = folder / f".{name}.{os.getpid()}.partial"
-    shutil.rmtree(partial, ignore_errors=True)
+    for stray in folder.glob(".episode-*.partial"):  # left by a process that died while writing
+        shutil.rmtree(stray, ignore_errors=True)
     partial.mkdir(parents=True)
     model.save(partial / "model.zip")
     state = {
@@ -144,26 +173,36 @@ def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: Exploitati
         "trials": [trial.as_row() for trial in protocol.trials],
         "env": _env_state(model),
     }
-    (partial / "state.json").write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
-    for path in (partial / "model.zip", partial / "state.json", partial):
+    (partial / STATE_FILE).write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
+    for path in (partial / "model.zip", partial / STATE_FILE, partial):
         _sync(path)
     if final.exists():  # left by a crash between the rename and `latest`: `latest` does not name it
         shutil.rmtree(final)
     partial.rename(final)
     _sync(folder)
-    write_text_atomically(folder / LATEST_FILE, name + "\n")
+    _write_durably(folder / LATEST_FILE, name + "\n")
     for old in folder.glob("episode-*"):
         if old.name != name:
             shutil.rmtree(old, ignore_errors=True)
     return final
 
 
+def _has_state(model: TabularAlgorithm) -> bool:
+    """Whether the learning env can be put back (``checkpoint_state``/``restore_checkpoint_state``)."""
+    return model.get_env().has_attr("checkpoint_state")
+
+
 def _env_state(model: TabularAlgorithm) -> Any:
     """The learning env's ``checkpoint_state()``, or None for an env that has none."""
-    try:
-        return model.get_env().env_method("checkpoint_state", indices=[0])[0]
-    except AttributeError:
-        return None
+    return model.get_env().env_method("checkpoint_state", indices=[0])[0] if _has_state(model) else None
+
+
+def _write_durably(path: Path, text: str) -> None:
+    """:func:`~sb3_pwcq.scaleout.write_text_atomically`, with the new file and its folder synced to disk."""
+    with replacing(path) as temporary:
+        temporary.write_text(text)
+        _sync(temporary)
+    _sync(path.parent)
 
 
 def _sync(path: Path) -> None:
@@ -185,9 +224,9 @@ def restore_checkpoint(folder: Path, env: gym.Env, protocol: ExploitationTrials)
     :raises CheckpointError: if there is no complete checkpoint
     """
     name = latest_name(folder)
-    if name is None or not (folder / name / "state.json").is_file():
+    if name is None:
         raise CheckpointError(f"{folder} has no complete checkpoint yet: the run stopped before learning began.")
-    state = json.loads((folder / name / "state.json").read_text())
+    state = json.loads((folder / name / STATE_FILE).read_text())
     model = load_model(folder / name / "model.zip", env=env, force_reset=False)
     venv = model.get_env()
     first_observation = venv.reset()  # the wrappers (time limit, monitor) must see a reset before a step

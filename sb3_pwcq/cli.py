@@ -614,7 +614,7 @@ def check_resume(args: argparse.Namespace) -> TrainPlan:
 
     :raises UsageError: on the first mistake
     """
-    from sb3_pwcq.checkpoints import CheckpointError, latest_name, read_run
+    from sb3_pwcq.checkpoints import CheckpointError, read_run
     from sb3_pwcq.experiment import TwoPhaseConfig
 
     defaults = {name: args.parser.get_default(name) for name in RUN_OPTIONS}
@@ -633,12 +633,10 @@ def check_resume(args: argparse.Namespace) -> TrainPlan:
         run, demonstrations = read_run(folder)
     except CheckpointError as error:
         raise UsageError(f"--resume {args.resume}: {error}") from None
-    if latest_name(folder) is None:
-        raise UsageError(
-            f"--resume {args.resume}: the run stopped before learning began; nothing was learned: start it again."
-        )
     check_out_dir(args.resume, "--resume")
-    return TrainPlan(TwoPhaseConfig(**run), demonstrations, args.resume, resume=True)
+    # the logs go where the folder is now, seen from here (the run may have been started elsewhere)
+    config = TwoPhaseConfig(**{**run, "tensorboard_log": str(args.resume / "tensorboard")})
+    return TrainPlan(config, demonstrations, args.resume, resume=True)
 
 
 def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
@@ -665,37 +663,47 @@ def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
 
         try:
             if plan.resume:
-                result = resume_two_phase(plan.checkpoints, on_episode=on_episode, stop=stop)
+                result = resume_two_phase(
+                    plan.checkpoints, on_episode=on_episode, stop=stop, tensorboard_log=plan.config.tensorboard_log
+                )
             else:
                 result = run_two_phase(
                     plan.config, plan.demonstrations, on_episode=on_episode, checkpoints=plan.checkpoints, stop=stop
                 )
-        except KeyboardInterrupt as interrupt:  # outside learning: recording, or measuring the references
-            exit_stopped(args.parser, plan, str(interrupt) or "SIGINT", None)
+        except KeyboardInterrupt as interrupt:  # outside learning: recording, a reset, measuring the references
+            exit_stopped(args.parser, plan, str(interrupt) or "SIGINT", learning=False)
     if result.stopped is not None:
-        exit_stopped(args.parser, plan, result.stopped, stop.signal_number)
+        result.model.get_env().close()
+        exit_stopped(args.parser, plan, result.stopped, learning=True)
     console.print(summary_table(result))
     paths = write_outputs_or_rescue(result, plan.out, args.parser)
+    result.model.get_env().close()
     remove_checkpoints(plan.checkpoints)  # the outputs supersede it
     console.print(f"wrote {', '.join(str(p) for p in paths.values())} and {plan.out / 'tensorboard'}")
 
 
-def exit_stopped(parser: argparse.ArgumentParser, plan: TrainPlan, reason: str, number: int | None) -> NoReturn:
+def exit_stopped(parser: argparse.ArgumentParser, plan: TrainPlan, reason: str, learning: bool) -> NoReturn:
     """The one line an operator's stop ends ``train`` with (exit status 128 + the signal's number, as a shell
-    reports a process a signal ended): what was kept, and the command that continues."""
-    from sb3_pwcq.checkpoints import latest_name
+    reports a process a signal ended; 130 for an e-stop): what was kept, and the command that continues.
+
+    :param reason: ``"SIGINT"``, ``"SIGTERM"`` or ``"e-stop"``
+    :param learning: whether the stop came while learning (the robot was then commanded to stand still)
+    """
+    from sb3_pwcq.checkpoints import RUN_FILE, latest_name
 
     latest = latest_name(plan.checkpoints)
-    if latest is None:
-        kept = "before learning began: nothing was learned yet; run the same command again"
-    else:
+    resume = f"continue with: sb3-pwcq train --resume {plan.out}"
+    if latest is not None:
         episodes = int(latest.split("-")[1])
-        kept = (
-            f"after {episodes} learning episodes, all saved in {plan.checkpoints} (the episode in progress is not "
-            f"learned from); the robot was commanded to stand still; continue with: sb3-pwcq train --resume {plan.out}"
-        )
-    code = 128 + (number if number is not None else signal.SIGINT)
-    parser.exit(code, f"{parser.prog}: stopped by {reason} {kept}\n")
+        kept = f"after {episodes} learning episodes, saved in {plan.checkpoints}; {resume}"
+    elif (plan.checkpoints / RUN_FILE).exists():
+        kept = f"before the first learning episode; the recording is saved in {plan.checkpoints}; {resume}"
+    else:
+        kept = "before learning began: nothing was recorded or learned yet; run the same command again"
+    if learning:
+        kept = f"{kept} (the robot was commanded to stand still)"
+    number = signal.Signals[reason] if reason in signal.Signals.__members__ else signal.SIGINT
+    parser.exit(128 + number, f"{parser.prog}: stopped by {reason} {kept}\n")
 
 
 def write_outputs_or_rescue(result: TwoPhaseResult, out: Path, parser: argparse.ArgumentParser) -> dict[str, Path]:

@@ -26,7 +26,7 @@ import numpy as np
 
 import sb3_pwcq_envs
 from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
-from sb3_pwcq.checkpoints import Checkpointer, read_run, restore_checkpoint, write_run
+from sb3_pwcq.checkpoints import Checkpointer, latest_name, read_run, restore_checkpoint, run_text, write_run
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials, run_episode
@@ -158,6 +158,8 @@ def run_two_phase(
         the result then says so in ``stopped`` and has no references
     """
     start = time.perf_counter()
+    if checkpoints is not None:
+        run_text(dataclasses.asdict(config))  # a run that cannot be written down fails now, not after recording
     if demonstrations is None:
         demonstrations = record_demonstrations(config)
     env = gym.make(config.env_id, **config.env_kwargs)
@@ -173,7 +175,7 @@ def run_two_phase(
     protocol = make_protocol(config, on_episode, stop, protocol_class)
     if checkpoints is not None:
         write_run(checkpoints, dataclasses.asdict(config), demonstrations)
-    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start)
+    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start, False)
 
 
 def resume_two_phase(
@@ -181,21 +183,31 @@ def resume_two_phase(
     references: dict[str, float] | None = None,
     on_episode: Callable[[int], None] | None = None,
     stop: OperatorStop | None = None,
+    tensorboard_log: str | None = None,
 ) -> TwoPhaseResult:
-    """Continue a run of :func:`run_two_phase` from its newest checkpoint, as if it had never stopped.
+    """Continue a run of :func:`run_two_phase` from its newest checkpoint, as if it had never stopped. A run
+    that stopped before its first checkpoint (while its learning env was being reset) starts again from its
+    recording: the same run, without recording the demonstrations again.
 
-    :param checkpoints: the folder the run wrote its checkpoints into
+    :param checkpoints: the folder the run wrote its checkpoints into (its ``run.json`` at least)
     :param references: as for :func:`run_two_phase`
     :param on_episode: as for :func:`run_two_phase` (first called with the episode after the checkpoint's)
     :param stop: as for :func:`run_two_phase`
-    :raises ~sb3_pwcq.checkpoints.CheckpointError: if the folder holds no complete checkpoint
+    :param tensorboard_log: where the logs go from now on (default: where the run put them), e.g. the run's
+        folder seen from another working directory
+    :raises ~sb3_pwcq.checkpoints.CheckpointError: if the folder holds no run
     """
     start = time.perf_counter()
     run, demonstrations = read_run(checkpoints)
     config = TwoPhaseConfig(**run)
+    if tensorboard_log is not None:
+        config = dataclasses.replace(config, tensorboard_log=tensorboard_log)
+    if latest_name(checkpoints) is None:
+        return run_two_phase(config, demonstrations, references, on_episode, checkpoints=checkpoints, stop=stop)
     protocol = make_protocol(config, on_episode, stop)
     model = restore_checkpoint(checkpoints, gym.make(config.env_id, **config.env_kwargs), protocol)
-    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start)
+    model.tensorboard_log = config.tensorboard_log
+    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start, True)
 
 
 def make_protocol(
@@ -218,21 +230,25 @@ def learn_with_trials(
     checkpoints: Path | None,
     stop: OperatorStop | None,
     start: float,
+    resumed: bool,
 ) -> TwoPhaseResult:
-    """The on-line phase of a new or a resumed run (``model.num_timesteps`` says which), then the references."""
+    """The on-line phase of a new or a resumed run, then the references."""
     env = model.get_env().envs[0]
     time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
-    resumed = model.num_timesteps > 0 or protocol.learning_episodes > 0
     if protocol.learning_episodes < config.episodes:
-        checkpointer = Checkpointer(checkpoints, protocol, stop) if checkpoints is not None else None
+        checkpointer = Checkpointer(checkpoints, protocol, stop, resumed) if checkpoints is not None else None
         callbacks = [callback for callback in (stop, protocol, checkpointer) if callback is not None]
-        # the ε and α schedules run over the whole run's steps: a resumed learn() gets the rest of them
-        model.learn(
-            total_timesteps=config.episodes * time_limit - model.num_timesteps,
-            callback=callbacks if len(callbacks) > 1 else protocol,
-            log_interval=config.exploit_every,
-            reset_num_timesteps=not resumed,
-        )
+        try:
+            # the ε and α schedules run over the whole run's steps: a resumed learn() gets the rest of them
+            model.learn(
+                total_timesteps=config.episodes * time_limit - model.num_timesteps,
+                callback=callbacks if len(callbacks) > 1 else protocol,
+                log_interval=config.exploit_every,
+                reset_num_timesteps=not resumed,
+            )
+        except BaseException:  # an interrupt outside a step (the first reset), or a failure: leave the robot standing
+            model.get_env().close()
+            raise
     stopped = stop.requested if stop is not None else None
     if references is None and stopped is None:
         references = reference_steps(config.env_id, **config.env_kwargs)

@@ -4,14 +4,16 @@ On a real robot the operator must be able to stop at any moment, and a stop must
 :class:`OperatorStop` is an SB3 callback that, when asked,
 
 1. commands standstill at once: it calls the env's ``stop_motion()`` (if the env has one) from the signal
-   handler itself, without waiting for the step in progress; a real robot's env sends its motors zero there;
+   handler itself, without waiting for the step in progress (for an env in this process; a
+   ``SubprocVecEnv``'s pipe is busy with the step, so it gets the call after the step), and again after the
+   step in progress and when ``learn()`` ends, so that the last command the robot got is standstill, whatever
+   the step in progress sent; a real robot's env sends its motors zero there. It runs inside a signal
+   handler, between any two lines of the step: it must not wait for a lock the step holds;
 2. ends learning after the step in progress: its ``on_step`` returns False, so ``learn()`` returns with the
    table consistent (the step's update is in, nothing is half done), and an exploitation trial in progress
-   is abandoned (:class:`~sb3_pwcq.protocol.ExploitationTrials` polls :attr:`OperatorStop.requested`).
+   is abandoned (:class:`~sb3_pwcq.protocol.ExploitationTrials` polls :meth:`OperatorStop.is_requested`).
 
-What happens to what was learned is the checkpoints' business (:mod:`sb3_pwcq.checkpoints`): every finished
-episode is on disk, and the interrupted episode is not learned from, so a resumed run is exactly the run
-that was never stopped.
+What happens to what was learned is the checkpoints' business (:mod:`sb3_pwcq.checkpoints`).
 
     stop = OperatorStop(e_stop=lambda: robot.e_stop_pressed())  # a predicate polled every step
     with stop.catching_signals():                              # SIGINT and SIGTERM request a stop
@@ -32,6 +34,7 @@ from collections.abc import Callable, Iterator
 from types import FrameType
 
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 #: the signals :meth:`OperatorStop.catching_signals` turns into a stop
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -56,13 +59,13 @@ class OperatorStop(BaseCallback):
         self._env_e_stop: Callable[[], bool] | None = None  # the env's own e_stop_pressed(), if it has one
 
     # ------------------------------------------------------------------ asking for a stop
-    def request(self, reason: str) -> None:
+    def request(self, reason: str, in_handler: bool = False) -> None:
         """Stop: the robot is commanded to stand still now, learning ends after the step in progress."""
         if self.requested is None:
             self.requested = reason
             if self.verbose:
                 print(f"operator stop ({reason}): the robot is commanded to stand still")
-        self._stop_motion()
+        self._stop_motion(in_handler)
 
     def is_requested(self) -> bool:
         """Whether a stop was asked for (polling the e-stop predicate): what an exploitation trial polls."""
@@ -73,12 +76,12 @@ class OperatorStop(BaseCallback):
     def _e_stops(self) -> tuple[Callable[[], bool] | None, Callable[[], bool] | None]:
         return self.e_stop, self._env_e_stop
 
-    def _stop_motion(self) -> None:
+    def _stop_motion(self, in_handler: bool = False) -> None:
         env = self.training_env if self._learning else None
-        if env is None:
+        if env is None or (in_handler and not isinstance(env, DummyVecEnv)):  # a subprocess: after the step
             return
         for index in range(env.num_envs):
-            with contextlib.suppress(AttributeError):  # an env without the hook: nothing to call
+            if env.has_attr("stop_motion"):  # an env without the hook: nothing to call
                 env.env_method("stop_motion", indices=[index])
 
     # ------------------------------------------------------------------ signals
@@ -99,7 +102,12 @@ class OperatorStop(BaseCallback):
         if not self._learning or self.requested is not None:
             raise KeyboardInterrupt(signal.Signals(number).name)
         self.signal_number = number
-        self.request(signal.Signals(number).name)
+        # a second signal must not cut the zero command short: it waits until the command is sent
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            self.request(signal.Signals(number).name, in_handler=True)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
     # ------------------------------------------------------------------ the callback
     def _on_training_start(self) -> None:
@@ -110,7 +118,12 @@ class OperatorStop(BaseCallback):
             self._env_e_stop = None
 
     def _on_training_end(self) -> None:
+        if self.requested is not None:  # whatever the last step or trial step sent, the robot stands
+            self._stop_motion()
         self._learning = False
 
     def _on_step(self) -> bool:
-        return not self.is_requested()
+        if self.is_requested():
+            self._stop_motion()  # the step in progress may have sent a command after the handler's zero
+            return False
+        return True

@@ -842,6 +842,21 @@ class TabularAlgorithm(BaseAlgorithm):
         self._last_cells = self.policy.grid.cell_list(observation)
         self.collector.reset()
 
+    def truncate_open_segments(self) -> int:
+        """End every held action's segment as a truncation: one update that bootstraps from the cell the last
+        step reached, as a time limit does. What an operator's stop does to the episode in progress on a robot
+        whose episode cannot be continued (:mod:`sb3_pwcq.checkpoints`); the next ``learn()`` starts afresh.
+
+        :return: how many segments were closed
+        """
+        if self._last_obs is None:  # the last step never reached the learner (an interrupt inside env.step)
+            return 0
+        open_envs = [i for i, action in enumerate(self.collector.held) if action >= 0]
+        for env_index in open_envs:
+            self._close_segment(self._last_cells[env_index], False, env_index)
+        self._last_obs = None  # the episode is over: the next learn() resets the env
+        return len(open_envs)
+
     # ------------------------------------------------------------------ logging
     def _reset_log_accumulators(self) -> None:
         self._log_updates = 0

@@ -3,6 +3,7 @@ bit the run that was never stopped (issue 27)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -19,8 +20,8 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
-from sb3_pwcq import PWCQLB, load_model
-from sb3_pwcq.checkpoints import CheckpointError, latest_name, restore_checkpoint
+from sb3_pwcq import PWCQ, PWCQLB, load_model
+from sb3_pwcq.checkpoints import CheckpointError, latest_name, restore_checkpoint, write_run
 from sb3_pwcq.experiment import TwoPhaseConfig, resume_two_phase, run_two_phase
 from sb3_pwcq.protocol import ExploitationTrials
 from sb3_pwcq.stopping import OperatorStop
@@ -58,7 +59,7 @@ def run_stopped(config: TwoPhaseConfig, folder: Path, episodes: int, monkeypatch
     result = run_two_phase(config, references=NO_REFERENCES, checkpoints=folder, stop=stop)
     monkeypatch.undo()
     assert result.stopped == "e-stop"
-    assert latest_name(folder) == f"episode-{episodes:05d}"
+    assert latest_name(folder).startswith(f"episode-{episodes:05d}")  # "-stopped" for an env without a state
 
 
 def fingerprint(model: PWCQLB) -> dict:
@@ -107,13 +108,54 @@ def test_python_api_load_and_learn_on(tmp_path: Path, monkeypatch: pytest.Monkey
     assert np.array_equal(model.q_table, whole.model.q_table)
 
 
-def test_an_env_without_state_resumes_from_a_fresh_episode(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A real robot's env cannot be put back: the resumed run starts from its reset and learns on."""
-    config = TwoPhaseConfig(algo="q", env_id="FrozenLake-v1", demo_episodes=0, episodes=40, exploit_every=5)
+def test_a_stop_in_the_first_episode_resumes_exactly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The checkpoint written when learning starts (no step, no episode yet) is a resume point like any other,
+    on the non-stationary robot too (the wheel fault counts the env's episodes)."""
+    config = TwoPhaseConfig(
+        env_id="OmniRobotKickoffNonStationary-v0",
+        env_kwargs={"wheel_fault_after_episodes": 3},
+        demo_episodes=1,
+        episodes=6,
+        exploit_every=2,
+    )
+    whole = run_two_phase(config, references=NO_REFERENCES)
+    run_stopped(config, tmp_path, 0, monkeypatch)
+    resumed = resume_two_phase(tmp_path, references=NO_REFERENCES)
+    assert resumed.trials == whole.trials and fingerprint(resumed.model) == fingerprint(whole.model)
+
+
+def test_a_run_stopped_before_its_first_checkpoint_starts_again_from_its_recording(tmp_path: Path) -> None:
+    config = TwoPhaseConfig(env_id=ROBOT, seed=3, demo_episodes=2, episodes=4, exploit_every=2)
+    whole = run_two_phase(config, references=NO_REFERENCES)
+    write_run(tmp_path, dataclasses.asdict(config), whole.demonstrations)  # stopped during the first reset
+    resumed = resume_two_phase(tmp_path, references=NO_REFERENCES)
+    assert resumed.trials == whole.trials and fingerprint(resumed.model) == fingerprint(whole.model)
+
+
+def test_an_env_without_state_keeps_the_interrupted_episode(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A real robot's env cannot be put back: the stop truncates the episode in progress and keeps what it
+    taught in a last checkpoint; the resumed run starts from the env's reset and learns on."""
+    config = TwoPhaseConfig(algo="pwcq", env_id="FrozenLake-v1", demo_episodes=0, episodes=40, exploit_every=5)
     run_stopped(config, tmp_path, 20, monkeypatch)
-    assert json.loads((tmp_path / "episode-00020" / "state.json").read_text())["env"] is None
+    state = json.loads((tmp_path / "episode-00020-stopped" / "state.json").read_text())
+    assert state["env"] is None and state["learning_episodes"] == 20
     resumed = resume_two_phase(tmp_path, references={})
     assert resumed.protocol.learning_episodes == 40 and len(resumed.trials) == 8
+
+
+def test_truncating_closes_the_held_action_as_a_time_limit_does() -> None:
+    model = PWCQ(
+        gym.make("FrozenLake-v1", is_slippery=False), seed=0, learning_rate=1.0, visit_decay=0.0, gamma=0.9,
+        exploration_initial_eps=0.0, exploration_final_eps=0.0,
+    )  # fmt: skip
+    values = np.zeros_like(model.q_table)
+    values[0, 0] = 1.0  # greedy in the start cell: left, into the wall, so the held action's cell stays the same
+    model.q_table = values
+    model.learn(1, callback=OperatorStop(e_stop=lambda: True))
+    assert model.collector.held == [0] and model._n_updates == 0
+    assert model.truncate_open_segments() == 1 and model._n_updates == 1 and model._last_obs is None
+    assert model.q_table[0, 0] == 0.9  # reward 0 + γ · max Q(start cell) = 0.9 · 1: bootstrapped, not terminal
+    assert model.truncate_open_segments() == 0
 
 
 def test_a_stop_abandons_the_trial_in_progress_and_commands_standstill() -> None:
@@ -137,7 +179,7 @@ def test_a_stop_abandons_the_trial_in_progress_and_commands_standstill() -> None
 
     model.predict = predict
     model.learn(2_000, callback=[stop, protocol])
-    assert Robot.stops == 1 and protocol.abandoned and protocol.trials == []
+    assert Robot.stops == 2 and protocol.abandoned and protocol.trials == []  # at once, and when learn() ends
     assert model._episode_num == 1  # learning ended at the first episode's end, where the trial began
 
 
@@ -187,8 +229,14 @@ def test_a_checkpoint_is_complete_or_absent(tmp_path: Path, monkeypatch: pytest.
     run_stopped(config, tmp_path, 3, monkeypatch)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demonstrations.npz", "episode-00003", "latest", "run.json"]
     assert sorted(p.name for p in (tmp_path / "episode-00003").iterdir()) == ["model.zip", "state.json"]
-    (tmp_path / "latest").unlink()
+    (tmp_path / "latest").unlink()  # lost in a power cut: the newest complete folder is taken
+    assert latest_name(tmp_path) == "episode-00003"
+    (tmp_path / "episode-00003" / "state.json").unlink()
+    assert latest_name(tmp_path) is None
     with pytest.raises(CheckpointError, match="no complete checkpoint"):
+        restore_checkpoint(tmp_path, gym.make(ROBOT), ExploitationTrials())
+    (tmp_path / "run.json").unlink()
+    with pytest.raises(CheckpointError, match="holds no checkpointed run"):
         resume_two_phase(tmp_path)
 
 
