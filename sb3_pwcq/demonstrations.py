@@ -23,6 +23,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_pwcq.grid import gym_action
+from sb3_pwcq.npz_files import read_field, read_meta
 
 FORMAT_NAME, FORMAT_VERSION = "sb3-pwcq-demonstrations", 1
 ARRAY_FIELDS = ("observations", "actions", "rewards", "next_observations", "terminated", "truncated")
@@ -343,22 +344,11 @@ def _outside(values: np.ndarray, space: spaces.Space) -> str | None:
 
 
 def _read_array(archive: Any, name: str, path: str | Path) -> np.ndarray:
-    try:
-        return archive[name]
-    except ValueError as error:  # object arrays: they would need pickle, which we never load
-        raise DemonstrationFormatError(f"{path}: field '{name}' cannot be read without pickle ({error}).") from error
+    return read_field(archive, name, path, DemonstrationFormatError)
 
 
 def _read_meta(raw: np.ndarray, path: str | Path) -> dict[str, Any]:
-    try:
-        meta = json.loads(str(raw))
-    except json.JSONDecodeError as error:
-        raise DemonstrationFormatError(f"{path}: the 'meta' field is not JSON ({error}).") from error
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
-        raise DemonstrationFormatError(f"{path} is not an sb3-pwcq recording (format {meta!r:.80}).")
-    if meta.get("version") != FORMAT_VERSION:
-        raise DemonstrationFormatError(f"{path} has format version {meta.get('version')}, expected {FORMAT_VERSION}.")
-    return meta
+    return read_meta(raw, path, FORMAT_NAME, FORMAT_VERSION, "an sb3-pwcq recording", DemonstrationFormatError)
 
 
 def collect_demonstrations(

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from sb3_pwcq.cells import BOX, CELL_KINDS, INDEX, CellMap
+from sb3_pwcq.npz_files import read_field, read_meta
 
 FORMAT_NAME, FORMAT_VERSION = "sb3-pwcq-policy", 1
 INT_FIELDS = ("observation_shape", "grid_shape", "grid_offset", "action_nvec", "action_start", "greedy_index")
@@ -264,26 +265,11 @@ def _read_arrays(path: str | Path) -> dict[str, np.ndarray]:
         missing = [name for name in FIELDS if name not in archive.files]
         if missing:
             raise PolicyFormatError(f"{path} lacks the field(s) {missing}; is it an exported sb3-pwcq policy?")
-        arrays = {}
-        for name in FIELDS:
-            try:
-                arrays[name] = archive[name]
-            except (ValueError, OSError, EOFError) as error:  # object arrays would need pickle, never loaded
-                raise PolicyFormatError(f"{path}: field '{name}' cannot be read without pickle ({error}).") from error
-    return arrays
+        return {name: read_field(archive, name, path, PolicyFormatError) for name in FIELDS}
 
 
 def _read_meta(raw: np.ndarray, path: str | Path) -> dict[str, Any]:
-    try:
-        meta = json.loads(str(raw))
-    except json.JSONDecodeError as error:
-        raise PolicyFormatError(f"{path}: the 'meta' field is not JSON ({error}).") from error
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
-        raise PolicyFormatError(f"{path} is not an exported sb3-pwcq policy (format {meta!r:.80}).")
-    if meta.get("version") != FORMAT_VERSION:
-        raise PolicyFormatError(
-            f"{path} has format version {meta.get('version')!r}; this sb3-pwcq reads version {FORMAT_VERSION}."
-        )
+    meta = read_meta(raw, path, FORMAT_NAME, FORMAT_VERSION, "an exported sb3-pwcq policy", PolicyFormatError)
     if meta.get("cell_kind") not in CELL_KINDS or not isinstance(meta.get("action_space"), dict):
         raise PolicyFormatError(f"{path}: damaged metadata (cell_kind, action_space): {meta!r:.120}")
     return meta
