@@ -26,12 +26,14 @@ import numpy as np
 
 import sb3_pwcq_envs
 from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.callbacks import ControlPeriodLogger
 from sb3_pwcq.checkpoints import Checkpointer, latest_name, read_run, restore_checkpoint, run_text, write_run
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials, run_episode
 from sb3_pwcq.stopping import OperatorStop
 from sb3_pwcq.tabular import TabularAlgorithm
+from sb3_pwcq.wrappers import ControlPeriod
 
 #: the CLI's names of the five algorithms
 ALGORITHMS: dict[str, type[TabularAlgorithm]] = {
@@ -237,7 +239,9 @@ def learn_with_trials(
     time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
     if protocol.learning_episodes < config.episodes:
         checkpointer = Checkpointer(checkpoints, protocol, stop, resumed) if checkpoints is not None else None
-        callbacks = [callback for callback in (stop, protocol, checkpointer) if callback is not None]
+        # a robot's env that keeps its control period has it logged (tensorboard's time/control_* keys)
+        periods = ControlPeriodLogger() if any(model.get_env().env_is_wrapped(ControlPeriod)) else None
+        callbacks = [callback for callback in (stop, protocol, checkpointer, periods) if callback is not None]
         try:
             # the ε and α schedules run over the whole run's steps: a resumed learn() gets the rest of them
             model.learn(

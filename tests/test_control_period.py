@@ -393,3 +393,28 @@ def test_the_cli_takes_the_option_as_any_other_hyperparameter() -> None:
     cli.check_overrides("pwcqlb", {"discount_by": "elapsed_time"})
     with pytest.raises(cli.UsageError, match="discount_by"):
         cli.check_overrides("pwcqlb", {"discount_by": 1})
+
+
+def test_the_two_phase_run_logs_the_period_of_an_env_that_keeps_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``sb3-pwcq train --env my_pkg:MyRobot-v0`` with a ControlPeriod inside the registered env logs its period."""
+    import sb3_pwcq.experiment as experiment
+
+    recorded: list[ControlPeriodLogger] = []
+
+    class Spy(ControlPeriodLogger):
+        def record(self) -> None:
+            recorded.append(self)
+            super().record()
+
+    monkeypatch.setattr(experiment, "ControlPeriodLogger", Spy)
+    gym.register("PacedLake-v0", entry_point=lambda: ControlPeriod(gym.make("FrozenLake-v1"), period_s=1e-4))
+    try:
+        config = experiment.TwoPhaseConfig(algo="q", env_id="PacedLake-v0", demo_episodes=0, episodes=3)
+        experiment.run_two_phase(config, references={})
+    finally:
+        del gym.registry["PacedLake-v0"]
+    assert recorded
+    plain = experiment.TwoPhaseConfig(algo="q", env_id="FrozenLake-v1", demo_episodes=0, episodes=3)
+    recorded.clear()
+    experiment.run_two_phase(plain, references={})
+    assert not recorded  # an env without the wrapper gets no logger (it would refuse one)
