@@ -14,7 +14,7 @@ the trial (``late_timeouts``), not optimised.
     python benchmarks/tune_baselines.py --methods ppo dqn sac sac_demos --trials 20 --seeds 100 --workers 2
     python benchmarks/tune_baselines.py --methods sac --report-only     # rewrite the YAML from the study
 
-The studies live in one Optuna journal file (``--storage``, default ``OUT/studies.jsonl``: JSON lines, no
+The studies live in one Optuna journal file (``--storage``, default :data:`STUDIES`, committed: JSON lines, no
 pickle), one study per method (``baselines-<method>``); rerunning the same command continues each study until it
 holds ``--trials`` trials (finished or pruned; a failed one is replaced), and a trial left running by a killed
 process is failed and its configuration queued again (:func:`sb3_pwcq.tune.fail_dead_trials`). A study remembers
@@ -46,6 +46,8 @@ from sb3_pwcq.tune import Dimension, counted, fail_dead_trials, open_storage, pa
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "data"
+#: the studies, committed with the results: a search spread over several working sessions continues from them
+STUDIES = DATA / "baselines" / "tune-studies.jsonl"
 STUDY_ATTR = "sb3_pwcq_baselines"  #: the study's user attribute holding its protocol
 WARMUP_TRIALS = 10  #: no pruning before a seed's 10th exploitation trial (learning episode 50)
 SEED_STEP = 100_000  #: Optuna's step of a report: seed index × this + the trial's index
@@ -269,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--startup-trials", type=int, default=5, help="finished trials before pruning starts")
     parser.add_argument("--sampler-seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/tune_baselines"))
-    parser.add_argument("--storage", help="an Optuna journal file (default OUT/studies.jsonl)")
+    parser.add_argument("--storage", help=f"an Optuna journal file (default {STUDIES.relative_to(ROOT)})")
     parser.add_argument("--yaml-dir", type=Path, default=B.HYPERPARAMS_DIR, help="where the winners' YAML go")
     parser.add_argument("--budget-steps", type=int, help="override the computed 1x budget (tests, smoke runs)")
     parser.add_argument("--report-only", action="store_true", help="only rewrite the YAML from the studies")
@@ -281,7 +283,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, optuna.Study]:
     if set(args.seeds) & set(B.REPORTED_SEEDS):
         sys.exit("--seeds: tune on seeds the docs do not report (100 and up), not 0-19.")
     args.out.mkdir(parents=True, exist_ok=True)
-    args.storage = str(Path(args.storage or args.out / "studies.jsonl").resolve())
+    args.storage = str(Path(args.storage or STUDIES).resolve())
     budget = args.budget_steps or B.budget_steps(DATA, "1x")
     studies = {}
     for method in args.methods:

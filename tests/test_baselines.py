@@ -257,6 +257,7 @@ def test_a_run_without_tuned_values_is_refused(tmp_path: Path, monkeypatch: pyte
 def test_tuning_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp_path: Path) -> None:
     tune = harness("tune_baselines")
     common = ["--methods", "dqn", "--seeds", "100", "--workers", "1", "--budget-steps", "1200"]
+    common += ["--storage", str(tmp_path / "studies.jsonl")]  # not the committed studies
     common += ["--out", str(tmp_path), "--yaml-dir", str(tmp_path)]
     tune.main([*common, "--trials", "2"])
     data = yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())
@@ -273,7 +274,7 @@ def test_tuning_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp
     with pytest.raises(SystemExit, match="was run with"):
         tune.main([*common[:-4], "--budget-steps", "1300", "--out", str(tmp_path), "--trials", "3"])
     with pytest.raises(SystemExit, match="100 and up"):
-        tune.main(["--seeds", "3"])
+        tune.main(["--seeds", "3", "--storage", str(tmp_path / "studies.jsonl")])
 
 
 def test_rl_zoo3_trains_from_a_tuned_yaml(tmp_path: Path) -> None:
