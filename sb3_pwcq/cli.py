@@ -60,8 +60,16 @@ console = Console()
 CHECKPOINT_FOLDER = "checkpoint"  #: ``train`` writes its checkpoints into OUT/checkpoint (:mod:`sb3_pwcq.checkpoints`)
 #: ``train``'s options that define a run: ``--resume`` takes them from the run instead
 RUN_OPTIONS = (
-    *("algo", "env", "seed", "out", "overrides", "env_kwargs"),
-    *("demo_episodes", "demos", "episodes", "exploit_every"),
+    "algo",
+    "env",
+    "seed",
+    "out",
+    "overrides",
+    "env_kwargs",
+    "demo_episodes",
+    "demos",
+    "episodes",
+    "exploit_every",
 )
 MAX_SEED = 2**32 - 1  #: SB3 seeds numpy's legacy generator, which takes seeds in [0, 2**32)
 #: constructor parameters that ``--set`` does not take, and what sets them instead (None: nothing)

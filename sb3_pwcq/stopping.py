@@ -69,12 +69,11 @@ class OperatorStop(BaseCallback):
 
     def is_requested(self) -> bool:
         """Whether a stop was asked for (polling the e-stop predicate): what an exploitation trial polls."""
-        if self.requested is None and any(pressed is not None and pressed() for pressed in self._e_stops()):
+        if self.requested is None and (
+            (self.e_stop is not None and self.e_stop()) or (self._env_e_stop is not None and self._env_e_stop())
+        ):
             self.request("e-stop")
         return self.requested is not None
-
-    def _e_stops(self) -> tuple[Callable[[], bool] | None, Callable[[], bool] | None]:
-        return self.e_stop, self._env_e_stop
 
     def _stop_motion(self, in_handler: bool = False) -> None:
         env = self.training_env if self._learning else None
