@@ -5,11 +5,15 @@ The rule, the same for every method: the same number of Optuna trials (``--trial
 intermediate results, a search space that includes the network size (:data:`sb3_pwcq.baselines.NET_ARCHS`) and
 the objective the table reports: the mean steps of the run's last 10 greedy trials at the 1× budget (lower is
 better; the run exactly as ``benchmarks/baselines.py`` makes it, :func:`sb3_pwcq.baselines.run`). A trial's value
-is the mean over its seeds; after each exploitation trial the running value (the mean of the seeds done and of
-the current seed's last 10 trials so far) is reported to Optuna, which prunes a trial worse than the median of
-the earlier trials at the same point (``MedianPruner``: not among the first ``--startup-trials`` trials, not
-before a seed's 10th exploitation trial). The late trials at the 200-step limit of each seed are recorded with
-the trial (``late_timeouts``), not optimised.
+is the mean over its seeds; each time a run has spent another tenth of its budget, the running value (the mean
+of the seeds done and of the current seed's last 10 greedy trials so far) is reported to Optuna, which prunes a
+trial worse than the median of the earlier trials at the same point (``MedianPruner``: not among the first
+``--startup-trials`` trials, not before half the first seed's budget, never at a run's end). The point is the
+robot's experience, not the greedy trials' count: a run whose trials all time out holds fewer trials at the
+same env steps, and comparing at a trial index would set a learner against the few runs that get that far.
+Trials pruned under that earlier rule (the studies' first days) are run again in full, once, and replace
+their pruned record in the count (:func:`pruned_at_trial_index`). The late trials at the 200-step limit of
+each seed are recorded with the trial (``late_timeouts``), not optimised.
 
     python benchmarks/tune_baselines.py --methods ppo dqn sac sac_demos --trials 20 --seeds 100 --workers 2
     python benchmarks/tune_baselines.py --methods sac --report-only     # rewrite the YAML from the study
@@ -49,8 +53,9 @@ DATA = ROOT / "docs" / "results" / "data"
 #: the studies, committed with the results: a search spread over several working sessions continues from them
 STUDIES = DATA / "baselines" / "tune-studies.jsonl"
 STUDY_ATTR = "sb3_pwcq_baselines"  #: the study's user attribute holding its protocol
-WARMUP_TRIALS = 10  #: no pruning before a seed's 10th exploitation trial (learning episode 50)
-SEED_STEP = 100_000  #: Optuna's step of a report: seed index × this + the trial's index
+SEED_STEP = 100_000  #: Optuna's step of a report: seed index × this + the tenths of the budget spent × TENTH_STEP
+TENTH_STEP = 1_000  #: above any greedy trial's index: the earlier rule's reports (:func:`pruned_at_trial_index`)
+WARMUP_TENTHS = 5  #: no pruning before the first seed has spent half its budget
 
 
 def space(method: str) -> list[Dimension]:
@@ -111,15 +116,20 @@ class Objective:
         return statistics.mean(means.values())
 
     def reporter(self, trial: Trial, index: int, done: dict[str, float]) -> Any:
-        """``on_trial`` for seed number ``index``: report the running value; prune a bad one (not on the last
-        seed's last trial: then the value is complete and kept)."""
+        """``on_trial`` for seed number ``index``: at the first greedy trial after each further tenth of the budget
+        (1 to 9: the run's end is its value, never pruned), report the running value and prune a bad one."""
+        reported = [0]  # the last tenth reported
 
         def report(protocol: B.BudgetedTrials) -> None:
+            tenth = min(9, 10 * protocol.env_steps // protocol.budget)
+            if tenth <= reported[0]:
+                return
+            reported[0] = tenth
             steps = [t.steps for t in protocol.trials]
             value = statistics.mean([*done.values(), B.last10_mean(steps)])
-            trial.report(value, index * SEED_STEP + len(steps))
+            trial.report(value, index * SEED_STEP + tenth * TENTH_STEP)
             if trial.should_prune():
-                raise optuna.TrialPruned(f"running value {value:.1f} at seed {index + 1}, trial {len(steps)}")
+                raise optuna.TrialPruned(f"running value {value:.1f} at seed {index + 1}, {tenth}/10 of its budget")
 
         return report
 
@@ -141,6 +151,27 @@ def open_study(method: str, storage: str, budget: int, seeds: Sequence[int]) -> 
     return study
 
 
+def pruned_at_trial_index(study: optuna.Study) -> list[FrozenTrial]:
+    """The trials pruned under the earlier rule, whose reports' step was the greedy trial's index (every step
+    below :data:`TENTH_STEP`): it compared a run against only the runs that had held as many greedy trials."""
+    pruned = study.get_trials(deepcopy=False, states=(TrialState.PRUNED,))
+    return [t for t in pruned if t.intermediate_values and max(t.intermediate_values) % SEED_STEP < TENTH_STEP]
+
+
+def rerun_pruned_at_trial_index(study: optuna.Study) -> list[int]:
+    """Queue each such trial's configuration once, to run in full; returns their numbers."""
+    queued = {t.user_attrs.get("rerun_of") for t in study.get_trials(deepcopy=False)}
+    todo = [t for t in pruned_at_trial_index(study) if t.number not in queued]
+    for old in todo:
+        study.enqueue_trial(dict(old.params), user_attrs={"rerun_of": old.number})
+    return [t.number for t in todo]
+
+
+def holds(study: optuna.Study) -> int:
+    """The trials the study counts: finished, pruned or running, less those pruned under the earlier rule."""
+    return counted(study) - len(pruned_at_trial_index(study))
+
+
 def work(job: dict[str, Any]) -> int:
     """One worker on one method's study: trials until it holds ``trials``; returns how many it ran."""
     import torch
@@ -150,9 +181,10 @@ def work(job: dict[str, Any]) -> int:
     study = optuna.load_study(study_name=study_name(method), storage=open_storage(storage))
     seed = worker_seed(job["sampler_seed"], len(study.get_trials(deepcopy=False)), job["worker"])
     study.sampler = optuna.samplers.TPESampler(seed=seed)
-    study.pruner = optuna.pruners.MedianPruner(n_startup_trials=job["startup_trials"], n_warmup_steps=WARMUP_TRIALS)
+    warmup = WARMUP_TENTHS * TENTH_STEP
+    study.pruner = optuna.pruners.MedianPruner(n_startup_trials=job["startup_trials"], n_warmup_steps=warmup)
     objective, ran = Objective(method, budget, seeds), 0
-    while counted(study) < job["trials"] and ran < job["trials"]:
+    while holds(study) < job["trials"] and ran < job["trials"]:
         # a configuration that raises (a diverging net) fails alone: the study goes on
         study.optimize(objective, n_trials=1, catch=(Exception,))
         ran += 1
@@ -165,6 +197,9 @@ def tune(method: str, args: argparse.Namespace, budget: int) -> optuna.Study:
     failed = fail_dead_trials(study)
     if failed:
         print(f"{method}: trials {failed} were left running by a killed process: failed, queued again")
+    rerun = rerun_pruned_at_trial_index(study)
+    if rerun:
+        print(f"{method}: trials {rerun} were pruned at a greedy trial's index: queued to run in full")
     jobs = [
         {
             "method": method,
@@ -191,6 +226,8 @@ def record(
 ) -> dict[str, Any]:
     """The YAML's ``tuning`` entry: the best trial's hyperparameters and how the search found them."""
     states = {state: len(study.get_trials(deepcopy=False, states=(state,))) for state in TrialState}
+    superseded = len(pruned_at_trial_index(study))
+    states[TrialState.PRUNED] -= superseded
     best: FrozenTrial = study.best_trial
     late = best.user_attrs.get("late_timeouts", {})
     return {
@@ -202,13 +239,15 @@ def record(
         "complete": states[TrialState.COMPLETE],
         "pruned": states[TrialState.PRUNED],
         "failed": states[TrialState.FAIL],
+        "rerun_in_full": superseded,
         "seeds": list(seeds),
         "best_trial": best.number,
         "best_value": round(float(best.value), 3),
         "best_seed_last_means": best.user_attrs.get("seed_last_means", {}),
         "best_late_timeouts": {seed: f"{k} / {n}" for seed, (k, n) in late.items()},
         "sampler": "TPESampler",
-        "pruner": f"MedianPruner(n_startup_trials={startup}, n_warmup_steps={WARMUP_TRIALS} exploitation trials)",
+        "pruner": f"MedianPruner(n_startup_trials={startup}) at each tenth of a run's budget, from the "
+        f"{WARMUP_TENTHS}th on",
         "objective": protocol(method, budget, seeds)["objective"],
     }
 

@@ -10,13 +10,16 @@ import importlib
 import statistics
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import optuna
 import pytest
 import torch as th
 import yaml
+from optuna.trial import TrialState
 
 from sb3_pwcq import baselines as B
 from sb3_pwcq import stats
@@ -275,6 +278,63 @@ def test_tuning_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp
         tune.main([*common[:-4], "--budget-steps", "1300", "--out", str(tmp_path), "--trials", "3"])
     with pytest.raises(SystemExit, match="100 and up"):
         tune.main(["--seeds", "3", "--storage", str(tmp_path / "studies.jsonl")])
+
+
+class FakeReportTrial:
+    """What the reporter calls of an Optuna trial: ``report`` (recorded) and ``should_prune`` (scripted)."""
+
+    def __init__(self, prune_at: int | None = None) -> None:
+        self.reports: list[tuple[float, int]] = []
+        self.prune_at = prune_at
+
+    def report(self, value: float, step: int) -> None:
+        self.reports.append((value, step))
+
+    def should_prune(self) -> bool:
+        return self.reports[-1][1] == self.prune_at
+
+
+def test_the_pruner_compares_runs_at_each_tenth_of_the_budget_not_at_a_trial_index() -> None:
+    tune = harness("tune_baselines")
+    objective = tune.Objective("dqn", 1000, [100, 101])
+    trial = FakeReportTrial()
+    report = objective.reporter(trial, 1, {"100": 150.0})  # the second seed; the first one's value done
+    protocol = SimpleNamespace(budget=1000, env_steps=0, trials=[])
+    for env_steps, steps in [(90, 200), (150, 200), (180, 100), (450, 50), (990, 30), (1000, 20)]:
+        protocol.env_steps, protocol.trials = env_steps, [*protocol.trials, SimpleNamespace(steps=steps)]
+        report(protocol)
+    # a report at the first trial past tenths 1, 4 and 9 (10/10 is the run's end: its value, never pruned)
+    assert [step for _, step in trial.reports] == [101_000, 104_000, 109_000]
+    assert trial.reports[0][0] == (150.0 + (200 + 200) / 2) / 2  # at 150 env steps: 2 trials
+    pruning = objective.reporter(FakeReportTrial(prune_at=4_000), 0, {})
+    protocol.env_steps = 120
+    pruning(protocol)
+    protocol.env_steps = 400
+    with pytest.raises(optuna.TrialPruned, match="4/10 of its budget"):
+        pruning(protocol)
+
+
+def test_trials_pruned_at_a_greedy_trials_index_are_rerun_in_full_once(tmp_path: Path) -> None:
+    tune = harness("tune_baselines")
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", study_name="s")
+    distribution = optuna.distributions.FloatDistribution(0.0, 1.0)
+    for x, steps, state in [(0.1, [5, 16], "PRUNED"), (0.2, [3000], "PRUNED"), (0.3, [23], "COMPLETE")]:
+        values = {step: 200.0 for step in steps}
+        study.add_trial(
+            optuna.trial.create_trial(
+                params={"x": x},
+                distributions={"x": distribution},
+                intermediate_values=values,
+                state=TrialState[state],
+                value=200.0 if state == "COMPLETE" else None,
+            )
+        )
+    assert [t.number for t in tune.pruned_at_trial_index(study)] == [0]
+    assert tune.holds(study) == 2  # trial 0 no longer counts
+    assert tune.rerun_pruned_at_trial_index(study) == [0]
+    assert tune.rerun_pruned_at_trial_index(study) == []  # queued once
+    (waiting,) = study.get_trials(states=(TrialState.WAITING,))
+    assert waiting.system_attrs["fixed_params"] == {"x": 0.1} and waiting.user_attrs == {"rerun_of": 0}
 
 
 def test_rl_zoo3_trains_from_a_tuned_yaml(tmp_path: Path) -> None:
