@@ -294,7 +294,9 @@ def search_table(data: Path) -> str:
             lines.append(f"| {method.label} | `{key}` | {shown} | {value} |")
         if tuned:
             lines.append(
-                f"| {method.label} | *the search* | {tuned['trials']} trials ({tuned['pruned']} pruned), seeds "
+                f"| {method.label} | *the search* | {tuned['trials']} trials ({tuned['pruned']} pruned"
+                + (f", {tuned['rerun_in_full']} rerun in full" if tuned.get("rerun_in_full") else "")
+                + "), seeds "
                 f"{' '.join(map(str, tuned['seeds']))} | best {tuned['best_value']} (trial {tuned['best_trial']}) |"
             )
     return "\n".join(lines) + "\n"

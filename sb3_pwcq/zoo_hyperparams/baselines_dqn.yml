@@ -1,5 +1,5 @@
 # rl-zoo3 hyperparameters of DQN on the robot's kick-off task (OmniRobotKickoff-v0), tuned by
-# benchmarks/tune_baselines.py: Optuna study 'baselines-dqn', 20 trials (8 complete, 12 pruned), seeds 100;
+# benchmarks/tune_baselines.py: Optuna study 'baselines-dqn', 20 trials (20 complete, 0 pruned), seeds 100;
 # best: trial 4, value 188.2 = mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860) (lower is better).
 # benchmarks/baselines.py reads `tuning:` below; rl-zoo3 reads the env id's entry:
 #   python -m sb3_pwcq.zoo train --algo dqn --env OmniRobotKickoff-v0 -conf sb3_pwcq/zoo_hyperparams/baselines_dqn.yml
@@ -35,14 +35,15 @@ tuning:
     study: baselines-dqn
     storage: docs/results/data/baselines/tune-studies.jsonl
     trials: 20
-    complete: 8
-    pruned: 12
+    complete: 20
+    pruned: 0
     failed: 0
+    rerun_in_full: 12
     seeds: [100]
     best_trial: 4
     best_value: 188.2
     best_seed_last_means: {'100': 188.2}
     best_late_timeouts: {'100': 12 / 13}
     sampler: TPESampler
-    pruner: MedianPruner(n_startup_trials=5, n_warmup_steps=10 exploitation trials)
+    pruner: MedianPruner(n_startup_trials=5) at each tenth of a run's budget, from the 5th on
     objective: mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860)
