@@ -210,7 +210,10 @@ def time_to(values: Sequence[int | None]) -> str:
 
 def grid_rows(data: Path) -> list[dict[str, Any]]:
     """The reported PWC-Q_LB runs as ours are read: seed, trials, recording steps."""
-    return [{"seed": r["seed"], "trials": r["trials"], "demo_steps": r["demo_steps"]} for r in B.pwcqlb_runs(data)]
+    return [
+        {"seed": r["seed"], "trials": r["trials"], "demo_steps": r["demo_steps"], "env_steps": r["total_env_steps"]}
+        for r in B.pwcqlb_runs(data)
+    ]
 
 
 def scores(runs: Sequence[dict[str, Any]]) -> stats.RunScores:
@@ -222,7 +225,7 @@ def scores(runs: Sequence[dict[str, Any]]) -> stats.RunScores:
 
 def row_cells(runs: Sequence[dict[str, Any]], pwcqlb: stats.RunScores | None, references: dict[str, float]) -> list:
     """A table row's cells (after the method and budget): runs, IQM, mean, late 200-step trials, P(PWC-Q_LB
-    better), steps to the demonstrator and to the expert level."""
+    better), steps to the demonstrator and to the expert level, the best and worst run's last 10."""
     mine = scores(runs)
     summary = stats.summarize(mine, references)
     p = stats.improvement(pwcqlb, mine) if pwcqlb is not None else None
@@ -237,7 +240,13 @@ def row_cells(runs: Sequence[dict[str, Any]], pwcqlb: stats.RunScores | None, re
         p.timeouts.format(2) if p else "—",
         time_to(beat),
         time_to(expert),
+        spread([B.last10_mean([t["steps"] for t in r["trials"]]) for r in runs]),
     ]
+
+
+def spread(values: Sequence[float]) -> str:
+    """The best and the worst run: an all-or-nothing learner's IQM hides what its runs that learn reach."""
+    return f"{min(values):.1f} – {max(values):.1f}"
 
 
 HEADER = [
@@ -251,6 +260,7 @@ HEADER = [
     "P(PWC-Q_LB better): late 200-step rate",
     "env steps to beat the demonstrator (median)",
     "env steps to ≤ 1.2× expert (median)",
+    "last-10 per run: best – worst",
     "hyperparameters",
 ]
 
@@ -278,7 +288,7 @@ def baselines_table(data: Path) -> str:
         planned_runs = B.PLAN.get((method, budget_name))
         count = f"{len(runs)} of {planned_runs} seeds" if planned_runs else f"{len(runs)} seeds"
         label = B.METHODS[method].label if method in B.METHODS else method
-        cells = row_cells(runs, pwc_scores, references) if runs else ["—"] * 7
+        cells = row_cells(runs, pwc_scores, references) if runs else ["—"] * (len(HEADER) - 4)
         source = tuned_cell(method, rows)
         lines.append("| " + " | ".join([label, budget_name, count, *cells, source]) + " |")
     return "\n".join(lines) + "\n"
@@ -286,7 +296,8 @@ def baselines_table(data: Path) -> str:
 
 def stats_note() -> str:
     return (
-        "Per run: the mean steps of its last 10 greedy trials, its late trials (after learning episode "
+        "Per run: the mean steps of its last 10 greedy trials (the best and the worst run's in the last column but "
+        "one), its late trials (after learning episode "
         f"{B.LATE_EPISODE}) at the {B.TIME_LIMIT}-step limit, and the env steps taken (recording and trials included) "
         "before its first trial below the demonstrator's mean and its first within 1.2× the expert's; robot time at "
         "40 ms a step. Over runs: IQM and mean with 95 % stratified bootstrap CIs and P(PWC-Q_LB better) with theirs "
@@ -302,6 +313,7 @@ def grouped(rows: Sequence[dict[str, str]], data: Path) -> dict[tuple[str, str],
         trials = read_run_trials(data / OURS, row)
         if trials:  # a run too short for a trial has no score
             run = {"seed": int(row["seed"]), "trials": trials, "demo_steps": int(row["demo_steps"])}
+            run["env_steps"] = int(row["env_steps"])
             groups.setdefault((row["algorithm"], row["budget"]), []).append(run)
     return groups
 
@@ -314,15 +326,17 @@ def tuned_cell(method: str, rows: Sequence[dict[str, str]]) -> str:
 # ----------------------------------------------------------------------------------------------- the figure
 def curve(runs: Sequence[dict[str, Any]], points: np.ndarray) -> np.ndarray:
     """Each run's greedy-trial steps at each env-step point: the mean of its trials since the previous point, or
-    (none there) its value at the previous point; NaN before its first trial and after its last. Shape (runs,
-    points)."""
+    (none there) its value at the previous point; NaN before its first trial and past its end (``env_steps``, the
+    robot's steps when it stopped). Up to its end a run counts with its last trial's value: a run whose trials
+    time out holds fewer of them, and dropping it after its last would leave the late points to the runs that
+    learn. Shape (runs, points)."""
     values = np.full((len(runs), len(points)), np.nan)
     for i, run in enumerate(runs):
         xs = np.array(B.trial_x(run["trials"], run["demo_steps"]), dtype=float)
         ys = np.array([t["steps"] for t in run["trials"]], dtype=float)
         previous, last = 0.0, np.nan
         for j, point in enumerate(points):
-            if previous >= xs.max():  # the run had ended
+            if previous >= max(xs.max(), run["env_steps"]):  # the run had ended
                 break
             inside = (xs > previous) & (xs <= point)
             last = ys[inside].mean() if inside.any() else last

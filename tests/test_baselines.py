@@ -416,12 +416,23 @@ def test_the_table_renders_partial_data_with_its_intervals(tmp_path: Path) -> No
     assert sac[3] == stats.interval(scores.last_steps, stats.metrics.aggregate_iqm).format()
     assert sac[5] == "30 / 40"  # late trials (after learning episode 50) at the limit: 10 and 20 of 20
     assert sac[8].startswith("≥ ") and "(1/2 runs)" in sac[8]  # one of two got below the demonstrator
+    assert sac[10] == "130.0 – 200.0"  # the best and the worst run's last 10
     ppo = rows["PPO 10x"]
     # its 6th trial is the first at 55 steps: 6 × 1,000 learning steps and 5 trials of 200 before it
     assert ppo[2] == "1 of 5 seeds" and ppo[8] == ppo[9] == "7,000 · 5 min (1/1 runs)"
     assert rows["PPO 1x"][2] == "0 of 20 seeds" and rows["PPO 1x"][3] == "—"
     p = float(sac[6].split(" ")[0])
     assert 0.5 < p <= 1.0  # PWC-Q_LB's ~87 steps against 165 and 200
+
+
+def test_a_run_counts_in_the_curve_until_its_end_not_its_last_trial() -> None:
+    baselines = harness()
+    timeouts = {"trials": [{"steps": 200, "learning_timesteps": 1000}], "demo_steps": 0, "env_steps": 3000}
+    learner = {"trials": [{"steps": 60, "learning_timesteps": 2500}], "demo_steps": 0, "env_steps": 3000}
+    values = baselines.curve([timeouts, learner], np.array([1500.0, 2800.0, 3200.0, 5000.0]))
+    # the first run's one trial began at 1,000 env steps: it counts with 200 until its end (3,000), then NaN
+    np.testing.assert_array_equal(values[0], [200.0, 200.0, 200.0, np.nan])
+    np.testing.assert_array_equal(values[1], [np.nan, 60.0, 60.0, np.nan])
 
 
 def test_the_sample_efficiency_figure_draws_from_the_data(tmp_path: Path) -> None:
