@@ -246,3 +246,17 @@ def test_diagnosis_table_one_row_per_setting_with_runs(tmp_path: Path) -> None:
         "| Q-learning, the preset | 155.5 | 4 / 40 | 60% | 30% | 95% |",
         "| PWC-Q_LB, the preset | 65.0 | 0 / 40 | 20% | 0% | 30% |",
     ]
+
+
+# ----------------------------------------------------------------------------- first_contact.py
+def test_first_contact_is_the_first_cycle_of_learning_episodes_shorter_than_their_limit() -> None:
+    first_contact = script("first_contact")
+    cycle = first_contact.CYCLE  # 5 learning episodes of 200 steps
+    trials = [
+        {"learning_episodes": 5, "learning_timesteps": cycle},
+        {"learning_episodes": 10, "learning_timesteps": 2 * cycle},
+        {"learning_episodes": 15, "learning_timesteps": 3 * cycle - 1},  # one episode ended at the ball
+        {"learning_episodes": 20, "learning_timesteps": 4 * cycle - 1},
+    ]
+    assert first_contact.first_contact(trials) == 15
+    assert first_contact.first_contact(trials[:2]) is None

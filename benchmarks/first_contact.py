@@ -1,0 +1,69 @@
+"""Why is tuned SAC all or nothing on the kick-off task: does a run learn exactly when its exploration reaches
+the ball?
+
+Hypothesis: SAC learns nothing until one of its learning episodes reaches the ball (the only reward above −1
+per step is the +10 there), and with the ball 250 cm away, 200 steps of its Gaussian exploration reach it in some
+runs and in others never. Refuted if runs that stay at the limit did reach the ball while learning, or if runs
+that learn had not reached it before their greedy trials improved.
+
+The measurement, from the committed per-run data alone (``docs/results/data/baselines/``, the Figure 2 kick-off
+grid for PWC-Q_LB): an episode ends before the 200-step limit only by reaching the ball (``GoToBallEnv.step``),
+so between two greedy trials the learning steps are fewer than 5 × 200 exactly when one of those 5 learning
+episodes reached it. Per method × budget: the runs whose learning ever reached the ball, the learning episode
+when one first did (median), and the last-10 mean of the runs that did and of those that did not.
+
+    python benchmarks/first_contact.py
+"""
+
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+
+from baselines import OURS, grid_rows, grouped, read_runs
+
+from sb3_pwcq import baselines as B
+
+DATA = Path(__file__).resolve().parents[1] / "docs" / "results" / "data"
+CYCLE = B.EVERY * B.TIME_LIMIT  #: the learning steps between two greedy trials when no episode reaches the ball
+
+
+def first_contact(trials: list[dict]) -> int | None:
+    """The learning episode count at the end of the first cycle that reached the ball; None if none did."""
+    before = 0
+    for trial in trials:
+        if trial["learning_timesteps"] - before < CYCLE:
+            return trial["learning_episodes"]
+        before = trial["learning_timesteps"]
+    return None
+
+
+def last10(trials: list[dict]) -> float:
+    return B.last10_mean([t["steps"] for t in trials])
+
+
+def shown(values: list[float]) -> str:
+    return f"{statistics.median(values):.1f} (n={len(values)})" if values else "—"
+
+
+def main() -> None:
+    groups = {("pwcqlb", "own"): grid_rows(DATA), **grouped(read_runs(DATA / OURS), DATA)}
+    print(
+        "| method | budget | runs | learning reached the ball | first reached by episode (median) "
+        "| last-10: runs that reached it (median) | last-10: runs that never did (median) |"
+    )
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for (method, budget), runs in groups.items():
+        if not runs:
+            continue
+        contacts = [first_contact(run["trials"]) for run in runs]
+        reached = [last10(run["trials"]) for run, c in zip(runs, contacts, strict=True) if c is not None]
+        never = [last10(run["trials"]) for run, c in zip(runs, contacts, strict=True) if c is None]
+        episodes = [c for c in contacts if c is not None]
+        first = f"{statistics.median(episodes):.0f}" if episodes else "—"
+        label = "PWC-Q_LB" if method == "pwcqlb" else B.METHODS[method].label
+        print(f"| {label} | {budget} | {len(runs)} | {len(episodes)} | ≤ {first} | {shown(reached)} | {shown(never)} |")
+
+
+if __name__ == "__main__":
+    main()
