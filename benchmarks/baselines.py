@@ -326,10 +326,10 @@ def tuned_cell(method: str, rows: Sequence[dict[str, str]]) -> str:
 # ----------------------------------------------------------------------------------------------- the figure
 def curve(runs: Sequence[dict[str, Any]], points: np.ndarray) -> np.ndarray:
     """Each run's greedy-trial steps at each env-step point: the mean of its trials since the previous point, or
-    (none there) its value at the previous point; NaN before its first trial and past its end (``env_steps``, the
-    robot's steps when it stopped). Up to its end a run counts with its last trial's value: a run whose trials
-    time out holds fewer of them, and dropping it after its last would leave the late points to the runs that
-    learn. Shape (runs, points)."""
+    (none there) its value at the previous point; NaN before its first trial and after the first point at or past
+    its end (``env_steps``, the robot's steps when it stopped). Up to its end a run counts with its last trial's
+    value: a run whose trials time out holds fewer of them, and dropping it after its last would leave the late
+    points to the runs that learn. Shape (runs, points)."""
     values = np.full((len(runs), len(points)), np.nan)
     for i, run in enumerate(runs):
         xs = np.array(B.trial_x(run["trials"], run["demo_steps"]), dtype=float)

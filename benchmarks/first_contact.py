@@ -10,7 +10,8 @@ The measurement, from the committed per-run data alone (``docs/results/data/base
 grid for PWC-Q_LB): an episode ends before the 200-step limit only by reaching the ball (``GoToBallEnv.step``),
 so between two greedy trials the learning steps are fewer than 5 × 200 exactly when one of those 5 learning
 episodes reached it. Per method × budget: the runs whose learning ever reached the ball, the learning episode
-when one first did (median), and the last-10 mean of the runs that did and of those that did not.
+when one first did (median), the runs whose first greedy trial below the demonstrator came after that contact
+(of those with both), and the last-10 mean of the runs that did reach it and of those that did not.
 
     python benchmarks/first_contact.py
 """
@@ -38,6 +39,11 @@ def first_contact(trials: list[dict]) -> int | None:
     return None
 
 
+def first_below(trials: list[dict], steps: float) -> int | None:
+    """The learning episode count of the first greedy trial shorter than ``steps``; None if none was."""
+    return next((t["learning_episodes"] for t in trials if t["steps"] < steps), None)
+
+
 def last10(trials: list[dict]) -> float:
     return B.last10_mean([t["steps"] for t in trials])
 
@@ -50,9 +56,11 @@ def main() -> None:
     groups = {("pwcqlb", "own"): grid_rows(DATA), **grouped(read_runs(DATA / OURS), DATA)}
     print(
         "| method | budget | runs | learning reached the ball | first reached by episode (median) "
-        "| last-10: runs that reached it (median) | last-10: runs that never did (median) |"
+        "| below the demonstrator only after it | last-10: runs that reached it (median) "
+        "| last-10: runs that never did (median) |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    demonstrator = B.grid_references(DATA)["sub_optimal"]
     for (method, budget), runs in groups.items():
         if not runs:
             continue
@@ -61,8 +69,12 @@ def main() -> None:
         never = [last10(run["trials"]) for run, c in zip(runs, contacts, strict=True) if c is None]
         episodes = [c for c in contacts if c is not None]
         first = f"{statistics.median(episodes):.0f}" if episodes else "—"
+        below = [first_below(run["trials"], demonstrator) for run in runs]
+        both = [(c, b) for c, b in zip(contacts, below, strict=True) if c is not None and b is not None]
+        after = f"{sum(b >= c for c, b in both)} of {len(both)}"
         label = "PWC-Q_LB" if method == "pwcqlb" else B.METHODS[method].label
-        print(f"| {label} | {budget} | {len(runs)} | {len(episodes)} | ≤ {first} | {shown(reached)} | {shown(never)} |")
+        cells = [label, budget, len(runs), len(episodes), f"≤ {first}", after, shown(reached), shown(never)]
+        print("| " + " | ".join(map(str, cells)) + " |")
 
 
 if __name__ == "__main__":

@@ -8,11 +8,13 @@ better; the run exactly as ``benchmarks/baselines.py`` makes it, :func:`sb3_pwcq
 is the mean over its seeds; each time a run has spent another tenth of its budget, the running value (the mean
 of the seeds done and of the current seed's last 10 greedy trials so far) is reported to Optuna, which prunes a
 trial worse than the median of the earlier trials at the same point (``MedianPruner``: not among the first
-``--startup-trials`` trials, not before half the first seed's budget, never at a run's end). The point is the
+``--startup-trials`` trials nor against fewer reports at that point, not before half the first seed's budget,
+never at a run's end; Optuna compares a trial's best report so far). The point is the
 robot's experience, not the greedy trials' count: a run whose trials all time out holds fewer trials at the
 same env steps, and comparing at a trial index would set a learner against the few runs that get that far.
-Trials pruned under that earlier rule (the studies' first days) are run again in full, once, and replace
-their pruned record in the count (:func:`pruned_at_trial_index`). The late trials at the 200-step limit of
+Trials pruned under that earlier rule (the studies' first days) are run again in full (never pruned), once,
+and replace their pruned record in the count (:func:`pruned_at_trial_index`); the earlier rule's reports enter
+no median. The late trials at the 200-step limit of
 each seed are recorded with the trial (``late_timeouts``), not optimised.
 
     python benchmarks/tune_baselines.py --methods ppo dqn sac sac_demos --trials 20 --seeds 100 --workers 2
@@ -121,14 +123,14 @@ class Objective:
         reported = [0]  # the last tenth reported
 
         def report(protocol: B.BudgetedTrials) -> None:
-            tenth = min(9, 10 * protocol.env_steps // protocol.budget)
-            if tenth <= reported[0]:
+            tenth = 10 * protocol.env_steps // protocol.budget
+            if tenth <= reported[0] or tenth >= 10:  # the trial that ends the run: its value, not a report
                 return
             reported[0] = tenth
             steps = [t.steps for t in protocol.trials]
             value = statistics.mean([*done.values(), B.last10_mean(steps)])
             trial.report(value, index * SEED_STEP + tenth * TENTH_STEP)
-            if trial.should_prune():
+            if "rerun_of" not in trial.user_attrs and trial.should_prune():  # a rerun runs in full
                 raise optuna.TrialPruned(f"running value {value:.1f} at seed {index + 1}, {tenth}/10 of its budget")
 
         return report
@@ -182,7 +184,8 @@ def work(job: dict[str, Any]) -> int:
     seed = worker_seed(job["sampler_seed"], len(study.get_trials(deepcopy=False)), job["worker"])
     study.sampler = optuna.samplers.TPESampler(seed=seed)
     warmup = WARMUP_TENTHS * TENTH_STEP
-    study.pruner = optuna.pruners.MedianPruner(n_startup_trials=job["startup_trials"], n_warmup_steps=warmup)
+    startup = job["startup_trials"]  # and as many trials reported at the same point: the old rule's do not
+    study.pruner = optuna.pruners.MedianPruner(n_startup_trials=startup, n_warmup_steps=warmup, n_min_trials=startup)
     objective, ran = Objective(method, budget, seeds), 0
     while holds(study) < job["trials"] and ran < job["trials"]:
         # a configuration that raises (a diverging net) fails alone: the study goes on

@@ -283,9 +283,9 @@ def test_tuning_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp
 class FakeReportTrial:
     """What the reporter calls of an Optuna trial: ``report`` (recorded) and ``should_prune`` (scripted)."""
 
-    def __init__(self, prune_at: int | None = None) -> None:
+    def __init__(self, prune_at: int | None = None, **user_attrs: Any) -> None:
         self.reports: list[tuple[float, int]] = []
-        self.prune_at = prune_at
+        self.prune_at, self.user_attrs = prune_at, user_attrs
 
     def report(self, value: float, step: int) -> None:
         self.reports.append((value, step))
@@ -312,13 +312,17 @@ def test_the_pruner_compares_runs_at_each_tenth_of_the_budget_not_at_a_trial_ind
     protocol.env_steps = 400
     with pytest.raises(optuna.TrialPruned, match="4/10 of its budget"):
         pruning(protocol)
+    rerun = objective.reporter(FakeReportTrial(prune_at=4_000, rerun_of=3), 0, {})
+    protocol.env_steps = 400
+    rerun(protocol)  # reported, not pruned: a rerun runs in full
 
 
 def test_trials_pruned_at_a_greedy_trials_index_are_rerun_in_full_once(tmp_path: Path) -> None:
     tune = harness("tune_baselines")
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", study_name="s")
     distribution = optuna.distributions.FloatDistribution(0.0, 1.0)
-    for x, steps, state in [(0.1, [5, 16], "PRUNED"), (0.2, [3000], "PRUNED"), (0.3, [23], "COMPLETE")]:
+    old, new, complete = (0.1, [5, 16], "PRUNED"), (0.2, [3000], "PRUNED"), (0.3, [23], "COMPLETE")
+    for x, steps, state in [old, new, complete, (0.4, [23, 100_016], "PRUNED"), (0.5, [102_000], "PRUNED")]:
         values = {step: 200.0 for step in steps}
         study.add_trial(
             optuna.trial.create_trial(
@@ -329,11 +333,11 @@ def test_trials_pruned_at_a_greedy_trials_index_are_rerun_in_full_once(tmp_path:
                 value=200.0 if state == "COMPLETE" else None,
             )
         )
-    assert [t.number for t in tune.pruned_at_trial_index(study)] == [0]
-    assert tune.holds(study) == 2  # trial 0 no longer counts
-    assert tune.rerun_pruned_at_trial_index(study) == [0]
+    assert [t.number for t in tune.pruned_at_trial_index(study)] == [0, 3]  # on the first seed or a later one
+    assert tune.holds(study) == 3  # trials 0 and 3 no longer count
+    assert tune.rerun_pruned_at_trial_index(study) == [0, 3]
     assert tune.rerun_pruned_at_trial_index(study) == []  # queued once
-    (waiting,) = study.get_trials(states=(TrialState.WAITING,))
+    waiting, _ = study.get_trials(states=(TrialState.WAITING,))
     assert waiting.system_attrs["fixed_params"] == {"x": 0.1} and waiting.user_attrs == {"rerun_of": 0}
 
 
@@ -430,7 +434,7 @@ def test_a_run_counts_in_the_curve_until_its_end_not_its_last_trial() -> None:
     timeouts = {"trials": [{"steps": 200, "learning_timesteps": 1000}], "demo_steps": 0, "env_steps": 3000}
     learner = {"trials": [{"steps": 60, "learning_timesteps": 2500}], "demo_steps": 0, "env_steps": 3000}
     values = baselines.curve([timeouts, learner], np.array([1500.0, 2800.0, 3200.0, 5000.0]))
-    # the first run's one trial began at 1,000 env steps: it counts with 200 until its end (3,000), then NaN
+    # the first run's one trial began at 1,000 env steps: it counts with 200 up to the first point past its end
     np.testing.assert_array_equal(values[0], [200.0, 200.0, 200.0, np.nan])
     np.testing.assert_array_equal(values[1], [np.nan, 60.0, 60.0, np.nan])
 
