@@ -249,8 +249,8 @@ def record(
         "best_seed_last_means": best.user_attrs.get("seed_last_means", {}),
         "best_late_timeouts": {seed: f"{k} / {n}" for seed, (k, n) in late.items()},
         "sampler": "TPESampler",
-        "pruner": f"MedianPruner(n_startup_trials={startup}) at each tenth of a run's budget, from the "
-        f"{WARMUP_TENTHS}th on",
+        "pruner": f"MedianPruner(n_startup_trials={startup}, n_min_trials={startup}) at each tenth of a run's "
+        f"budget, from the {WARMUP_TENTHS}th on",
         "objective": protocol(method, budget, seeds)["objective"],
     }
 

@@ -45,5 +45,6 @@ tuning:
     best_seed_last_means: {'100': 188.2}
     best_late_timeouts: {'100': 12 / 13}
     sampler: TPESampler
-    pruner: MedianPruner(n_startup_trials=5) at each tenth of a run's budget, from the 5th on
+    pruner: MedianPruner(n_startup_trials=5, n_min_trials=5) at each tenth of a run's budget, from the
+      5th on
     objective: mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860)
