@@ -30,6 +30,7 @@ exploitation trial, with ``env_steps``: the robot's env steps when the trial beg
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import multiprocessing
@@ -93,6 +94,12 @@ def expected_seconds(spec: B.RunSpec) -> float:
 
 
 # ----------------------------------------------------------------------------------------------- running them
+def as_data(spec: B.RunSpec) -> dict[str, Any]:
+    """A spec as a job carries it to a spawned worker (plain data; :class:`~sb3_pwcq.baselines.RunSpec` again
+    there)."""
+    return {**spec.__dict__, "hyperparameters": dict(spec.hyperparameters)}
+
+
 def run_job(job: Job) -> dict[str, Any]:
     """One run (in a worker): continues from its checkpoint in ``job["work"]`` if there is one."""
     spec = B.RunSpec(**job["spec"])
@@ -139,7 +146,7 @@ def run_all(specs: Sequence[B.RunSpec], args: argparse.Namespace) -> list[Any]:
         {
             "key": spec.key,
             "config": spec.config(),
-            "spec": {**spec.__dict__, "hyperparameters": dict(spec.hyperparameters)},
+            "spec": as_data(spec),
             "work": str(args.out / "work" / spec.key),
             "checkpoint_every": args.checkpoint_every,
         }
@@ -188,6 +195,71 @@ def read_run_trials(data: Path, row: dict[str, str]) -> list[dict[str, Any]]:
     path = Path(data) / "trials" / f"{row['algorithm']}-{row['budget']}-s{row['seed']}.csv"
     with path.open(newline="") as handle:
         return [{**trial_from_row(raw).as_row(), "env_steps": int(raw["env_steps"])} for raw in csv.DictReader(handle)]
+
+
+# ----------------------------------------------------------------------------------------------- reproducing them
+class Enough(Exception):
+    """Raised after the trials a check compares: the rest of the run is not needed."""
+
+
+def first_trials(job: Job) -> list[dict[str, Any]]:
+    """The first ``job["trials"]`` greedy trials of a fresh run of ``job["spec"]`` (in a worker), as rows."""
+    trials: list[dict[str, Any]] = []
+
+    def collect(protocol: B.BudgetedTrials) -> None:
+        trials[:] = [trial.as_row() for trial in protocol.trials]
+        if len(trials) >= job["trials"]:
+            raise Enough
+
+    with contextlib.suppress(Enough):
+        B.run(B.RunSpec(**job["spec"]), on_trial=collect)
+    return trials[: job["trials"]]
+
+
+def first_difference(committed: Sequence[dict[str, Any]], here: Sequence[dict[str, Any]]) -> int | None:
+    """The number of the first trial at which two runs part (its fields of :class:`ExploitationTrial`), None if
+    they agree as far as the shorter goes."""
+    for number, (a, b) in enumerate(zip(committed, here, strict=False), start=1):
+        if any(a[field] != b[field] for field in ExploitationTrial.__dataclass_fields__):
+            return number
+    return None
+
+
+def software() -> str:
+    """What a run's numbers depend on besides the code: the libraries and the CPU kernels torch picks."""
+    from importlib.metadata import version
+
+    import torch
+
+    names = ("torch", "stable-baselines3", "numpy", "gymnasium", "pybullet")
+    libraries = ", ".join(f"{name} {version(name)}" for name in names)
+    return f"{libraries}; torch's CPU kernels {torch.backends.cpu.get_cpu_capability()}, {platform.machine()}"
+
+
+def check(args: argparse.Namespace) -> int:
+    """Reruns the first ``--trials`` greedy trials of each committed run asked for and says whether they are the
+    committed ones; the number of runs that part (a seed's run is bit-identical on one machine and software,
+    not across CPU kernels or library versions)."""
+    committed = {f"{r['algorithm']}-{r['budget']}-s{r['seed']}": r for r in read_runs(args.data)}
+    specs = [spec for spec in planned(args) if spec.key in committed]
+    jobs = [{"spec": as_data(spec), "trials": args.trials} for spec in specs]
+    print(f"{len(jobs)} committed runs, their first {args.trials} trials; here: {software()}")
+    with Grid("local", args.workers, show_progress=not args.no_progress) as grid:
+        results = grid.map(first_trials, jobs, "reproduction check")
+    parted = 0
+    for spec, here in zip(specs, results, strict=True):
+        before = read_run_trials(args.data, committed[spec.key])[: args.trials]
+        number = first_difference(before, here)
+        if number is None:
+            print(f"{spec.key}: reproduces its first {min(len(before), len(here))} trials")
+            continue
+        parted += 1
+        a, b = before[number - 1], here[number - 1]
+        print(
+            f"{spec.key}: parts at trial {number}: committed {a['steps']} steps after {a['learning_timesteps']} "
+            f"learning steps, here {b['steps']} after {b['learning_timesteps']}"
+        )
+    return parted
 
 
 # ----------------------------------------------------------------------------------------------- the table
@@ -490,23 +562,31 @@ def throughput_table(data: Path) -> str:
 
 
 # ----------------------------------------------------------------------------------------------- main
+def add_run_selection(parser: argparse.ArgumentParser) -> None:
+    """The options that say which runs, as ``run`` and ``check`` share them."""
+    parser.add_argument("--plan", action="store_true", help="the bars' runs (sb3_pwcq.baselines.PLAN)")
+    parser.add_argument("--methods", nargs="+", choices=list(B.METHODS), default=["ppo", "dqn", "sac", "sac_demos"])
+    parser.add_argument("--budgets", nargs="+", choices=list(B.BUDGETS), default=["1x"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(range(5)))
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--untuned", action="store_true", help="SB3's defaults; data to OUT/data unless --data")
+    parser.add_argument("--budget-steps", type=int, help="override the computed budget (tests, smoke runs)")
+    parser.add_argument("--demo-episodes", type=int, default=B.DEMO_EPISODES, help="sac_demos' recording (tests)")
+    parser.add_argument("--data", type=Path, help="published data (default: docs/results/data/baselines)")
+    parser.add_argument("--grid-data", type=Path, default=DATA, help="the folder holding figure2-kickoff/")
+    parser.add_argument("--no-progress", action="store_true")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="make runs (resumable)")
-    run.add_argument("--plan", action="store_true", help="the bars' runs (sb3_pwcq.baselines.PLAN)")
-    run.add_argument("--methods", nargs="+", choices=list(B.METHODS), default=["ppo", "dqn", "sac", "sac_demos"])
-    run.add_argument("--budgets", nargs="+", choices=list(B.BUDGETS), default=["1x"])
-    run.add_argument("--seeds", nargs="+", type=int, default=list(range(5)))
-    run.add_argument("--workers", type=int, default=2)
+    add_run_selection(run)
     run.add_argument("--checkpoint-every", type=int, default=20_000, help="env steps between checkpoints (0: none)")
-    run.add_argument("--untuned", action="store_true", help="SB3's defaults; data to OUT/data unless --data")
-    run.add_argument("--budget-steps", type=int, help="override the computed budget (tests, smoke runs)")
-    run.add_argument("--demo-episodes", type=int, default=B.DEMO_EPISODES, help="sac_demos' recording (tests)")
     run.add_argument("--out", type=Path, default=Path("results/baselines"))
-    run.add_argument("--data", type=Path, help="published data (default: docs/results/data/baselines)")
-    run.add_argument("--grid-data", type=Path, default=DATA, help="the folder holding figure2-kickoff/")
-    run.add_argument("--no-progress", action="store_true")
+    again = commands.add_parser("check", help="do the committed runs' first trials reproduce here?")
+    add_run_selection(again)
+    again.add_argument("--trials", type=int, default=10, help="greedy trials compared per run")
     report = commands.add_parser("report", help="the table and the figure from the committed data")
     report.add_argument("--figure", type=Path, default=FIGURE)
     speed = commands.add_parser("throughput", help="env steps/s per method and net size")
@@ -522,6 +602,12 @@ def main(argv: Sequence[str] | None = None) -> Any:
         if args.data is None:  # untuned runs never reach the docs' data unless asked
             args.data = args.out / "data" if args.untuned else DATA / OURS
         return run_all(planned(args), args)
+    if args.command == "check":
+        args.data = args.data or DATA / OURS
+        parted = check(args)
+        if parted:
+            raise SystemExit(f"{parted} run(s) part from the committed data here")
+        return parted
     if args.command == "report":
         from tables import write_table
 

@@ -249,6 +249,27 @@ def test_an_interrupted_run_resumes_from_its_checkpoint_bit_identical(tmp_path: 
     assert row["resumed"] == "1"
 
 
+def test_check_reruns_a_committed_runs_first_trials_and_names_the_trial_where_they_part(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    baselines = harness()
+    chosen = ["--methods", "dqn", "--seeds", "0", "--untuned", "--budget-steps", "1600", "--workers", "1"]
+    chosen += ["--data", str(tmp_path / "data"), "--no-progress"]
+    baselines.main(["run", *chosen, "--out", str(tmp_path / "out"), "--checkpoint-every", "0"])
+    assert baselines.main(["check", *chosen, "--trials", "3"]) == 0
+    assert "dqn-1x-s0: reproduces its first" in capsys.readouterr().out
+    trials = tmp_path / "data" / "trials" / "dqn-1x-s0.csv"
+    rows = list(csv.DictReader(trials.open()))
+    rows[0]["learning_timesteps"] = str(int(rows[0]["learning_timesteps"]) + 1)
+    with trials.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    with pytest.raises(SystemExit, match="1 run"):
+        baselines.main(["check", *chosen, "--trials", "3"])
+    assert "dqn-1x-s0: parts at trial 1" in capsys.readouterr().out
+
+
 def test_a_run_without_tuned_values_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(B, "HYPERPARAMS_DIR", tmp_path)
     with pytest.raises(SystemExit, match="no tuned hyperparameters"):
