@@ -15,6 +15,7 @@ without one is refused, unless ``--untuned`` (SB3's defaults; its data then go t
     python benchmarks/baselines.py run --methods sac --budgets 1x --seeds 0 1 2 --workers 2
     python benchmarks/baselines.py report                                     # table and figure from the data
     python benchmarks/baselines.py throughput --seconds 30                    # env steps/s per method and net
+    python benchmarks/baselines.py check --methods sac_demos --seeds 0 1 --trials 10   # do they reproduce here?
 
 Resumable, and nothing finished is lost: each run's record and trials CSV (``OUT/records/``, ``OUT/runs/``) are
 written when it finishes, and a rerun with the same ``--out`` skips what finished with the same config
@@ -25,6 +26,11 @@ Stop it with Ctrl-C (or kill it) at any time. Each finished run is published at 
 exploitation trial, with ``env_steps``: the robot's env steps when the trial began). ``report`` then renders
 ``docs/results/deep-baselines.md`` (``benchmarks/tables.py``, as every docs table) and
 ``benchmarks/figures/baselines.png``.
+
+A seed's run is bit-identical on one machine and software stack, not across them: torch's matrix products go
+through MKL, which picks its kernels by CPU, and a deep learner's runs part from the first difference in a float
+(``MKL_CBWR=COMPATIBLE``, another kernel path, parts sac_demos' seed 0 at its second trial). ``check`` reruns the
+first trials of committed runs and names the trial where they part; it prints the stack it ran on.
 """
 
 from __future__ import annotations
