@@ -27,10 +27,12 @@ exploitation trial, with ``env_steps``: the robot's env steps when the trial beg
 ``docs/results/deep-baselines.md`` (``benchmarks/tables.py``, as every docs table) and
 ``benchmarks/figures/baselines.png``.
 
-A seed's run is bit-identical on one machine and software stack, not across them: torch's matrix products go
+A seed's run is bit-identical on one machine and software stack, not necessarily across them: torch's matrix products go
 through MKL, which picks its kernels by CPU, and a deep learner's runs part from the first difference in a float
 (``MKL_CBWR=COMPATIBLE``, another kernel path, parts sac_demos' seed 0 at its second trial). ``check`` reruns the
-first trials of committed runs and names the trial where they part; it prints the stack it ran on.
+first trials of committed runs and names the trial where they part; it prints the stack it ran on. Trials at the
+time limit after learning episodes at the limit agree whatever the floats: a run that never reaches the ball in
+them checks little, and ``check`` says how many of the trials it compared ended below the limit.
 """
 
 from __future__ import annotations
@@ -245,7 +247,7 @@ def software() -> str:
 def check(args: argparse.Namespace) -> int:
     """Reruns the first ``--trials`` greedy trials of each committed run asked for and says whether they are the
     committed ones; the number of runs that part (a seed's run is bit-identical on one machine and software,
-    not across CPU kernels or library versions)."""
+    not necessarily across CPU kernels or library versions)."""
     committed = {f"{r['algorithm']}-{r['budget']}-s{r['seed']}": r for r in read_runs(args.data)}
     specs = [spec for spec in planned(args) if spec.key in committed]
     jobs = [{"spec": as_data(spec), "trials": args.trials} for spec in specs]
@@ -257,7 +259,9 @@ def check(args: argparse.Namespace) -> int:
         before = read_run_trials(args.data, committed[spec.key])[: args.trials]
         number = first_difference(before, here)
         if number is None:
-            print(f"{spec.key}: reproduces its first {min(len(before), len(here))} trials")
+            compared = before[: len(here)]
+            reached = sum(int(trial["steps"]) < B.TIME_LIMIT for trial in compared)
+            print(f"{spec.key}: reproduces its first {len(compared)} trials ({reached} of them below the limit)")
             continue
         parted += 1
         a, b = before[number - 1], here[number - 1]

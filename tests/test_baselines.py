@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import csv
 import importlib
+import re
 import statistics
 import sys
 from pathlib import Path
@@ -257,7 +258,9 @@ def test_check_reruns_a_committed_runs_first_trials_and_names_the_trial_where_th
     chosen += ["--data", str(tmp_path / "data"), "--no-progress"]
     baselines.main(["run", *chosen, "--out", str(tmp_path / "out"), "--checkpoint-every", "0"])
     assert baselines.main(["check", *chosen, "--trials", "3"]) == 0
-    assert "dqn-1x-s0: reproduces its first" in capsys.readouterr().out
+    assert re.search(
+        r"dqn-1x-s0: reproduces its first \d+ trials \(\d+ of them below the limit\)", capsys.readouterr().out
+    )
     trials = tmp_path / "data" / "trials" / "dqn-1x-s0.csv"
     rows = list(csv.DictReader(trials.open()))
     rows[0]["learning_timesteps"] = str(int(rows[0]["learning_timesteps"]) + 1)
