@@ -177,7 +177,7 @@ def publish(results: Iterable[dict[str, Any]], data: Path) -> None:
     rows = {(r["algorithm"], r["budget"], r["seed"]): r for r in read_runs(data)}
     for result in results:
         summary = result["summary"]
-        key = f"{summary['method']}-{summary['budget_name']}-s{summary['seed']}"
+        key = B.run_key(summary["method"], summary["budget_name"], summary["seed"])
         write_trials(result["trials"], int(summary["demo_steps"]), data / "trials" / f"{key}.csv")
         row = {k: str(v) for k, v in B.run_row(summary, result["trials"], references).items()}
         rows[(row["algorithm"], row["budget"], row["seed"])] = row
@@ -198,9 +198,14 @@ def read_runs(data: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
+def row_key(row: dict[str, str]) -> str:
+    """The run a ``runs.csv`` row is of, named as its trials file."""
+    return B.run_key(row["algorithm"], row["budget"], row["seed"])
+
+
 def read_run_trials(data: Path, row: dict[str, str]) -> list[dict[str, Any]]:
     """A run's trials from ``trials/<run>.csv``, as the grid's runs hold theirs (ints, floats)."""
-    path = Path(data) / "trials" / f"{row['algorithm']}-{row['budget']}-s{row['seed']}.csv"
+    path = Path(data) / "trials" / f"{row_key(row)}.csv"
     with path.open(newline="") as handle:
         return [{**trial_from_row(raw).as_row(), "env_steps": int(raw["env_steps"])} for raw in csv.DictReader(handle)]
 
@@ -248,7 +253,7 @@ def check(args: argparse.Namespace) -> int:
     """Reruns the first ``--trials`` greedy trials of each committed run asked for and says whether they are the
     committed ones; the number of runs that part (a seed's run is bit-identical on one machine and software,
     not necessarily across CPU kernels or library versions)."""
-    committed = {f"{r['algorithm']}-{r['budget']}-s{r['seed']}": r for r in read_runs(args.data)}
+    committed = {row_key(row): row for row in read_runs(args.data)}
     specs = [spec for spec in planned(args) if spec.key in committed]
     jobs = [{"spec": as_data(spec), "trials": args.trials} for spec in specs]
     print(f"{len(jobs)} committed runs, their first {args.trials} trials; here: {software()}")

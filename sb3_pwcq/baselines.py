@@ -404,6 +404,11 @@ def trial_x(trials: Sequence[ExploitationTrial] | Sequence[Mapping[str, Any]], o
 
 
 # ----------------------------------------------------------------------------------------------- one run
+def run_key(method: str, budget_name: str, seed: int | str) -> str:
+    """A run's name in the data folder (``trials/<key>.csv``) and in a grid's records."""
+    return f"{method}-{budget_name}-s{seed}"
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One run: plain data (sent to spawned workers; its :meth:`config` identifies a finished run).
@@ -427,7 +432,7 @@ class RunSpec:
 
     @property
     def key(self) -> str:
-        return f"{self.method}-{self.budget_name}-s{self.seed}"
+        return run_key(self.method, self.budget_name, self.seed)
 
     def config(self) -> dict[str, Any]:
         return {
