@@ -48,6 +48,7 @@ import numpy as np
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)
 from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, write_trials_csv
+from sb3_pwcq.extras import require_extra
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrials
 
@@ -429,6 +430,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
+    if args.command in ("classic", "throughput"):  # rl-zoo3's tuned DQN entries
+        require_extra("zoo", f"benchmarks/deep_pwc.py {args.command}", command=True)
     {"robot": robot_main, "classic": classic_main, "throughput": throughput_main}[args.command](args)
 
 

@@ -32,6 +32,8 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
+from sb3_pwcq.extras import require_extra
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "data"
 COPIED = ["sb3_pwcq", "envs/sb3_pwcq_envs", "tests", "pyproject.toml", "README.md"]
@@ -168,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.rejudge:
         write(judge(json.loads((DATA / "mutation.json").read_text(encoding="utf-8"))))
         return 0
+    require_extra("mutation", "benchmarks/mutation.py", command=True)
     rev = subprocess.check_output(["git", "rev-parse", "--short", args.rev], cwd=ROOT, text=True).strip()
     copy, named_copy = make_copy(rev), make_copy(rev)
     config = tomllib.loads((copy / "pyproject.toml").read_text())["tool"]["mutmut"]

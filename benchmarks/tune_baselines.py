@@ -33,7 +33,6 @@ timeouts) in its ``tuning`` block and in its comments; ``benchmarks/baselines.py
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import socket
 import statistics
@@ -43,12 +42,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import optuna
-from optuna.trial import FrozenTrial, Trial, TrialState
+from sb3_pwcq.extras import require_extra
 
-from sb3_pwcq import baselines as B
-from sb3_pwcq.scaleout import Grid
-from sb3_pwcq.tune import Dimension, counted, fail_dead_trials, open_storage, parse_space, worker_seed
+# before Optuna's import: without the extra, one line naming it rather than a traceback
+require_extra("tune", "benchmarks/tune_baselines.py", command=__name__ == "__main__")
+import optuna  # noqa: E402
+from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
+
+from sb3_pwcq import baselines as B  # noqa: E402
+from sb3_pwcq.scaleout import Grid  # noqa: E402
+from sb3_pwcq.tune import Dimension, counted, fail_dead_trials, open_storage, parse_space, worker_seed  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "data"
@@ -277,32 +280,6 @@ def write_winner(study: optuna.Study, method: str, args: argparse.Namespace, bud
     path = B.write_tuned(method, entry, header(method, entry), args.yaml_dir / B.hyperparams_file(method).name)
     print(f"{method}: best trial {entry['best_trial']} ({entry['best_value']}) of {entry['trials']} → {path}")
     return path
-
-
-# ----------------------------------------------------------------------------------------------- the docs' table
-def search_table(data: Path) -> str:
-    """``baselines-search.md``: every method's search space (from the code) and, once tuned, its winner (from its
-    YAML)."""
-    lines = ["| method | hyperparameter | searched over | tuned value |", "|---|---|---|---|"]
-    for name, method in B.METHODS.items():
-        tuned = B.read_tuned(name) or {}
-        winners = tuned.get("hyperparameters", {})
-        for key, entry in method.space.items():
-            shown = (
-                json.dumps(entry["choices"])
-                if "choices" in entry
-                else (f"[{entry['low']:g}, {entry['high']:g}]" + (", log" if entry.get("log") else ""))
-            )
-            value = json.dumps(winners[key]) if key in winners else "—"
-            lines.append(f"| {method.label} | `{key}` | {shown} | {value} |")
-        if tuned:
-            lines.append(
-                f"| {method.label} | *the search* | {tuned['trials']} trials ({tuned['pruned']} pruned"
-                + (f", {tuned['rerun_in_full']} rerun in full" if tuned.get("rerun_in_full") else "")
-                + "), seeds "
-                f"{' '.join(map(str, tuned['seeds']))} | best {tuned['best_value']} (trial {tuned['best_trial']}) |"
-            )
-    return "\n".join(lines) + "\n"
 
 
 # ----------------------------------------------------------------------------------------------- main

@@ -790,6 +790,30 @@ def read_tuned(method: str, path: Path | None = None) -> dict[str, Any] | None:
     return (data.get(TUNING_KEY) or {}).get(METHODS[method].env_id)
 
 
+def search_table(data: Path) -> str:
+    """``baselines-search.md``: every method's search space (from the code) and, once tuned, its winner (from its
+    YAML)."""
+    lines = ["| method | hyperparameter | searched over | tuned value |", "|---|---|---|---|"]
+    for name, method in METHODS.items():
+        tuned = read_tuned(name) or {}
+        winners = tuned.get("hyperparameters", {})
+        for key, entry in method.space.items():
+            shown = (
+                json.dumps(entry["choices"])
+                if "choices" in entry
+                else (f"[{entry['low']:g}, {entry['high']:g}]" + (", log" if entry.get("log") else ""))
+            )
+            value = json.dumps(winners[key]) if key in winners else "—"
+            lines.append(f"| {method.label} | `{key}` | {shown} | {value} |")
+        if tuned:
+            lines.append(
+                f"| {method.label} | *the search* | {tuned['trials']} trials ({tuned['pruned']} pruned"
+                + (f", {tuned['rerun_in_full']} rerun in full" if tuned.get("rerun_in_full") else "")
+                + "), seeds "
+                f"{' '.join(map(str, tuned['seeds']))} | best {tuned['best_value']} (trial {tuned['best_trial']}) |"
+            )
+    return "\n".join(lines) + "\n"
+
 def zoo_entry(method: Method, hyperparameters: Mapping[str, Any], n_timesteps: int) -> dict[str, Any]:
     """rl-zoo3's entry for the method's env id: ``policy``, ``n_timesteps``, ``env_wrapper``, the hyperparameters
     with ``net_arch`` / ``log_std_init`` in a ``policy_kwargs`` string and the TD3 noise as ``noise_type`` /

@@ -48,6 +48,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from sb3_pwcq.extras import missing_extra_message, require_extra
+
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
@@ -997,8 +999,8 @@ def check_backend(args: argparse.Namespace) -> None:
     workers, address = getattr(args, "workers", None), getattr(args, "address", None)
     if workers is not None and workers < 1:
         raise UsageError(f"--workers {workers} is out of range: use an integer ≥ 1 (default: all cores).")
-    if args.backend == "ray" and importlib.util.find_spec("ray") is None:
-        raise UsageError("--backend ray needs Ray: pip install 'sb3-pwcq[ray]' (or use --backend local).")
+    if args.backend == "ray" and (missing := missing_extra_message("ray")):
+        raise UsageError(f"--backend ray {missing} (or use --backend local).")
     if address is not None and args.backend != "ray":
         raise UsageError(f"--address {address} is for --backend ray (the backend is {args.backend}).")
 
@@ -1019,6 +1021,7 @@ def reproduce(arguments: Sequence[str]) -> None:
 # ----------------------------------------------------------------------------- main
 def tune(arguments: Sequence[str]) -> None:
     """``sb3-pwcq tune``: :mod:`sb3_pwcq.tune` checks its own arguments (one line on stderr if wrong)."""
+    require_extra("tune", "sb3-pwcq tune", command=True)
     from sb3_pwcq.tune import main as tune_main
 
     tune_main(list(arguments))

@@ -68,6 +68,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from sb3_pwcq.collectors import Collector, PiecewiseConstantCollector
 from sb3_pwcq.demonstrations import Demonstrations, DemonstrationSource, as_demonstrations, space_to_json
 from sb3_pwcq.exploration import EpsilonGreedy
+from sb3_pwcq.extras import require_extra
 from sb3_pwcq.grid import BinsSpec, StateGrid
 from sb3_pwcq.wrappers import FlattenMultiDiscreteAction
 
@@ -604,10 +605,8 @@ class PWCDQN(PWCMixin, DQN):
 
 def _define_pwc_qrdqn() -> type:
     """``PWCQRDQN``, defined on first use so that importing this module does not import sb3-contrib."""
-    try:
-        from sb3_contrib import QRDQN
-    except ImportError as error:
-        raise ImportError("PWCQRDQN needs sb3-contrib: pip install 'sb3-contrib>=2.9,<3'.") from error
+    require_extra("zoo", "PWCQRDQN")  # sb3-contrib comes with rl-zoo3's extra
+    from sb3_contrib import QRDQN
 
     class PWCQRDQN(PWCMixin, QRDQN):
         """sb3-contrib's QR-DQN with piecewise-constant actions (the mechanism of :class:`PWCDQN`): each held

@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_pwcq.extras import require_extra
 from sb3_pwcq.grid import gym_action
 from sb3_pwcq.npz_files import read_field, read_meta
 
@@ -195,6 +196,7 @@ class Demonstrations:
     # ------------------------------------------------------------------ Minari
     def to_minari(self, dataset_id: str, **metadata: Any) -> Any:
         """Export as a Minari dataset (``pip install sb3-pwcq[minari]``); returns the ``MinariDataset``."""
+        require_extra("minari", "Demonstrations.to_minari")
         import minari
         from minari.data_collector import EpisodeBuffer
 
@@ -225,6 +227,7 @@ class Demonstrations:
     @classmethod
     def from_minari(cls, dataset: Any) -> Demonstrations:
         """Import a Minari dataset (a ``MinariDataset`` or its id) recorded on Discrete/MultiDiscrete/Box spaces."""
+        require_extra("minari", "Demonstrations.from_minari")
         import minari
 
         if isinstance(dataset, str):

@@ -30,6 +30,8 @@ from typing import Any
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from sb3_pwcq.extras import require_extra
+
 BACKENDS = ("local", "ray", "serial")
 
 Job = dict[str, Any]
@@ -148,10 +150,8 @@ class Grid:
             raise
 
     def _start_ray(self) -> None:
-        try:
-            import ray
-        except ImportError as error:
-            raise ImportError("The Ray backend needs Ray: pip install 'sb3-pwcq[ray]'.") from error
+        require_extra("ray", "The Ray backend")
+        import ray
         if not ray.is_initialized():
             options: dict[str, Any] = {"address": self.address, "include_dashboard": False, "log_to_driver": False}
             if self.address is None:

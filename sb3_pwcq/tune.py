@@ -62,8 +62,13 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
-import optuna
-from optuna.trial import FrozenTrial, Trial, TrialState
+
+from sb3_pwcq.extras import require_extra_at_import
+
+# before Optuna's import, so that a plain install gets one line naming the extra, not a traceback
+require_extra_at_import("tune", __name__, "sb3_pwcq.tune")
+import optuna  # noqa: E402
+from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
 if sys.version_info >= (3, 11):
     import tomllib

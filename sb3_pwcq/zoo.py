@@ -62,18 +62,16 @@ from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, Line
 import sb3_pwcq_envs  # noqa: F401  (registers the robot ids before rl-zoo3 looks them up)
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.experiment import ALGORITHMS, make_controller
+from sb3_pwcq.extras import require_extra_at_import
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.tabular import TabularAlgorithm
 
-try:
-    import rl_zoo3  # noqa: F401  (applies rl-zoo3's gymnasium patches first, as its own scripts do)
-    from rl_zoo3 import exp_manager as _exp_manager
-    from rl_zoo3 import hyperparams_opt as _hyperparams_opt
-    from rl_zoo3 import utils as _zoo_utils
-except ImportError as error:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "sb3_pwcq.zoo needs rl-zoo3: pip install 'sb3-pwcq[zoo]' (rl_zoo3, sb3-contrib, optuna, seaborn, pandas)."
-    ) from error
+# before rl-zoo3's import: without the extra, one line naming it (exit status 2 as a command), not a traceback
+require_extra_at_import("zoo", __name__, "sb3_pwcq.zoo")
+import rl_zoo3  # noqa: E402, F401  (applies rl-zoo3's gymnasium patches first, as its own scripts do)
+from rl_zoo3 import exp_manager as _exp_manager  # noqa: E402
+from rl_zoo3 import hyperparams_opt as _hyperparams_opt  # noqa: E402
+from rl_zoo3 import utils as _zoo_utils  # noqa: E402
 
 HYPERPARAMS_DIR = Path(__file__).parent / "zoo_hyperparams"
 #: hyperparameter keys that sb3_pwcq.zoo consumes itself (the supervised phase); the rest go to the constructor
