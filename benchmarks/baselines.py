@@ -56,7 +56,7 @@ from sb3_pwcq import baselines as B
 from sb3_pwcq import stats
 from sb3_pwcq.experiment import read_trials_csv, trial_from_row
 from sb3_pwcq.protocol import ExploitationTrial
-from sb3_pwcq.scaleout import Grid, Job, JobFailure, ResultStore, replacing
+from sb3_pwcq.scaleout import Grid, Job, JobFailure, ResultStore, replacing, software_stack
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "data"  #: the docs' data folder (the grid's data and ours)
@@ -238,17 +238,6 @@ def first_difference(committed: Sequence[dict[str, Any]], here: Sequence[dict[st
     return None
 
 
-def software() -> str:
-    """What a run's numbers depend on besides the code: the libraries and the CPU kernels torch picks."""
-    from importlib.metadata import version
-
-    import torch
-
-    names = ("torch", "stable-baselines3", "numpy", "gymnasium", "pybullet")
-    libraries = ", ".join(f"{name} {version(name)}" for name in names)
-    return f"{libraries}; torch's CPU kernels {torch.backends.cpu.get_cpu_capability()}, {platform.machine()}"
-
-
 def check(args: argparse.Namespace) -> int:
     """Reruns the first ``--trials`` greedy trials of each committed run asked for and says whether they are the
     committed ones; the number of runs that part (a seed's run is bit-identical on one machine and software,
@@ -256,7 +245,7 @@ def check(args: argparse.Namespace) -> int:
     committed = {row_key(row): row for row in read_runs(args.data)}
     specs = [spec for spec in planned(args) if spec.key in committed]
     jobs = [{"spec": as_data(spec), "trials": args.trials} for spec in specs]
-    print(f"{len(jobs)} committed runs, their first {args.trials} trials; here: {software()}")
+    print(f"{len(jobs)} committed runs, their first {args.trials} trials; here: {software_stack()}")
     with Grid("local", args.workers, show_progress=not args.no_progress) as grid:
         results = grid.map(first_trials, jobs, "reproduction check")
     parted = 0

@@ -171,6 +171,8 @@ def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: Exploitati
         "format": FORMAT,
         "learning_episodes": protocol.learning_episodes,
         "trials": [trial.as_row() for trial in protocol.trials],
+        # what watches the trials too (the exposure counts), so that a resumed run goes on with its rows
+        "observers": [observer.state() for observer in protocol.observers if hasattr(observer, "state")],
         "env": _env_state(model),
     }
     (partial / STATE_FILE).write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
@@ -236,6 +238,9 @@ def restore_checkpoint(folder: Path, env: gym.Env, protocol: ExploitationTrials)
         venv.env_method("restore_checkpoint_state", state["env"], indices=[0])
     protocol.learning_episodes = state["learning_episodes"]
     protocol.trials = [ExploitationTrial(**row) for row in state["trials"]]
+    stateful = [observer for observer in protocol.observers if hasattr(observer, "restore")]
+    for observer, observer_state in zip(stateful, state.get("observers", []), strict=False):
+        observer.restore(observer_state)
     return model
 
 

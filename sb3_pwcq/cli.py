@@ -48,6 +48,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from sb3_pwcq.exposure import summary_line as exposure_summary_line
 from sb3_pwcq.extras import missing_extra_message, require_extra
 
 if TYPE_CHECKING:
@@ -803,6 +804,7 @@ def summary_table(result: TwoPhaseResult) -> Table:
     )
     if any(t.success is None for t in trials):
         table.caption += f" · success unknown: {result.config.env_id} gives no info['is_success']"
+    table.caption += f"\n{exposure_summary_line(result.exposure)}"
     return table
 
 

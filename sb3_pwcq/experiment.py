@@ -26,9 +26,10 @@ import numpy as np
 
 import sb3_pwcq_envs
 from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
-from sb3_pwcq.callbacks import ControlPeriodLogger
+from sb3_pwcq.callbacks import ControlPeriodLogger, ExposureMonitor
 from sb3_pwcq.checkpoints import Checkpointer, latest_name, read_run, restore_checkpoint, run_text, write_run
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
+from sb3_pwcq.exposure import EpisodeExposure, write_exposure_csv
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials, run_episode
 from sb3_pwcq.stopping import OperatorStop
@@ -92,6 +93,7 @@ class TwoPhaseResult:
     wall_seconds: float
     protocol: ExploitationTrials | None = None  #: the exploitation protocol that ran (a subclass records more)
     stopped: str | None = None  #: what stopped learning early (an operator stop: ``"SIGINT"``, ...), or None
+    exposure: list[EpisodeExposure] = field(default_factory=list)  #: every on-line episode's, in order
 
     @property
     def total_env_steps(self) -> int:
@@ -218,9 +220,17 @@ def make_protocol(
     stop: OperatorStop | None,
     protocol_class: Callable[..., ExploitationTrials] = ExploitationTrials,
 ) -> ExploitationTrials:
-    """The run's exploitation protocol; an operator stop also abandons a trial in progress."""
+    """The run's exploitation protocol, with an :class:`~sb3_pwcq.callbacks.ExposureMonitor` watching its
+    trials (:func:`exposure_monitor`); an operator stop also abandons a trial in progress."""
     abandon = stop.is_requested if stop is not None else None
-    return protocol_class(config.exploit_every, config.episodes, on_episode=on_episode, abandon=abandon)
+    protocol = protocol_class(config.exploit_every, config.episodes, on_episode=on_episode, abandon=abandon)
+    ExposureMonitor(protocol)
+    return protocol
+
+
+def exposure_monitor(protocol: ExploitationTrials) -> ExposureMonitor | None:
+    """The exposure monitor that :func:`make_protocol` attached to ``protocol``."""
+    return next((o for o in protocol.observers if isinstance(o, ExposureMonitor)), None)
 
 
 def learn_with_trials(
@@ -241,7 +251,9 @@ def learn_with_trials(
         checkpointer = Checkpointer(checkpoints, protocol, stop, resumed) if checkpoints is not None else None
         # a robot's env that keeps its control period has it logged (tensorboard's time/control_* keys)
         periods = ControlPeriodLogger() if any(model.get_env().env_is_wrapped(ControlPeriod)) else None
-        callbacks = [callback for callback in (stop, protocol, checkpointer, periods) if callback is not None]
+        # the monitor before the protocol, the checkpointer after both: a checkpoint holds the episode's rows
+        monitor = exposure_monitor(protocol)
+        callbacks = [c for c in (stop, monitor, protocol, checkpointer, periods) if c is not None]
         try:
             # the ε and α schedules run over the whole run's steps: a resumed learn() gets the rest of them
             model.learn(
@@ -266,6 +278,7 @@ def learn_with_trials(
         wall_seconds=time.perf_counter() - start,
         protocol=protocol,
         stopped=stopped,
+        exposure=list(monitor.rows) if (monitor := exposure_monitor(protocol)) is not None else [],
     )
 
 
@@ -297,7 +310,8 @@ def read_trials_csv(path: Path) -> list[ExploitationTrial]:
 
 
 def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
-    """``model.zip``, ``demonstrations.npz``, ``exploit.csv``, ``references.json`` (the reference controllers'
+    """``model.zip``, ``demonstrations.npz``, ``exploit.csv``, ``exposure.csv`` (:mod:`sb3_pwcq.exposure`),
+    ``references.json`` (the reference controllers'
     mean steps), ``learning_curve.png`` and the model's pictures (``policy_map.png`` where the grid allows,
     ``q_values.png``; also logged as tensorboard images)."""
     from sb3_pwcq.pictures import log_pictures, save_pictures
@@ -309,6 +323,7 @@ def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
     if result.demonstrations is not None:
         paths["demonstrations"] = result.demonstrations.save(out_dir / "demonstrations.npz")
     paths["exploit"] = write_trials_csv(result.trials, out_dir / "exploit.csv")
+    paths["exposure"] = write_exposure_csv(result.exposure, out_dir / "exposure.csv")
     paths["references"] = out_dir / "references.json"
     paths["references"].write_text(json.dumps(result.reference_steps, indent=1) + "\n")
     title = f"{type(result.model).__name__} on {result.config.env_id}, seed {result.config.seed}"

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -45,6 +45,17 @@ class ExploitationTrial:
 
     def as_row(self) -> dict[str, int | float | bool | None]:
         return asdict(self)
+
+
+class TrialObserver(Protocol):
+    """Something that watches the trials' steps too (SB3 calls no callback during them), e.g.
+    :class:`~sb3_pwcq.callbacks.ExposureMonitor`: add it to :attr:`ExploitationTrials.observers`."""
+
+    def before_trial(self) -> None:
+        """A trial is about to start (the learning episode before it has just ended)."""
+
+    def trial_step(self, info: Mapping[str, Any], done: bool) -> None:
+        """One step of the trial: the env's info and whether the trial ended there."""
 
 
 class ExploitationTrials(BaseCallback):
@@ -79,6 +90,7 @@ class ExploitationTrials(BaseCallback):
         self.abandoned = False  #: a trial was abandoned (``abandon``): training stopped there
         self.learning_episodes = 0
         self.trials: list[ExploitationTrial] = []
+        self.observers: list[TrialObserver] = []  #: told about every trial step (:class:`TrialObserver`)
 
     def _init_callback(self) -> None:
         if self.training_env.num_envs != 1:
@@ -101,7 +113,9 @@ class ExploitationTrials(BaseCallback):
 
     def _run_trial(self, observation: np.ndarray) -> None:
         """Run, record and log one trial (if it is abandoned, nothing is recorded and :attr:`abandoned` is set)."""
-        played = greedy_episode(self.model, self.training_env, observation, self.abandon)
+        for observer in self.observers:
+            observer.before_trial()
+        played = greedy_episode(self.model, self.training_env, observation, self.abandon, self._observe_trial_step)
         if played is None:
             self.abandoned = True
             return
@@ -119,6 +133,10 @@ class ExploitationTrials(BaseCallback):
         self.logger.dump(step=self.num_timesteps)
         if self.verbose:
             print(f"exploitation trial {trial.index}: {steps} steps, return {episode_return:.1f}, success {success}")
+
+    def _observe_trial_step(self, info: Mapping[str, Any], done: bool) -> None:
+        for observer in self.observers:
+            observer.trial_step(info, done)
 
     def _resume_learning_from(self, observation: np.ndarray) -> None:
         """The VecEnv reset the env at the trial's end: learning must resume from that observation."""
@@ -160,11 +178,16 @@ def episode_success(info: Mapping[str, Any], attribute: Callable[[str], Any], fi
 
 
 def greedy_episode(
-    model: Any, env: VecEnv, observation: np.ndarray, abandon: Callable[[], bool] | None = None
+    model: Any,
+    env: VecEnv,
+    observation: np.ndarray,
+    abandon: Callable[[], bool] | None = None,
+    on_step: Callable[[Mapping[str, Any], bool], None] | None = None,
 ) -> tuple[int, float, bool | None, np.ndarray] | None:
     """Run one greedy episode on a one-env VecEnv from ``observation``.
 
     :param abandon: polled before every step; True ends the episode there (None is returned)
+    :param on_step: called after every step with the env's info and whether the episode ended there
     :return: steps, return, success (:func:`episode_success`: the env's ``info["is_success"]``, None if
         it does not say), and the observation after the VecEnv's automatic reset; None if abandoned
     """
@@ -176,6 +199,8 @@ def greedy_episode(
         observation, rewards, dones, infos = env.step(action)
         steps += 1
         episode_return += float(rewards[0])
+        if on_step is not None:
+            on_step(infos[0], bool(dones[0]))
         if dones[0]:
             final = infos[0].get("terminal_observation", observation[0])
             success = episode_success(infos[0], lambda name: env.get_attr(name, indices=[0])[0], final)

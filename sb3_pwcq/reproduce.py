@@ -56,6 +56,8 @@ from sb3_pwcq.experiment import (
     run_two_phase,
     trial_from_row,
 )
+from sb3_pwcq.exposure import COLUMNS as EXPOSURE_COLUMNS
+from sb3_pwcq.exposure import read_exposure_csv, row_from_dict, summary_columns, write_exposure_csv
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.scaleout import (
@@ -66,6 +68,7 @@ from sb3_pwcq.scaleout import (
     JobsFailed,
     ResultStore,
     replacing,
+    software_stack,
     write_text_atomically,
 )
 from sb3_pwcq_envs import ANY_BEARING_IDS, KICKOFF_IDS
@@ -153,6 +156,8 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         "demo_steps": len(demos) if demos is not None else 0,
         "total_env_steps": result.total_env_steps,
         "wall_seconds": result.wall_seconds,
+        "exposure": [row.as_row() for row in result.exposure],
+        "stack": software_stack(),
     }
 
 
@@ -211,7 +216,8 @@ def run_key(job: Job) -> str:
 def run_identity(job: Job) -> dict[str, Any]:
     """What a finished run must share with a job to be reused: its config and the preset values it ran with."""
     config = job["config"]
-    return {**config, "preset": load_preset(config["env_id"]).hyperparameters_for(config["algo"])}
+    preset = load_preset(config["env_id"]).hyperparameters_for(config["algo"])
+    return {**config, "preset": preset, "counts": "trials, exposure"}  # a record without exposure runs again
 
 
 class RunStore(ResultStore):
@@ -233,11 +239,15 @@ class RunStore(ResultStore):
             writer = csv.DictWriter(handle, fieldnames=TRIAL_FIELDS)
             writer.writeheader()
             writer.writerows(run["trials"])
-        return {name: value for name, value in run.items() if name != "trials"}, [path]
+        exposure = self.runs / f"{run_key(job)}-exposure.csv"
+        with replacing(exposure) as temporary:
+            write_exposure_csv([row_from_dict(row) for row in run["exposure"]], temporary)
+        return {name: value for name, value in run.items() if name not in ("trials", "exposure")}, [path, exposure]
 
     def read(self, job: Job, stored: dict[str, Any]) -> dict[str, Any]:
         trials = read_trials_csv(self.runs / f"{run_key(job)}.csv")
-        return {**stored, "trials": [trial.as_row() for trial in trials]}
+        exposure = read_exposure_csv(self.runs / f"{run_key(job)}-exposure.csv")
+        return {**stored, "trials": [trial.as_row() for trial in trials], "exposure": [r.as_row() for r in exposure]}
 
     def describe(self, job: Job) -> str:
         return f"{job['name']} on {job['config']['env_id']}, seed {job['config']['seed']}"
@@ -282,6 +292,8 @@ def write_trials(runs: Sequence[dict[str, Any]], path: Path) -> None:
 
 
 RUN_FIELDS = ["name", "env", "seed", "demo_steps", "total_env_steps", "wall_seconds"]
+#: runs.csv's exposure columns (sb3_pwcq.exposure.summary_columns) and the software each run ran on
+RUN_EXPOSURE_FIELDS = [*summary_columns([]), "stack"]
 START_FIELDS = ["name", "env", "seed", "index", "start"]
 
 
@@ -310,15 +322,30 @@ def read_starts(path: Path) -> dict[tuple[str, str, int], list[list[float]]]:
 
 def write_grid_data(runs: Sequence[dict[str, Any]], references: dict[str, dict[str, float]], out: Path) -> None:
     """What the tables are made of, and nothing else: ``trials.csv``, ``runs.csv`` (one row per run: its env
-    steps and wall seconds), ``starts.csv`` (where each trial started) and ``references.json`` (each env's
-    reference controllers' mean steps)."""
+    steps, wall seconds, exposure summed over its learning episodes and over its trials, and the software it ran
+    on), ``exposure.csv`` (every on-line episode's exposure), ``starts.csv`` (where each trial started) and
+    ``references.json`` (each env's reference controllers' mean steps)."""
     write_trials(runs, out / "trials.csv")
     write_starts(runs, out / "starts.csv")
+    write_exposure(runs, out / "exposure.csv")
     with replacing(out / "runs.csv") as temporary, temporary.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=RUN_FIELDS, extrasaction="ignore")
+        writer = csv.DictWriter(handle, fieldnames=RUN_FIELDS + RUN_EXPOSURE_FIELDS, extrasaction="ignore")
         writer.writeheader()
-        writer.writerows(runs)
+        for run in runs:
+            exposure = [row_from_dict(row) for row in run.get("exposure", [])]
+            writer.writerow({**run, **summary_columns(exposure)})
     write_text_atomically(out / "references.json", json.dumps(references, indent=1) + "\n")
+
+
+def write_exposure(runs: Sequence[dict[str, Any]], path: Path) -> None:
+    """Every run's on-line episodes' exposure (:mod:`sb3_pwcq.exposure`) in one CSV, with the run's name, env
+    and seed on each row."""
+    with replacing(path) as temporary, temporary.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["name", "env", "seed", *EXPOSURE_COLUMNS])
+        writer.writeheader()
+        for run in runs:
+            ids = {"name": run["name"], "env": run["env"], "seed": run["seed"]}
+            writer.writerows({**ids, **row} for row in run.get("exposure", []))
 
 
 def read_grid_data(folder: Path) -> tuple[list[dict[str, Any]], dict[str, dict[str, float]]]:
@@ -327,6 +354,7 @@ def read_grid_data(folder: Path) -> tuple[list[dict[str, Any]], dict[str, dict[s
     with (folder / "trials.csv").open(newline="") as handle:
         for row in csv.DictReader(handle):
             trials.setdefault((row["name"], row["env"], int(row["seed"])), []).append(trial_from_row(row).as_row())
+    exposure = read_exposure(folder / "exposure.csv")
     with (folder / "runs.csv").open(newline="") as handle:
         runs = [
             {
@@ -337,10 +365,23 @@ def read_grid_data(folder: Path) -> tuple[list[dict[str, Any]], dict[str, dict[s
                 "total_env_steps": int(row["total_env_steps"]),
                 "wall_seconds": float(row["wall_seconds"]),
                 "trials": trials[(row["name"], row["env"], int(row["seed"]))],
+                "exposure": exposure.get((row["name"], row["env"], int(row["seed"])), []),
+                "stack": row.get("stack", ""),
             }
             for row in csv.DictReader(handle)
         ]
     return runs, json.loads((folder / "references.json").read_text())
+
+
+def read_exposure(path: Path) -> dict[tuple[str, str, int], list[dict[str, Any]]]:
+    """:func:`write_exposure`'s file by run (empty for a grid made before exposure was counted)."""
+    exposure: dict[tuple[str, str, int], list[dict[str, Any]]] = {}
+    if path.is_file():
+        with path.open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                key = (row["name"], row["env"], int(row["seed"]))
+                exposure.setdefault(key, []).append(row_from_dict(row).as_row())
+    return exposure
 
 
 def run_scores(runs: Sequence[dict[str, Any]]) -> stats.RunScores:

@@ -37,6 +37,27 @@ BACKENDS = ("local", "ray", "serial")
 Job = dict[str, Any]
 
 
+def software_stack() -> str:
+    """What a run's numbers depend on besides the code and its seed, in one line: the libraries, the BLAS
+    libraries loaded and the CPU kernel each chose, torch's CPU kernels and the processor's architecture. Deep
+    runs part across machines by these (docs/deep.md); a reader tells the machines apart by them."""
+    import platform
+    from importlib.metadata import version
+
+    import threadpoolctl
+    import torch
+
+    names = ("torch", "stable-baselines3", "numpy", "gymnasium", "pybullet")
+    libraries = ", ".join(f"{name} {version(name)}" for name in names)
+    blas = ", ".join(
+        " ".join(str(part) for part in (info["internal_api"], info["version"], info.get("architecture")) if part)
+        for info in threadpoolctl.threadpool_info()
+        if info["user_api"] == "blas"
+    )
+    kernels = torch.backends.cpu.get_cpu_capability()
+    return f"{libraries}; BLAS {blas or 'none loaded'}; torch's CPU kernels {kernels}, {platform.machine()}"
+
+
 def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
     """A process pool whose workers are *spawned*, not forked: forking a process that already runs threads
     (tensorboard writers, torch, a Ray client) can deadlock the child."""

@@ -90,6 +90,7 @@ def test_150_episodes_equal_70_then_a_new_process_then_80(tmp_path: Path) -> Non
     subprocess.run([sys.executable, "-c", script], check=True)
     resumed = resume_two_phase(tmp_path / "checkpoint", references=NO_REFERENCES)
     assert resumed.trials == whole.trials and len(whole.trials) == 30
+    assert resumed.exposure == whole.exposure and len(whole.exposure) == 150 + 30
     assert fingerprint(resumed.model) == fingerprint(whole.model)
     whole.model.save(tmp_path / "whole.zip")
     resumed.model.save(tmp_path / "resumed.zip")
@@ -274,7 +275,7 @@ def test_train_stopped_by_sigint_then_resumed_writes_the_same_bytes(tmp_path: Pa
     shutil.move(out, tmp_path / "whole")
     stopped_train(out, signal.SIGINT)
     subprocess.run(cli("train", "--resume", str(out), "--no-progress"), check=True, capture_output=True)
-    for name in ("model.zip", "exploit.csv"):
+    for name in ("model.zip", "exploit.csv", "exposure.csv"):
         assert (out / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
     assert not (out / "checkpoint").exists()  # the outputs supersede it
 

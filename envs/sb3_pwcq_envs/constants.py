@@ -159,3 +159,12 @@ RENDER_WIDTH = 320
 """px. Default rgb_array width."""
 RENDER_HEIGHT = 240
 """px. Default rgb_array height."""
+
+# --- exposure: what makes a touch hard and the robot lost, chosen from the reference controllers alone
+# (benchmarks/exposure_references.py: 200 episodes of each on both kick-off ids, before any learner ran with them)
+#: a touch of the ball closing faster than this is hard: above every touch of the controllers (0.36 m/s),
+#: rounded up to 0.1 m/s, and at least 0.5 m/s
+HARD_TOUCH_M_S = 0.5
+#: the robot is lost beyond the field lines or farther than this from its start: the controllers' farthest
+#: (2.47 m) plus 0.5 m, rounded up to the metre
+LOST_DISTANCE_M = 3.0

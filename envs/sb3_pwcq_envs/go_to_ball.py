@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from . import constants as C
 from .actions import ACTION_NVEC, validate_action, validate_box
+from .exposure import ExposureMeter
 from .physics import Physics
 from .robot import OmniRobot
 from .task import GoToBallTask, Start
@@ -68,6 +69,13 @@ class OmniRobotGoToBallEnv(gym.Env):
       once, ``repair_wheels()`` undoes it.
     - ``actuator_noise``, ``distance_noise_fraction``, ``angle_noise_deg``: noise levels (0 = off).
 
+    **Exposure** (``report_exposure=True``, the default): every step's info also has ``exposure``, what the
+    robot went through in that step, from the pybullet world (:mod:`sb3_pwcq_envs.exposure`):
+    ``ball_touch`` (it touched the ball in any substep), ``ball_touch_speed_m_s`` (the closing speed at the
+    step's first touch, 0.0 without one), ``wall_touch`` (it touched the boards in any substep),
+    ``outside_field`` (its centre beyond the field lines at the step's end) and ``distance_from_start_m``
+    (from where the episode started). It changes no trajectory.
+
     Physical constants and their reasons are in :mod:`sb3_pwcq_envs.constants`.
     """
 
@@ -95,6 +103,7 @@ class OmniRobotGoToBallEnv(gym.Env):
         render_width: int = C.RENDER_WIDTH,
         render_height: int = C.RENDER_HEIGHT,
         action_type: str = "discrete",
+        report_exposure: bool = True,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -141,6 +150,9 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.episodes = 0  # episodes started on this instance (the wheel fault counts them)
         self.physics = Physics(round(1.0 / self.substep_dt), visuals=render_mode is not None)
         self.physics.timestep = self.substep_dt  # exact, even if control_dt * physics_hz is not whole
+        self.exposure_meter = ExposureMeter(self.physics, control_dt) if report_exposure else None
+        # read by sb3_pwcq.callbacks.ExposureMonitor: when a touch is hard and the robot lost (constants.py)
+        self.exposure_thresholds = {"hard_touch_m_s": C.HARD_TOUCH_M_S, "lost_distance_m": C.LOST_DISTANCE_M}
         self._pose = (0.0, 0.0, 0.0)
         self._ball = (0.0, 0.0)
         self._start: Start | None = None  # the last reset's start (checkpoint_state)
@@ -200,6 +212,8 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.physics.build(self._start.ball_xy, self._start.robot_xy, self._start.robot_yaw)
         self._pose, self._ball = self.physics.robot_pose(), self.physics.ball_position()
         self._stepped = False
+        if self.exposure_meter is not None:
+            self.exposure_meter.start(self._start.robot_xy)
 
     def stop_motion(self) -> None:
         """The operator's stop: command standstill at once. A real robot's env sends its motors zero here
@@ -219,6 +233,8 @@ class OmniRobotGoToBallEnv(gym.Env):
         self._stepped = False
         self._start = start = self.task.start(self.np_random, options)
         self.physics.build(start.ball_xy, start.robot_xy, start.robot_yaw)
+        if self.exposure_meter is not None:
+            self.exposure_meter.start(start.robot_xy)
         n0, n1 = self.np_random.standard_normal(2).tolist()
         return self._observe(n0, n1)
 
@@ -232,18 +248,28 @@ class OmniRobotGoToBallEnv(gym.Env):
         robot.drain(self.control_dt)
         set_velocity, step, body = self.physics.set_velocity_fn, self.physics.step_fn, self.physics.robot
         accelerate, cos, sin = robot.accelerate, math.cos, math.sin
+        meter = self.exposure_meter
+        # contacts are looked for only in a step that can reach the ball or the boards (exposure.py)
+        watching = meter is not None and meter.watch(self._pose, self._ball, robot.speed_bound())
         yaw = self._pose[2]
         for _ in range(self.n_substeps):
             vx, vy, w = accelerate(dt)
             # the twist is in the body frame; the heading turns during the control step, so rotate
             # it by the heading of this substep (integrated, saving a pose query per substep)
             c, s = cos(yaw), sin(yaw)
-            set_velocity(body, (c * vx - s * vy, s * vx + c * vy, 0.0), (0.0, 0.0, w))
+            linear = (c * vx - s * vy, s * vx + c * vy, 0.0)
+            if watching:
+                meter.before_substep(linear)
+            set_velocity(body, linear, (0.0, 0.0, w))
             step()
+            if watching:
+                meter.after_substep()
             yaw += w * dt
         obs, info = self._observe(n3, n4)
         reward, terminated = self.task.reward(obs)
         info["is_success"] = terminated  # the episode ends only by reaching the ball (or the time limit)
+        if meter is not None:
+            info["exposure"] = meter.report(self._pose)
         return obs, reward, terminated, False, info
 
     def _discrete_wheel_command(self, action: Any) -> list[float]:

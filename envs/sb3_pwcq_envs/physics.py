@@ -121,8 +121,10 @@ class Physics:
         self.step_fn = self._step = c.stepSimulation
         self.set_velocity_fn = self._set_velocity = c.resetBaseVelocity
         self._get_pose = c.getBasePositionAndOrientation
+        self._get_velocity = c.getBaseVelocity
+        self._contact_points = c.getContactPoints
         self._connection_info = c.getConnectionInfo  # bound to this id, still usable after close
-        self.robot = self.ball = -1
+        self.robot = self.ball = self.walls = -1
         self.connected = True
 
     # ------------------------------------------------------------------ scene
@@ -171,7 +173,7 @@ class Physics:
             visual = c.createVisualShapeArray(
                 types, halfExtents=extents, visualFramePositions=positions, rgbaColors=[_WALL_RGBA] * 4
             )
-        walls = c.createMultiBody(0, shape, visual)
+        self.walls = walls = c.createMultiBody(0, shape, visual)
         c.changeDynamics(walls, -1, restitution=C.WALL_RESTITUTION, lateralFriction=0.5)
 
     def _build_robot(self, xy: tuple[float, float], yaw: float) -> int:
@@ -241,6 +243,20 @@ class Physics:
         """Ball ``(x, y)`` in m."""
         (x, y, _), _ = self._get_pose(self.ball)
         return x, y
+
+    def ball_velocity(self) -> tuple[float, float]:
+        """Ball ``(vx, vy)`` in m/s."""
+        (vx, vy, _), _ = self._get_velocity(self.ball)
+        return vx, vy
+
+    def touch_normal(self, body_a: int, body_b: int) -> tuple[float, float] | None:
+        """The horizontal contact normal on ``body_b`` (pointing to ``body_a``) of the last substep's first
+        contact point between them that carried a force; None without one. pybullet also keeps points up to
+        its contact-breaking threshold apart (2 cm) that carry none: those are no touch."""
+        for point in self._contact_points(bodyA=body_a, bodyB=body_b):
+            if point[9] > 0.0:  # normalForce
+                return point[7][0], point[7][1]
+        return None
 
     # ------------------------------------------------------------------ pictures and lifetime
     def render(self, width: int, height: int, target: tuple[float, float]) -> np.ndarray:

@@ -216,6 +216,12 @@ class OmniRobot:
         self.work += travel * dt
         self.battery = max(self.battery_min, 1.0 - self.battery_drain * self.work)
 
+    def speed_bound(self) -> float:
+        """The fastest the base can translate until the target changes (m/s): :meth:`accelerate` moves the
+        twist in a straight line toward the target, so its speed stays below the larger of the two ends."""
+        tx, ty, _ = self.target
+        return max(math.hypot(self.vx, self.vy), math.hypot(tx, ty))
+
     def accelerate(self, dt: float) -> tuple[float, float, float]:
         """Move the current twist toward the target within the acceleration limits over ``dt``."""
         tx, ty, tw = self.target
