@@ -55,6 +55,7 @@ import numpy as np
 from sb3_pwcq import baselines as B
 from sb3_pwcq import stats
 from sb3_pwcq.experiment import read_trials_csv, trial_from_row
+from sb3_pwcq.exposure import read_exposure_csv, row_from_dict, write_exposure_csv
 from sb3_pwcq.protocol import ExploitationTrial
 from sb3_pwcq.scaleout import Grid, Job, JobFailure, ResultStore, replacing, software_stack
 
@@ -112,7 +113,11 @@ def run_job(job: Job) -> dict[str, Any]:
     """One run (in a worker): continues from its checkpoint in ``job["work"]`` if there is one."""
     spec = B.RunSpec(**job["spec"])
     result = B.run(spec, Path(job["work"]), job["checkpoint_every"])
-    return {"summary": result.summary(), "trials": [trial.as_row() for trial in result.trials]}
+    return {
+        "summary": result.summary(),
+        "trials": [trial.as_row() for trial in result.trials],
+        "exposure": [row.as_row() for row in result.exposure],
+    }
 
 
 class RunStore(ResultStore):
@@ -121,16 +126,20 @@ class RunStore(ResultStore):
 
     def __init__(self, out: Path, data: Path) -> None:
         super().__init__(out / "records", key=lambda job: job["key"], config=lambda job: job["config"])
-        self.runs, self.data = out / "runs", data
+        self.runs, self.exposure, self.data = out / "runs", out / "exposure", data
 
     def write(self, job: Job, result: dict[str, Any]) -> tuple[dict[str, Any], list[Path]]:
-        path = self.runs / f"{job['key']}.csv"
+        path, exposure = self.runs / f"{job['key']}.csv", self.exposure / f"{job['key']}.csv"
+        exposure.parent.mkdir(parents=True, exist_ok=True)
         write_trials(result["trials"], int(result["summary"]["demo_steps"]), path)
-        return result["summary"], [path]
+        with replacing(exposure) as temporary:
+            write_exposure_csv([row_from_dict(row) for row in result["exposure"]], temporary)
+        return result["summary"], [path, exposure]
 
     def read(self, job: Job, stored: dict[str, Any]) -> dict[str, Any]:
         trials = [t.as_row() for t in read_trials_csv(self.runs / f"{job['key']}.csv")]
-        return {"summary": stored, "trials": trials}
+        exposure = [r.as_row() for r in read_exposure_csv(self.exposure / f"{job['key']}.csv")]
+        return {"summary": stored, "trials": trials, "exposure": exposure}
 
     def save(self, job: Job, result: dict[str, Any]) -> None:
         super().save(job, result)
@@ -153,7 +162,7 @@ def run_all(specs: Sequence[B.RunSpec], args: argparse.Namespace) -> list[Any]:
     jobs = [
         {
             "key": spec.key,
-            "config": spec.config(),
+            "config": {**spec.config(), "counts": "trials, exposure"},  # a record without exposure runs again
             "spec": as_data(spec),
             "work": str(args.out / "work" / spec.key),
             "checkpoint_every": args.checkpoint_every,
@@ -179,6 +188,9 @@ def publish(results: Iterable[dict[str, Any]], data: Path) -> None:
         summary = result["summary"]
         key = B.run_key(summary["method"], summary["budget_name"], summary["seed"])
         write_trials(result["trials"], int(summary["demo_steps"]), data / "trials" / f"{key}.csv")
+        (data / "exposure").mkdir(parents=True, exist_ok=True)
+        with replacing(data / "exposure" / f"{key}.csv") as temporary:
+            write_exposure_csv([row_from_dict(row) for row in result["exposure"]], temporary)
         row = {k: str(v) for k, v in B.run_row(summary, result["trials"], references).items()}
         rows[(row["algorithm"], row["budget"], row["seed"])] = row
     order = {name: i for i, name in enumerate(B.METHODS)}

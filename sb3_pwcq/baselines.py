@@ -61,9 +61,11 @@ from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
 from sb3_pwcq import stats
+from sb3_pwcq.callbacks import ExposureMonitor
 from sb3_pwcq.demonstrations import Demonstrations
+from sb3_pwcq.exposure import EpisodeExposure, summary_columns
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
-from sb3_pwcq.scaleout import write_text_atomically
+from sb3_pwcq.scaleout import software_stack, write_text_atomically
 from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, PolarFeatures, scale_observation
 
 KICKOFF = "OmniRobotKickoff-v0"  #: the paper's task, discrete actions (DQN, PWC-DQN, the recording)
@@ -459,6 +461,7 @@ class Run:
     learn_seconds: float  #: of which learning and trials (not the recording, not checkpoints)
     resumed: int  #: how many times it continued from a checkpoint
     policy_sha256: str = ""  #: of the final policy's parameters: equal runs end with equal networks
+    exposure: list[EpisodeExposure] = field(default_factory=list)  #: every on-line episode's (ExposureMonitor)
 
     @property
     def env_steps(self) -> int:
@@ -477,6 +480,8 @@ class Run:
             "env_steps_per_second": done / self.learn_seconds if self.learn_seconds > 0 else None,
             "resumed": self.resumed,
             "policy_sha256": self.policy_sha256,
+            **summary_columns(self.exposure),
+            "stack": software_stack(),
         }
 
 
@@ -510,15 +515,18 @@ def run(
         commands = as_box_commands(demos, env) if demos is not None else None
         model = build_model(method, env, spec.seed, kwargs, commands)
         protocol = BudgetedTrials(spec.budget, demo_steps, on_trial=on_trial)
+        monitor = ExposureMonitor(protocol)
         before = (0.0, 0.0, 0)
     else:
-        model, protocol, before = saved.restore(method, env, spec, demo_steps, on_trial)
+        model, protocol, monitor, before = saved.restore(method, env, spec, demo_steps, on_trial)
     if folder is not None and checkpoint_every and method.off_policy:
         writer = Checkpoint.writer(Path(folder), start, before, interrupt_after_checkpoints)
         protocol.checkpoint_every, protocol.on_checkpoint = checkpoint_every, writer
     learn_start = time.perf_counter()
     try:
-        model.learn(learning_budget - model.num_timesteps, callback=protocol, reset_num_timesteps=saved is None)
+        model.learn(
+            learning_budget - model.num_timesteps, callback=[monitor, protocol], reset_num_timesteps=saved is None
+        )
     finally:  # pruned, interrupted or done: the pybullet client goes
         model.get_env().close()
     learn_seconds = time.perf_counter() - learn_start
@@ -534,6 +542,7 @@ def run(
         learn_seconds=before[1] + learn_seconds,
         resumed=before[2] + (saved is not None),
         policy_sha256=parameters_sha256(model),
+        exposure=list(monitor.rows),
     )
 
 
@@ -618,6 +627,7 @@ class Checkpoint:
             "learning_episodes": protocol.learning_episodes,
             "trials": [t.as_row() for t in protocol.trials],
             "trial_steps": protocol.trial_steps,
+            "exposure": [observer.state() for observer in protocol.observers],
             "env_before_reset": env.get_wrapper_attr("before_reset"),
             "action_space": model.action_space.np_random.bit_generator.state,
             "python_random": _python_state(random.getstate()),
@@ -638,9 +648,9 @@ class Checkpoint:
         spec: RunSpec,
         demo_steps: int,
         on_trial: Callable[[BudgetedTrials], None] | None,
-    ) -> tuple[BaseAlgorithm, BudgetedTrials, tuple[float, float, int]]:
-        """The model (with its replay buffer), the protocol and every random stream as they were at the
-        checkpoint; the gradient steps the interrupted rollout had still to take are taken."""
+    ) -> tuple[BaseAlgorithm, BudgetedTrials, ExposureMonitor, tuple[float, float, int]]:
+        """The model (with its replay buffer), the protocol, its exposure monitor and every random stream as they
+        were at the checkpoint; the gradient steps the interrupted rollout had still to take are taken."""
         from sb3_pwcq.experiment import trial_from_row
 
         state = json.loads((self.folder / "state.json").read_text())
@@ -666,7 +676,10 @@ class Checkpoint:
         protocol.trials = [trial_from_row({k: str(v) for k, v in row.items()}) for row in state["trials"]]
         protocol.trial_steps = state["trial_steps"]
         protocol.last_checkpoint = state["num_timesteps"]
-        return model, protocol, (state["wall_seconds"], state["learn_seconds"], state["resumed"])
+        monitor = ExposureMonitor(protocol)
+        for observer_state in state.get("exposure", []):
+            monitor.restore(observer_state)
+        return model, protocol, monitor, (state["wall_seconds"], state["learn_seconds"], state["resumed"])
 
 
 def _own_stream(model: BaseAlgorithm) -> np.random.Generator | None:
@@ -742,6 +755,7 @@ def run_row(summary: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], ref
         "env_steps_per_second": round(float(summary["env_steps_per_second"] or 0.0), 1),
         "resumed": summary.get("resumed", 0),
         "hyperparameters": summary.get("source", ""),
+        **{name: summary.get(name, "") for name in EXPOSURE_FIELDS},
     }
 
 
@@ -764,6 +778,9 @@ RUN_FIELDS = [
     "resumed",
     "hyperparameters",
 ]
+#: runs.csv's exposure columns (:func:`sb3_pwcq.exposure.summary_columns`) and the software the run ran on
+EXPOSURE_FIELDS = [*summary_columns([]), "stack"]
+RUN_FIELDS += EXPOSURE_FIELDS
 
 
 # ----------------------------------------------------------------------------------------------- tuned values

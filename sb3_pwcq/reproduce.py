@@ -217,11 +217,12 @@ def run_identity(job: Job) -> dict[str, Any]:
     """What a finished run must share with a job to be reused: its config and the preset values it ran with."""
     config = job["config"]
     preset = load_preset(config["env_id"]).hyperparameters_for(config["algo"])
-    return {**config, "preset": preset, "counts": "trials, exposure"}  # a record without exposure runs again
+    return {**config, "preset": preset, "counts": "trials; exposure"}  # a record without exposure runs again
 
 
 class RunStore(ResultStore):
-    """Finished runs: the trials in ``OUT/runs/<key>.csv``, the rest of the run's dict in its record.
+    """Finished runs: the trials in ``OUT/runs/<key>.csv``, the exposure of its on-line episodes in
+    ``OUT/exposure/<key>.csv``, the rest of the run's dict in its record.
 
     A run is reused only if its whole :class:`TwoPhaseConfig` (algorithm, env, seed, demo episodes,
     episodes, exploitation period, hyperparameters) is the same, and so are the env preset's values that
@@ -231,7 +232,7 @@ class RunStore(ResultStore):
 
     def __init__(self, out: Path) -> None:
         super().__init__(out / "records" / "runs", key=run_key, config=run_identity)
-        self.runs = out / "runs"
+        self.runs, self.exposure = out / "runs", out / "exposure"
 
     def write(self, job: Job, run: dict[str, Any]) -> tuple[dict[str, Any], list[Path]]:
         path = self.runs / f"{run_key(job)}.csv"
@@ -239,14 +240,15 @@ class RunStore(ResultStore):
             writer = csv.DictWriter(handle, fieldnames=TRIAL_FIELDS)
             writer.writeheader()
             writer.writerows(run["trials"])
-        exposure = self.runs / f"{run_key(job)}-exposure.csv"
+        exposure = self.exposure / f"{run_key(job)}.csv"
+        exposure.parent.mkdir(parents=True, exist_ok=True)
         with replacing(exposure) as temporary:
             write_exposure_csv([row_from_dict(row) for row in run["exposure"]], temporary)
         return {name: value for name, value in run.items() if name not in ("trials", "exposure")}, [path, exposure]
 
     def read(self, job: Job, stored: dict[str, Any]) -> dict[str, Any]:
         trials = read_trials_csv(self.runs / f"{run_key(job)}.csv")
-        exposure = read_exposure_csv(self.runs / f"{run_key(job)}-exposure.csv")
+        exposure = read_exposure_csv(self.exposure / f"{run_key(job)}.csv")
         return {**stored, "trials": [trial.as_row() for trial in trials], "exposure": [r.as_row() for r in exposure]}
 
     def describe(self, job: Job) -> str:

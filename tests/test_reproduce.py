@@ -249,7 +249,11 @@ def test_an_interrupted_grid_resumes_to_the_same_csvs(tmp_path, monkeypatch) -> 
     main([*IN_PROCESS, "--out", str(resumed)])
     assert counted.calls == {("run_two_phase", "q", 0): 1} and csv_bytes(resumed) == csv_bytes(whole)
     changed = {name for name, mtime in mtimes(resumed).items() if before.get(name) != mtime}
-    assert changed == {"runs/q-OmniRobotGoToBall-v0-s0.csv", "records/runs/q-OmniRobotGoToBall-v0-s0.json"}
+    assert changed == {
+        "runs/q-OmniRobotGoToBall-v0-s0.csv",
+        "exposure/q-OmniRobotGoToBall-v0-s0.csv",  # the run's exposure, written again with it (the same bytes)
+        "records/runs/q-OmniRobotGoToBall-v0-s0.json",
+    }
 
 
 def test_a_run_whose_config_changed_runs_again(tmp_path, monkeypatch) -> None:
