@@ -172,6 +172,8 @@ def run_all(specs: Sequence[B.RunSpec], args: argparse.Namespace) -> list[Any]:
     print(f"{len(jobs)} runs on {args.workers} workers (os.nice {os.nice(0)}); out {args.out}, data {args.data}")
     with Grid("local", args.workers, show_progress=not args.no_progress) as grid:
         results = store.map(grid, run_job, jobs, "baseline runs")
+    # every run of the command into --data, those read back too (each finished one was published as it ended)
+    publish([r for r in results if not isinstance(r, JobFailure)], args.data)
     failures = [r for r in results if isinstance(r, JobFailure)]
     for failure in failures:
         print(f"failed: {failure.job}: {failure.error} (rerun the same command to retry it)")
@@ -188,9 +190,10 @@ def publish(results: Iterable[dict[str, Any]], data: Path) -> None:
         summary = result["summary"]
         key = B.run_key(summary["method"], summary["budget_name"], summary["seed"])
         write_trials(result["trials"], int(summary["demo_steps"]), data / "trials" / f"{key}.csv")
-        (data / "exposure").mkdir(parents=True, exist_ok=True)
-        with replacing(data / "exposure" / f"{key}.csv") as temporary:
-            write_exposure_csv([row_from_dict(row) for row in result["exposure"]], temporary)
+        if "exposure" in result:  # a run counted before exposure was has none
+            (data / "exposure").mkdir(parents=True, exist_ok=True)
+            with replacing(data / "exposure" / f"{key}.csv") as temporary:
+                write_exposure_csv([row_from_dict(row) for row in result["exposure"]], temporary)
         row = {k: str(v) for k, v in B.run_row(summary, result["trials"], references).items()}
         rows[(row["algorithm"], row["budget"], row["seed"])] = row
     order = {name: i for i, name in enumerate(B.METHODS)}
@@ -380,6 +383,29 @@ def baselines_table(data: Path) -> str:
         source = tuned_cell(method, rows)
         lines.append("| " + " | ".join([label, budget_name, count, *cells, source]) + " |")
     return "\n".join(lines) + "\n"
+
+
+#: the README's short form of the table: these of its columns
+HEADLINE = [
+    "method",
+    "budget",
+    "runs",
+    "last-10 IQM [95 % CI]",
+    "late trials at 200",
+    "P(PWC-Q_LB better): last-10 steps",
+]
+
+
+def headline_table(data: Path) -> str:
+    """``fair-fight.md``, the README's: :func:`baselines_table`'s rows with :data:`HEADLINE`'s columns only."""
+    lines = baselines_table(data).splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| method |"))
+    keep = [HEADER.index(name) for name in HEADLINE]
+    out = ["| " + " | ".join(HEADLINE) + " |", "|---|---|---|---:|---:|---:|"]
+    for line in lines[start + 2 :]:
+        cells = [cell.strip() for cell in line.strip("|").split(" | ")]
+        out.append("| " + " | ".join(cells[i] for i in keep) + " |")
+    return "\n".join(out) + "\n"
 
 
 def stats_note() -> str:

@@ -6,8 +6,9 @@ The data are the committed runs' on-line episodes (every learning episode and ev
 
 - the grid: ``docs/results/data/figure2-kickoff/exposure.csv`` (``sb3-pwcq reproduce --out results/figure2``,
   five algorithms × seeds 0-19 on both kick-off ids);
-- the fair fight: ``docs/results/data/baselines/exposure/<method>-1x-s<seed>.csv``
-  (``python benchmarks/baselines.py run --methods ... --budgets 1x``);
+- the fair fight: ``docs/results/data/baselines-exposure/exposure/<method>-1x-s<seed>.csv`` (``python
+  benchmarks/baselines.py run --methods ... --budgets 1x --data docs/results/data/baselines-exposure``: the
+  committed fair-fight runs were made on another machine and do not reproduce here trial for trial);
 - the controllers: ``docs/results/data/exposure-references.json`` (``benchmarks/exposure_references.py``).
 
 Per run, over its whole on-line phase: episodes at the 200-step limit, hard touches per 100 episodes and per
@@ -43,6 +44,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "data"
 FIGURE = ROOT / "benchmarks" / "figures" / "exposure.png"
 REFERENCE = "pwcqlb"  #: the learner every other is compared with
+#: the fair fight's runs made with exposure counted (on this project's current machine: they part from the committed
+#: fair-fight runs, made on another, at trial 2 or 3; docs/exposure.md)
+DEEP_DATA = "baselines-exposure"
 DEEP_LABELS = {"ppo": "PPO", "dqn": "DQN", "sac": "SAC", "sac_demos": "SAC + recording"}
 CONTROLLER_LABELS = {"SuboptimalController": "sub-optimal controller", "ExpertController": "expert controller"}
 Runs = list[list[EpisodeExposure]]
@@ -67,7 +71,7 @@ def grid_runs(data: Path, env_id: str) -> dict[str, Runs]:
 
 def deep_runs(data: Path, budget: str = "1x") -> dict[str, Runs]:
     """The fair fight's runs at ``budget`` that were made with exposure, by method."""
-    folder = data / "baselines" / "exposure"
+    folder = data / DEEP_DATA / "exposure"
     found: dict[str, Runs] = {}
     for method in DEEP_LABELS:
         paths = sorted(folder.glob(f"{method}-{budget}-s*.csv"), key=lambda p: int(p.stem.rpartition("-s")[2]))
@@ -211,11 +215,12 @@ def plot(data: Path, path: Path) -> Path:
             low, high = np.percentile(curves, [25, 75], axis=0)
             (line,) = axis.plot(grid, mean, label=f"{label} ({len(runs)} runs)")
             axis.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
-        axis.set_title(f"cumulative {title}: mean, quartiles over runs")
+        axis.set_title(f"{title}, cumulative")
+        axis.set_ylabel("mean over runs (band: quartiles)")
         axis.set_xlabel("on-line env steps (learning and trials)")
         axis.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    figure.suptitle("What the robot goes through while it learns, OmniRobotKickoff-v0 (and its continuous twin)")
+    figure.suptitle("What the robot goes through while it learns: OmniRobotKickoff-v0 (the deep learners: its twins)")
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=100)

@@ -31,7 +31,7 @@ GATE_SLACK_M = 0.03
 
 class ExposureMeter:
     """Measures one env's exposure, step by step: :meth:`start` at a reset, :meth:`watch` before a step's
-    substeps, :meth:`before_substep` / :meth:`after_substep` around each substep of a watched step, and
+    substeps, :meth:`after_substep` after each substep of a watched step while it asks for more, and
     :meth:`report` after the step.
 
     :param physics: the env's world (every pybullet call goes through it)
@@ -53,7 +53,7 @@ class ExposureMeter:
         self._watch_ball = self._watch_boards = False
         self._ball_touch = self._wall_touch = False
         self._touch_speed = 0.0
-        self._robot_velocity = self._ball_velocity = (0.0, 0.0)
+        self._ball_velocity = (0.0, 0.0)  # before the coming substep
 
     def start(self, robot_xy: tuple[float, float]) -> None:
         """A new episode from ``robot_xy`` (m), the ball at rest."""
@@ -72,6 +72,7 @@ class ExposureMeter:
         reach = robot_speed * self.control_dt + GATE_SLACK_M
         x, y, _ = pose
         ball_reach = reach
+        self._ball_velocity = (0.0, 0.0)
         if self._ball_moves:
             vx, vy = self._ball_velocity = self.physics.ball_velocity()
             ball_reach += math.hypot(vx, vy) * self.control_dt
@@ -79,24 +80,24 @@ class ExposureMeter:
         self._watch_boards = min(self._boards[0] - abs(x), self._boards[1] - abs(y)) <= reach
         return self._watch_ball or self._watch_boards
 
-    def before_substep(self, robot_velocity: tuple[float, float, float]) -> None:
-        """The robot's world-frame velocity imposed for the coming substep (and the ball's, while untouched)."""
-        if self._watch_ball and not self._ball_touch:
-            self._robot_velocity = (robot_velocity[0], robot_velocity[1])
-            self._ball_velocity = self.physics.ball_velocity() if self._ball_moves else (0.0, 0.0)
-
-    def after_substep(self) -> None:
-        """Look for the watched contacts of the substep just taken."""
+    def after_substep(self, robot_velocity: tuple[float, float, float]) -> bool:
+        """Look for the watched contacts of the substep just taken with the robot's world-frame
+        ``robot_velocity``; returns whether anything is still to be looked for in this step (else the env stops
+        calling)."""
         physics = self.physics
         if self._watch_ball and not self._ball_touch:
             normal = physics.touch_normal(physics.robot, physics.ball)
             if normal is not None:
-                self._ball_touch = self._ball_moves = True
-                # pybullet's normal points from the ball to the robot: closing speed along robot → ball
-                (rx, ry), (bx, by) = self._robot_velocity, self._ball_velocity
+                # pybullet's normal points from the ball to the robot; the ball's velocity is the one before this
+                # substep (it rests until first touched)
+                (bx, by), rx, ry = self._ball_velocity, robot_velocity[0], robot_velocity[1]
                 self._touch_speed = max(0.0, (bx - rx) * normal[0] + (by - ry) * normal[1])
+                self._ball_touch = self._ball_moves = True
+            elif self._ball_moves:
+                self._ball_velocity = physics.ball_velocity()  # for the next substep
         if self._watch_boards and not self._wall_touch:
             self._wall_touch = physics.touch_normal(physics.robot, physics.walls) is not None
+        return (self._watch_ball and not self._ball_touch) or (self._watch_boards and not self._wall_touch)
 
     def report(self, pose: tuple[float, float, float]) -> dict[str, Any]:
         """The step's ``info["exposure"]``, from the robot's pose at the step's end."""

@@ -258,12 +258,10 @@ class OmniRobotGoToBallEnv(gym.Env):
             # it by the heading of this substep (integrated, saving a pose query per substep)
             c, s = cos(yaw), sin(yaw)
             linear = (c * vx - s * vy, s * vx + c * vy, 0.0)
-            if watching:
-                meter.before_substep(linear)
             set_velocity(body, linear, (0.0, 0.0, w))
             step()
             if watching:
-                meter.after_substep()
+                watching = meter.after_substep(linear)
             yaw += w * dt
         obs, info = self._observe(n3, n4)
         reward, terminated = self.task.reward(obs)
