@@ -196,7 +196,10 @@ class ExposureMonitor(BaseCallback):
     def _finish(self, info: Mapping[str, Any], kind: str) -> None:
         assert self._counter is not None
         at_limit = bool(info.get("TimeLimit.truncated", False))
-        success = episode_success(info, lambda name: self.training_env.get_attr(name, indices=[0])[0], None)
+        final = info.get("terminal_observation")  # what an env's own goal test reads (FrozenLake's map)
+        success = None
+        if info.get("is_success") is not None or final is not None:
+            success = episode_success(info, lambda name: self.training_env.get_attr(name, indices=[0])[0], final)
         row = self._counter.finish(len(self.rows) + 1, kind, at_limit, success, self.env_steps)
         self.rows.append(row)
         self._counter = None

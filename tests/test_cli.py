@@ -466,10 +466,12 @@ def test_the_summary_table_of_seven_trials(tmp_path) -> None:
         reference_steps={},
         total_env_steps=70,
         wall_seconds=1.0,
+        exposure=[],
     )
     console = Console(width=120, record=True)
     console.print(cli_module.summary_table(result))
     text = console.export_text()
+    assert "exposure: no on-line episode" in text
     assert re.search(r"first 3 │\s+3 │\s+20.0 │\s+0%", text)
     assert re.search(r"middle 2 │\s+2 │\s+45.0 │\s+0%", text)
     assert re.search(r"last 2 │\s+2 │\s+65.0 │\s+100%", text)
