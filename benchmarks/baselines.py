@@ -62,6 +62,9 @@ from sb3_pwcq.scaleout import Grid, Job, JobFailure, ResultStore, replacing, sof
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "data"  #: the docs' data folder (the grid's data and ours)
 OURS = "baselines"  #: our folder in it
+#: the 1x runs made again on this project's current machine with exposure counted (docs/exposure.md): they part
+#: from the committed runs, made on another machine, so they are published beside them
+HERE = "baselines-exposure"
 FIGURE = ROOT / "benchmarks" / "figures" / "baselines.png"
 TABLE = "deep-baselines.md"
 TRIAL_FIELDS = [*ExploitationTrial.__dataclass_fields__, "env_steps"]
@@ -356,11 +359,11 @@ HEADER = [
 ]
 
 
-def baselines_table(data: Path) -> str:
-    """``deep-baselines.md``: each method × budget of ``baselines/runs.csv`` beside PWC-Q_LB's reported runs."""
+def baselines_table(data: Path, folder: str = OURS) -> str:
+    """``deep-baselines.md``: each method × budget of ``<folder>/runs.csv`` beside PWC-Q_LB's reported runs."""
     references = B.grid_references(data)
     budget = B.budget_steps(data)
-    rows = read_runs(data / OURS)
+    rows = read_runs(data / folder)
     pwcqlb = grid_rows(data)
     pwc_scores = scores(pwcqlb)
     lines = [
@@ -375,7 +378,7 @@ def baselines_table(data: Path) -> str:
     ]
     pwc = ["PWC-Q_LB (tabular, 60 demonstrations)", "own", f"{len(pwcqlb)} (seeds 0–19)"]
     lines.append("| " + " | ".join([*pwc, *row_cells(pwcqlb, None, references), "the preset"]) + " |")
-    for (method, budget_name), runs in grouped(rows, data).items():
+    for (method, budget_name), runs in grouped(rows, data, folder).items():
         planned_runs = B.PLAN.get((method, budget_name))
         count = f"{len(runs)} of {planned_runs} seeds" if planned_runs else f"{len(runs)} seeds"
         label = B.METHODS[method].label if method in B.METHODS else method
@@ -383,6 +386,11 @@ def baselines_table(data: Path) -> str:
         source = tuned_cell(method, rows)
         lines.append("| " + " | ".join([label, budget_name, count, *cells, source]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def rerun_table(data: Path) -> str:
+    """``deep-baselines-here.md``: :func:`baselines_table` of the 1x runs made again here (:data:`HERE`)."""
+    return baselines_table(data, HERE)
 
 
 #: the README's short form of the table: these of its columns
@@ -420,11 +428,13 @@ def stats_note() -> str:
     )
 
 
-def grouped(rows: Sequence[dict[str, str]], data: Path) -> dict[tuple[str, str], list[dict[str, Any]]]:
+def grouped(
+    rows: Sequence[dict[str, str]], data: Path, folder: str = OURS
+) -> dict[tuple[str, str], list[dict[str, Any]]]:
     """The planned rows first (empty ones too: "0 of N seeds"), then any other method × budget with runs."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {key: [] for key in B.PLAN}
     for row in rows:
-        trials = read_run_trials(data / OURS, row)
+        trials = read_run_trials(data / folder, row)
         if trials:  # a run too short for a trial has no score
             run = {"seed": int(row["seed"]), "trials": trials, "demo_steps": int(row["demo_steps"])}
             run["env_steps"] = int(row["env_steps"])
