@@ -17,13 +17,10 @@ from __future__ import annotations
 import functools
 import inspect
 import io
-import json
 import pathlib
-import re
 import sys
 import time
 import warnings
-import zipfile
 from collections.abc import Callable, Iterable
 from typing import Any, ClassVar, TypeVar
 
@@ -33,7 +30,6 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import LinearSchedule, configure_logger, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
@@ -46,6 +42,8 @@ from sb3_pwcq.policies import TabularPolicy
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.random_stream import RandomStream
 from sb3_pwcq.rules import MinimaxRule, StandardRule, UpdateRule
+from sb3_pwcq.saving import RUN_BOOKKEEPING as SB3_RUN_BOOKKEEPING
+from sb3_pwcq.saving import save_model
 from sb3_pwcq.vec_env import ArrayCopyDummyVecEnv, copy_infos, vectorize
 from sb3_pwcq.wrappers import ControlPeriod
 
@@ -53,13 +51,10 @@ SelfTabularAlgorithm = TypeVar("SelfTabularAlgorithm", bound="TabularAlgorithm")
 
 #: the env hook: ``env.unwrapped.pwcq_defaults`` may hold any of these keys
 HOOK_KEYS = ("bins", "circular_actions", "max_reward")
-#: attributes that describe one ``learn()`` call, not the model: not saved (see :meth:`TabularAlgorithm.save`).
-#: SB3 rebuilds each of them when ``learn()`` starts; the episode windows start empty after a load.
+#: attributes that describe one ``learn()`` call, not the model: not saved (see :meth:`TabularAlgorithm.save`):
+#: SB3's (:data:`sb3_pwcq.saving.RUN_BOOKKEEPING`) and this class's log window and accumulators.
 RUN_BOOKKEEPING = (
-    "start_time",
-    "_num_timesteps_at_start",
-    "ep_info_buffer",  # Monitor's episode records carry wall-clock times
-    "ep_success_buffer",
+    *SB3_RUN_BOOKKEEPING,
     "_episodes_at_last_dump",
     "_log_updates",
     "_log_td_sum",
@@ -68,8 +63,6 @@ RUN_BOOKKEEPING = (
     "_log_hold_steps",
     "_step_periods",  # the env's control periods, read when learn() starts
 )
-#: the date every entry of a saved model carries (ZIP's earliest), so that saving is reproducible
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def _remember_explicit_arguments(init: Callable[..., None]) -> Callable[..., None]:
@@ -409,18 +402,11 @@ class TabularAlgorithm(BaseAlgorithm):
         include: Iterable[str] | None = None,
     ) -> None:
         """SB3's ``save``, reproducibly: the same model gives the same bytes, whenever and in whichever process
-        it is saved. The archive is canonical (:func:`_canonical_archive`), and what only describes one ``learn()`` call
-        (:data:`RUN_BOOKKEEPING`: its wall clock, the log window, the log accumulators) is left out, so a run
-        resumed from a checkpoint saves the very bytes the uninterrupted run saves."""
+        it is saved (:func:`sb3_pwcq.saving.save_model`: the archive canonical), and what only describes one
+        ``learn()`` call (:data:`RUN_BOOKKEEPING`: its wall clock, the log window, the log accumulators) is left
+        out, so a run resumed from a checkpoint saves the very bytes the uninterrupted run saves."""
         self._rng_state = self._rng.bit_generator.state
-        archive = io.BytesIO()
-        super().save(archive, exclude, include)
-        file = open_path(path, "w", verbose=0, suffix="zip")
-        try:
-            file.write(_canonical_archive(archive.getvalue()))
-        finally:
-            if isinstance(path, str | pathlib.Path):
-                file.close()
+        save_model(self, path, exclude, include)
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
@@ -937,34 +923,3 @@ def _env_id(env: Any) -> str | None:
     except AttributeError:
         return None
     return spec.id if spec is not None else None
-
-
-def _canonical_archive(archive: bytes) -> bytes:
-    """SB3's zip ``archive`` made canonical: every entry dated :data:`ZIP_DATE` (SB3 stamps some with the time
-    of saving), and the ``data`` entry's JSON with sorted keys (SB3 writes the model's attributes in the order
-    they were set, which a loaded model does not repeat) and without memory addresses (see
-    :func:`_without_addresses`); names, order of entries and contents are kept."""
-    out = io.BytesIO()
-    with zipfile.ZipFile(io.BytesIO(archive)) as source, zipfile.ZipFile(out, "w") as target:
-        for info in source.infolist():
-            content = source.read(info.filename)
-            if info.filename == "data":  # SB3's own layout (indent 4), keys sorted
-                content = json.dumps(_without_addresses(json.loads(content)), indent=4, sort_keys=True).encode()
-            fixed = zipfile.ZipInfo(info.filename, ZIP_DATE)
-            fixed.compress_type, fixed.external_attr = info.compress_type, info.external_attr
-            target.writestr(fixed, content)
-    return out.getvalue()
-
-
-_ADDRESS = re.compile(r" at 0x[0-9a-f]+>")
-
-
-def _without_addresses(data: Any) -> Any:
-    """SB3's JSON of the saved attributes without memory addresses: beside each cloudpickled object (its
-    ``:serialized:`` entry, the only one SB3 reads back) it writes the ``repr`` of the object's attributes for
-    a human reader, and a ``repr`` such as ``<function f at 0x7f...>`` changes from process to process."""
-    if isinstance(data, dict):
-        return {key: _without_addresses(value) for key, value in data.items()}
-    if isinstance(data, list):
-        return [_without_addresses(value) for value in data]
-    return _ADDRESS.sub(">", data) if isinstance(data, str) else data
