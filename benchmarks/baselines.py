@@ -19,7 +19,7 @@ without one is refused, unless ``--untuned`` (SB3's defaults; its data then go t
 
 Resumable, and nothing finished is lost: each run's record and trials CSV (``OUT/records/``, ``OUT/runs/``) are
 written when it finishes, and a rerun with the same ``--out`` skips what finished with the same config
-(:class:`~sb3_pwcq.scaleout.ResultStore`); an off-policy run also checkpoints every ``--checkpoint-every`` env
+(:class:`~sb3_pwcq.scaleout.ResultStore`); a run also checkpoints every ``--checkpoint-every`` env
 steps into ``OUT/work/<run>/`` and a rerun continues it from there, bit-identical to an uninterrupted run.
 Stop it with Ctrl-C (or kill it) at any time. Each finished run is published at once into ``--data``
 (``docs/results/data/baselines/``): its row of ``runs.csv`` and its ``trials/<run>.csv`` (one row per

@@ -26,13 +26,11 @@ trials. 1× is the mean of that count over the reported PWC-Q_LB runs (seeds 0�
 ``demo_steps + learning steps + trial steps`` of each run); 10× is ten times that. A run stops at the first
 step where its count reaches the budget (a trial under way when it does finishes first).
 
-**Resuming**: an off-policy run (DQN, SAC, TD3, ``sac_demos``, PWC-DQN) can checkpoint every
-``checkpoint_every`` env steps at the first episode end after them (model, replay buffer with its recording, the
-protocol's counters, and every random stream: torch's, numpy's, Python's, the action space's and the env's as it
-was before its last reset), atomically, into its folder; :func:`run` continues from the latest checkpoint
-there. A resumed run is bit-identical to an uninterrupted one (``tests/test_baselines.py`` checks it) on the
-stationary robot; the non-stationary robot's battery is not restored. PPO runs are not checkpointed: its
-rollout would be cut at an episode end, and a 10× PPO run takes minutes.
+**One runner**: :func:`run` makes each run through :func:`sb3_pwcq.experiment.run_two_phase`, the one behind
+``sb3-pwcq train`` (:func:`run_config` says how a :class:`RunSpec` becomes its config), so its checkpoints are
+:mod:`sb3_pwcq.checkpoints`' (the model, its replay buffer or PPO's rollout in progress with its recording,
+the protocol's counters, every random stream and the robot's state between episodes): a run continues from
+the latest one in its folder, bit-identical to a run never stopped (``tests/test_baselines.py`` checks it).
 """
 
 from __future__ import annotations
@@ -40,33 +38,33 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import random
-import shutil
 import statistics
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
-import torch
+from gymnasium import spaces
 from stable_baselines3 import DQN, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
 from sb3_pwcq import stats
-from sb3_pwcq.callbacks import ExposureMonitor
 from sb3_pwcq.demonstrations import Demonstrations
 from sb3_pwcq.exposure import EpisodeExposure, summary_columns
-from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
+from sb3_pwcq.protocol import BudgetedTrials, ExploitationTrial, trial_x
 from sb3_pwcq.scaleout import software_stack, write_text_atomically
+from sb3_pwcq.stopping import OperatorStop
 from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, PolarFeatures, scale_observation
+
+if TYPE_CHECKING:
+    from sb3_pwcq.experiment import TwoPhaseConfig
+
+__all__ = ["BudgetedTrials", "trial_x"]  # the protocol's, kept importable from here
 
 KICKOFF = "OmniRobotKickoff-v0"  #: the paper's task, discrete actions (DQN, PWC-DQN, the recording)
 CONTINUOUS = "OmniRobotKickoffContinuous-v0"  #: the same task with a Box command (PPO, SAC, TD3)
@@ -97,6 +95,8 @@ class Method:
     :param space: the Optuna search space, ``[tune.space]`` entries (see :mod:`sb3_pwcq.tune`); ``net_arch``,
         ``log_std_init`` go into ``policy_kwargs``, ``action_noise_sigma`` becomes a ``NormalActionNoise``
     :param fixed: hyperparameters every run of it takes (not searched)
+    :param actions: the action spaces it learns in: ``"box"``, ``"discrete"`` (``Discrete``, or
+        ``MultiDiscrete`` flattened) or ``"any"`` of them
     """
 
     name: str
@@ -108,11 +108,13 @@ class Method:
     demonstrations: bool = False
     space: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     fixed: Mapping[str, Any] = field(default_factory=dict)
+    actions: str = "box"
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
-        from sb3_pwcq.deep import PWCDQN, DemoSAC
+        from sb3_pwcq.deep import PWCDQN, DemoSAC, DemoTD3
 
-        return {"ppo": PPO, "sac": SAC, "td3": TD3, "dqn": DQN, "pwc_dqn": PWCDQN, "sac_demos": DemoSAC}[self.algorithm]
+        classes = {"ppo": PPO, "sac": SAC, "td3": TD3, "dqn": DQN, "pwc_dqn": PWCDQN}
+        return {**classes, "sac_demos": DemoSAC, "td3_demos": DemoTD3}[self.algorithm]
 
     @property
     def off_policy(self) -> bool:
@@ -142,6 +144,10 @@ DQN_SPACE = {
     "exploration_final_eps": {"low": 0.0, "high": 0.2},
     "net_arch": NETS,
 }
+TD3_SPACE = {
+    **{k: v for k, v in SAC_SPACE.items() if k != "gradient_steps"},
+    "action_noise_sigma": {"choices": [0.1, 0.2, 0.3, 0.5]},
+}
 #: every method, by its name
 METHODS: dict[str, Method] = {
     method.name: method
@@ -151,6 +157,7 @@ METHODS: dict[str, Method] = {
             "PPO",
             "ppo",
             CONTINUOUS,
+            actions="any",
             space={
                 "learning_rate": {"low": 1e-5, "high": 3e-3, "log": True},
                 "n_steps": {"choices": [256, 512, 1024, 2048]},
@@ -165,17 +172,8 @@ METHODS: dict[str, Method] = {
             },
         ),
         Method("sac", "SAC", "sac", CONTINUOUS, space=SAC_SPACE),
-        Method(
-            "td3",
-            "TD3",
-            "td3",
-            CONTINUOUS,
-            space={
-                **{k: v for k, v in SAC_SPACE.items() if k != "gradient_steps"},
-                "action_noise_sigma": {"choices": [0.1, 0.2, 0.3, 0.5]},
-            },
-        ),
-        Method("dqn", "DQN", "dqn", KICKOFF, flatten=True, space=DQN_SPACE),
+        Method("td3", "TD3", "td3", CONTINUOUS, space=TD3_SPACE),
+        Method("dqn", "DQN", "dqn", KICKOFF, flatten=True, space=DQN_SPACE, actions="discrete"),
         Method(
             "sac_demos",
             "SAC + recording (RLPD's recipe)",
@@ -186,7 +184,25 @@ METHODS: dict[str, Method] = {
             space={**SAC_SPACE, "gradient_steps": {"choices": [2, 4]}, "learning_starts": {"choices": [0, 1000, 5000]}},
             fixed={"demo_fraction": 0.5},
         ),
-        Method("pwc_dqn", "PWC-DQN", "pwc_dqn", KICKOFF, observation="scaled", flatten=True, space=DQN_SPACE),
+        Method(
+            "td3_demos",
+            "TD3 + recording",
+            "td3_demos",
+            CONTINUOUS,
+            demonstrations=True,
+            space={**TD3_SPACE, "learning_starts": {"choices": [0, 1000, 5000]}},
+            fixed={"demo_fraction": 0.5},
+        ),
+        Method(
+            "pwc_dqn",
+            "PWC-DQN",
+            "pwc_dqn",
+            KICKOFF,
+            observation="scaled",
+            flatten=True,
+            space=DQN_SPACE,
+            actions="discrete",
+        ),
     )
 }
 #: the bars: runs per method and budget the docs' table reports (issue 26)
@@ -200,38 +216,84 @@ PLAN: dict[tuple[str, str], int] = {
 }
 
 
-def make_env(method: Method) -> gym.Env:
-    """The method's robot: its registered id, the observation as it learns from it, flattened actions for DQN,
-    and :class:`RandomStateAtReset` outermost (what a resumed run needs to start its episode again)."""
-    env = gym.make(method.env_id)
-    env = PolarFeatures(env) if method.observation == "polar" else scale_observation(env)
-    if method.flatten:
-        env = FlattenMultiDiscreteAction(env)
-    return RandomStateAtReset(env)
+def make_env(method: Method, env_id: str | None = None, env_kwargs: Mapping[str, Any] | None = None) -> gym.Env:
+    """The method's robot (``env_id``, default its own), as it learns from it: the observation through
+    :class:`~sb3_pwcq.wrappers.PolarFeatures` (``"polar"``, where the observation is the robot's ``[distance,
+    angle]``; any other is left as it is) or rescaled to [-1, 1] (``"scaled"``), and ``MultiDiscrete`` actions
+    flattened for DQN.
+
+    :raises UnfitSpaces: if the env's action space is not one the method learns in (naming the twin that is)
+    """
+    env = gym.make(env_id or method.env_id, **(env_kwargs or {}))
+    try:
+        check_spaces(method, env)
+        if method.observation == "scaled":
+            env = scale_observation(env)
+        elif fits_polar(env.observation_space):
+            env = PolarFeatures(env)
+        if method.flatten and isinstance(env.action_space, spaces.MultiDiscrete):
+            env = FlattenMultiDiscreteAction(env)
+    except BaseException:
+        env.close()
+        raise
+    return env
 
 
-class RandomStateAtReset(gym.Wrapper):
-    """Keeps the env's random state as it was before its last reset (and its episode count), so that a resumed
-    run can reset it again to the very start it had (:func:`restore_reset`); changes nothing else."""
+class UnfitSpaces(ValueError):
+    """An env whose spaces a deep learner cannot learn in."""
 
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.before_reset: dict[str, Any] | None = None
 
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        raw = self.env.unwrapped
-        self.before_reset = {
-            "np_random": raw.np_random.bit_generator.state,
-            "episodes": getattr(raw, "episodes", None),
-        }
-        return self.env.reset(**kwargs)
+def fits_polar(space: spaces.Space) -> bool:
+    """Whether ``space`` is the robot's ``[distance, angle deg]`` (what :class:`PolarFeatures` takes)."""
+    try:
+        PolarFeatures.check_space(space)
+    except TypeError:
+        return False
+    return True
 
-    def restore_reset(self, saved: Mapping[str, Any]) -> None:
-        """Set the random state (and episode count) the env had before the reset to be made again."""
-        raw = self.env.unwrapped
-        raw.np_random.bit_generator.state = dict(saved["np_random"])
-        if saved.get("episodes") is not None:
-            raw.episodes = saved["episodes"]
+
+def check_spaces(method: Method, env: gym.Env) -> None:
+    """:raises UnfitSpaces: if ``env``'s action space is not one ``method`` learns in; the message names the
+    env's twin of the other action type where there is one."""
+    action_space = env.action_space
+    discrete = (spaces.Discrete, spaces.MultiDiscrete)
+    wanted = {"box": (spaces.Box,), "discrete": discrete, "any": (spaces.Box, *discrete)}[method.actions]
+    if isinstance(action_space, wanted) and (method.observation != "scaled" or _bounded_box(env.observation_space)):
+        return
+    env_id = env.spec.id if env.spec is not None else "this env"
+    if not isinstance(action_space, wanted):
+        kind = {"box": "continuous (Box)", "discrete": "discrete", "any": "Box or discrete"}[method.actions]
+        twin = action_twin(env_id)
+        hint = f": use its twin {twin}" if twin else ""
+        raise UnfitSpaces(f"{method.name} learns {kind} actions; {env_id} has {action_space}{hint}.")
+    raise UnfitSpaces(f"{method.name} needs a bounded Box observation; {env_id} has {env.observation_space}.")
+
+
+def _bounded_box(space: spaces.Space) -> bool:
+    return isinstance(space, spaces.Box) and bool(space.is_bounded("both"))
+
+
+def action_twin(env_id: str) -> str | None:
+    """The registered id of the same task with the other action type: ``OmniRobotKickoff-v0`` ↔
+    ``OmniRobotKickoffContinuous-v0`` (the name with or without ``Continuous`` before its version), or None."""
+    name, dash, version = env_id.rpartition("-v")
+    if not dash:
+        return None
+    twin = name.removesuffix("Continuous") if name.endswith("Continuous") else f"{name}Continuous"
+    candidate = f"{twin}-v{version}"
+    return candidate if candidate in gym.registry else None
+
+
+def controllers_env_id(env_id: str) -> str:
+    """The id whose preset's controllers (the demonstrator, the reference controllers) drive ``env_id``'s task:
+    ``env_id`` itself, or for a continuous-command id without them, its discrete twin (the same physics)."""
+    from sb3_pwcq.presets import load_preset
+
+    preset = load_preset(env_id)
+    twin = action_twin(env_id)
+    if preset.demonstration_controller is None and not preset.reference_controllers and twin is not None:
+        return twin
+    return env_id
 
 
 def model_kwargs(method: Method, hyperparameters: Mapping[str, Any], max_transitions: int) -> dict[str, Any]:
@@ -265,19 +327,98 @@ def pwc_bins(env: gym.Env) -> list[Any]:
 
 
 def build_model(
-    method: Method, env: gym.Env, seed: int, kwargs: Mapping[str, Any], demonstrations: Demonstrations | None = None
+    method: Method,
+    env: gym.Env,
+    seed: int,
+    kwargs: Mapping[str, Any],
+    demonstrations: Demonstrations | None = None,
+    tensorboard_log: str | None = None,
 ) -> BaseAlgorithm:
     """The method's model on ``env`` (``device="cpu"``: the nets are small; ``verbose=0``).
 
-    :param demonstrations: the recording (``sac_demos``), in the spaces of ``env.unwrapped``: the model converts
-        it through ``env``'s wrappers into its second buffer
+    :param demonstrations: the recording (``sac_demos``, ``td3_demos``), in the spaces of ``env.unwrapped``: the
+        model converts it through ``env``'s wrappers into its second buffer
+    :param tensorboard_log: SB3's ``tensorboard_log``
     """
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = {"tensorboard_log": tensorboard_log}
     if method.algorithm == "pwc_dqn":
         extra["bins"] = pwc_bins(env)
     if demonstrations is not None:
         extra["demonstrations"] = demonstrations
-    return method.algorithm_class()("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs, **extra)
+    model = method.algorithm_class()("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs, **extra)
+    # saved with it, as plain JSON: the class to load it with (load_learner), the wrappers to export it with
+    model.sb3_pwcq_learner = method.name
+    model.sb3_pwcq_wrappers = wrappers_record(env)
+    return model
+
+
+def wrappers_record(env: gym.Env) -> dict[str, Any]:
+    """What :func:`make_env` put between the robot and the learner, as JSON data (what
+    :func:`sb3_pwcq.network_policy.export_network` puts into an exported policy): the raw spaces, the
+    observation wrappers from the raw observation in, and the nvec of flattened actions (or None)."""
+    from gymnasium.wrappers import TransformObservation
+
+    from sb3_pwcq.demonstrations import space_to_json
+
+    observation: list[dict[str, Any]] = []
+    flatten = None
+    layer = env
+    while isinstance(layer, gym.Wrapper):
+        if isinstance(layer, PolarFeatures):
+            observation.append(layer.constants())
+        elif isinstance(layer, TransformObservation):
+            observation.append({"kind": "affine", **affine_constants(layer)})
+        elif isinstance(layer, FlattenMultiDiscreteAction):
+            flatten = layer.env.action_space.nvec.tolist()
+        layer = layer.env
+    raw = env.unwrapped
+    return {
+        "env_id": env.spec.id if env.spec is not None else None,
+        "observation_space": space_to_json(raw.observation_space),
+        "action_space": space_to_json(raw.action_space),
+        "observation": observation[::-1],
+        "flatten": flatten,
+    }
+
+
+def affine_constants(wrapper: Any) -> dict[str, list[float]]:
+    """The ``gradient`` and ``intercept`` of gymnasium's ``RescaleObservation`` (its transform is ``gradient *
+    obs + intercept``, their values held in the closure gymnasium 1.x builds).
+
+    :raises ValueError: for another transform (it cannot be exported)
+    """
+    function = wrapper.func
+    constants = dict(
+        zip(function.__code__.co_freevars, (c.cell_contents for c in function.__closure__ or ()), strict=True)
+    )
+    if set(constants) != {"gradient", "intercept"}:
+        raise ValueError(f"{type(wrapper).__name__}'s transform is not gymnasium's affine rescaling.")
+    return {name: np.asarray(value).tolist() for name, value in constants.items()}
+
+
+def tuned_hyperparameters(method: str, env_id: str) -> tuple[dict[str, Any], str]:
+    """The method's tuned values on the id they were tuned on (its YAML, :func:`read_tuned`), and where they
+    come from; elsewhere, or before any search, none (SB3's defaults), and the line that says so."""
+    record = read_tuned(method) if env_id == METHODS[method].env_id else None
+    if record is None:
+        where = f"tuned on {METHODS[method].env_id} only" if read_tuned(method) is not None else "not tuned yet"
+        return {}, f"untuned: SB3's defaults ({method} is {where})"
+    source = f"{hyperparams_file(method).name}: study {record['study']}, best of {record['trials']} trials"
+    return dict(record["hyperparameters"]), source
+
+
+def demonstrations_for(env: gym.Env, demonstrations: Demonstrations | None) -> Demonstrations | None:
+    """A recording in ``env.unwrapped``'s spaces: as it is, or, recorded on the discrete twin of a
+    continuous-command id, each action the box command that drives the robot the same way."""
+    if demonstrations is None or demonstrations.action_space == env.unwrapped.action_space:
+        return demonstrations
+    if isinstance(env.unwrapped.action_space, spaces.Box) and isinstance(
+        demonstrations.action_space, spaces.MultiDiscrete
+    ):
+        return as_box_commands(demonstrations, env)
+    raise ValueError(
+        f"the recording's actions ({demonstrations.action_space}) are not the env's ({env.unwrapped.action_space})."
+    )
 
 
 # ----------------------------------------------------------------------------------------------- the recording
@@ -332,77 +473,6 @@ def grid_references(data: Path) -> dict[str, float]:
     """The kick-off id's reference controllers' mean steps as the Figure 2 grid measured them
     (:func:`sb3_pwcq.experiment.reference_steps`, 20 episodes each)."""
     return json.loads((Path(data) / GRID_DATA / "references.json").read_text())[KICKOFF]
-
-
-# ----------------------------------------------------------------------------------------------- the protocol
-class BudgetedTrials(ExploitationTrials):
-    """The paper's protocol (a greedy trial every ``every`` learning episodes on the training env) that stops
-    learning once the robot's env steps — ``offset`` (the recording) + learning + trials — reach ``budget``.
-
-    :param budget: env steps the run may take
-    :param offset: env steps taken before learning (the recording's)
-    :param every: learning episodes between two trials
-    :param on_trial: called after each trial with this callback (e.g. to report to Optuna; it may raise)
-    :param checkpoint_every: env steps between two checkpoints (None: none); each is taken at the first episode
-        end of an off-policy model's rollout after them, by ``on_checkpoint``
-    :param on_checkpoint: called with this callback when a checkpoint is due
-    """
-
-    def __init__(
-        self,
-        budget: int,
-        offset: int = 0,
-        every: int = EVERY,
-        on_trial: Callable[[BudgetedTrials], None] | None = None,
-        checkpoint_every: int | None = None,
-        on_checkpoint: Callable[[BudgetedTrials], None] | None = None,
-    ) -> None:
-        super().__init__(every)
-        self.budget, self.offset = budget, offset
-        self.on_trial = on_trial
-        self.checkpoint_every, self.on_checkpoint = checkpoint_every, on_checkpoint
-        self.trial_steps = 0  #: env steps of the trials so far
-        self.last_checkpoint = 0  #: learning steps at the last checkpoint
-        self.learn_started = time.perf_counter()  #: when this learn() began (``_on_training_start``)
-
-    @property
-    def env_steps(self) -> int:
-        """Every env step the robot has taken: recording, learning, trials."""
-        return self.offset + self.model.num_timesteps + self.trial_steps
-
-    def _on_training_start(self) -> None:
-        self.learn_started = time.perf_counter()
-
-    def _on_step(self) -> bool:
-        trials = len(self.trials)
-        keep_going = super()._on_step()
-        if len(self.trials) > trials:
-            self.trial_steps += self.trials[-1].steps
-            if self.on_trial is not None:
-                self.on_trial(self)
-        return keep_going and self.env_steps < self.budget
-
-    def _on_rollout_end(self) -> None:
-        # an off-policy rollout ends before its gradient steps, with its last transition stored: at an episode
-        # end nothing of the env is left in flight but its fresh start, which RandomStateAtReset can redo
-        due = self.checkpoint_every and self.model.num_timesteps - self.last_checkpoint >= self.checkpoint_every
-        if due and self.on_checkpoint is not None and self.locals["dones"][0]:
-            self.on_checkpoint(self)
-            self.last_checkpoint = self.model.num_timesteps
-
-    def trial_env_steps(self) -> list[int]:
-        """Env steps the robot had taken when each trial began (recording and earlier trials included)."""
-        return trial_x(self.trials, self.offset)
-
-
-def trial_x(trials: Sequence[ExploitationTrial] | Sequence[Mapping[str, Any]], offset: int) -> list[int]:
-    """Env steps taken before each trial: ``offset`` + learning steps + the earlier trials' steps."""
-    rows = [t.as_row() if isinstance(t, ExploitationTrial) else t for t in trials]
-    before, xs = 0, []
-    for row in rows:
-        xs.append(offset + int(row["learning_timesteps"]) + before)
-        before += int(row["steps"])
-    return xs
 
 
 # ----------------------------------------------------------------------------------------------- one run
@@ -485,64 +555,69 @@ class Run:
         }
 
 
+def run_config(spec: RunSpec, checkpoint_every: int = 0) -> TwoPhaseConfig:
+    """The run as the one runner (:func:`sb3_pwcq.experiment.run_two_phase`) takes it: the method's env,
+    ``spec``'s hyperparameters in full, a trial every :data:`EVERY` learning episodes, and the budget, which
+    stops learning before any episode count could (``episodes`` is the budget: an episode takes a step at
+    least)."""
+    from sb3_pwcq.experiment import TwoPhaseConfig
+
+    method = METHODS[spec.method]
+    return TwoPhaseConfig(
+        algo=spec.method,
+        env_id=method.env_id,
+        seed=spec.seed,
+        demo_episodes=spec.demo_episodes if method.demonstrations else 0,
+        episodes=spec.budget,
+        exploit_every=EVERY,
+        hyperparameters=dict(spec.hyperparameters),
+        budget=spec.budget,
+        checkpoint_every=checkpoint_every,
+        tuned=False,
+    )
+
+
 def run(
     spec: RunSpec,
     folder: Path | None = None,
     checkpoint_every: int | None = None,
     on_trial: Callable[[BudgetedTrials], None] | None = None,
-    interrupt_after_checkpoints: int | None = None,
+    stop: OperatorStop | None = None,
 ) -> Run:
-    """One run of ``spec`` under the protocol, continuing from the latest checkpoint in ``folder`` if there is one.
+    """One run of ``spec`` through the one runner, continuing from the latest checkpoint in ``folder`` if
+    there is one (:mod:`sb3_pwcq.checkpoints`, as ``sb3-pwcq train --resume`` does).
 
-    :param folder: the run's working folder (checkpoints); None: no checkpoint
-    :param checkpoint_every: env steps between checkpoints (off-policy methods; None: none)
+    :param folder: the run's checkpoint folder; None: no checkpoint
+    :param checkpoint_every: learning env steps between checkpoints (None or 0: none)
     :param on_trial: called after each exploitation trial (Optuna's pruning)
-    :param interrupt_after_checkpoints: raise :class:`Interrupted` right after writing this many checkpoints
-        (what a kill leaves on disk; for tests)
+    :param stop: an operator stop (:class:`~sb3_pwcq.stopping.OperatorStop`; a test's e-stop)
+    :raises Interrupted: if ``stop`` ended the run (its checkpoints stay in ``folder``)
     """
-    torch.set_num_threads(1)  # two workers on two cores: more threads per worker only contend
-    start = time.perf_counter()
-    method = METHODS[spec.method]
-    demos = recording(spec.seed, spec.demo_episodes) if method.demonstrations else None
-    demo_steps = len(demos) if demos is not None else 0
-    learning_budget = spec.budget - demo_steps
-    if learning_budget <= 0:
-        raise ValueError(f"{spec.key}: the budget ({spec.budget}) does not outlast the recording ({demo_steps}).")
-    saved = Checkpoint.latest(folder) if folder is not None else None
-    env = make_env(method)
-    if saved is None:
-        kwargs = model_kwargs(method, spec.hyperparameters, learning_budget)
-        commands = as_box_commands(demos, env) if demos is not None else None
-        model = build_model(method, env, spec.seed, kwargs, commands)
-        protocol = BudgetedTrials(spec.budget, demo_steps, on_trial=on_trial)
-        monitor = ExposureMonitor(protocol)
-        before = (0.0, 0.0, 0)
+    from sb3_pwcq.checkpoints import RUN_FILE, remove_checkpoints
+    from sb3_pwcq.experiment import resume_two_phase, run_two_phase
+
+    checkpoints = Path(folder) if folder is not None and checkpoint_every else None
+    if checkpoints is not None and (checkpoints / RUN_FILE).exists():
+        result = resume_two_phase(checkpoints, references={}, stop=stop, on_trial=on_trial)
     else:
-        model, protocol, monitor, before = saved.restore(method, env, spec, demo_steps, on_trial)
-    if folder is not None and checkpoint_every and method.off_policy:
-        writer = Checkpoint.writer(Path(folder), start, before, interrupt_after_checkpoints)
-        protocol.checkpoint_every, protocol.on_checkpoint = checkpoint_every, writer
-    learn_start = time.perf_counter()
-    try:
-        model.learn(
-            learning_budget - model.num_timesteps, callback=[monitor, protocol], reset_num_timesteps=saved is None
-        )
-    finally:  # pruned, interrupted or done: the pybullet client goes
-        model.get_env().close()
-    learn_seconds = time.perf_counter() - learn_start
-    if folder is not None:
-        Checkpoint.clear(Path(folder))
+        config = run_config(spec, checkpoint_every or 0)
+        result = run_two_phase(config, references={}, checkpoints=checkpoints, stop=stop, on_trial=on_trial)
+    result.model.get_env().close()  # the pybullet client goes
+    if result.stopped is not None:
+        raise Interrupted(f"{spec.key}: stopped by {result.stopped}; its checkpoints are in {checkpoints}")
+    if checkpoints is not None:
+        remove_checkpoints(checkpoints)
     return Run(
         spec,
-        list(protocol.trials),
-        demo_steps,
-        model.num_timesteps,
-        protocol.trial_steps,
-        wall_seconds=before[0] + time.perf_counter() - start,
-        learn_seconds=before[1] + learn_seconds,
-        resumed=before[2] + (saved is not None),
-        policy_sha256=parameters_sha256(model),
-        exposure=list(monitor.rows),
+        list(result.trials),
+        result.demo_steps,
+        result.learning_steps,
+        result.trial_steps,
+        wall_seconds=result.wall_seconds,
+        learn_seconds=result.learn_seconds,
+        resumed=result.resumed,
+        policy_sha256=parameters_sha256(result.model),
+        exposure=list(result.exposure),
     )
 
 
@@ -555,158 +630,7 @@ def parameters_sha256(model: BaseAlgorithm) -> str:
 
 
 class Interrupted(RuntimeError):
-    """Raised by :func:`run` after the checkpoints it was asked to stop after (``interrupt_after_checkpoints``)."""
-
-
-@dataclass
-class Checkpoint:
-    """A run's state at an episode end, in ``folder/checkpoint-<learning steps>/``; ``folder/checkpoint.json``
-    names the latest complete one (written last, atomically: a checkpoint half written is never read).
-
-    Files: ``model.zip`` (SB3's save), ``replay_buffer.pkl`` (SB3's, with a recording's second buffer),
-    ``state.json`` (the protocol's counters and trials, the env's random state before its last reset, the action
-    space's, Python's, the wall time so far), ``rng.npz`` (torch's and numpy's global random states).
-    """
-
-    folder: Path
-
-    POINTER = "checkpoint.json"
-
-    @classmethod
-    def latest(cls, folder: Path) -> Checkpoint | None:
-        try:
-            name = json.loads((Path(folder) / cls.POINTER).read_text())["latest"]
-        except (OSError, ValueError, KeyError):
-            return None
-        return cls(Path(folder) / name)
-
-    @classmethod
-    def clear(cls, folder: Path) -> None:
-        """Remove every checkpoint of a finished run."""
-        (folder / cls.POINTER).unlink(missing_ok=True)
-        for old in folder.glob("checkpoint-*"):
-            shutil.rmtree(old, ignore_errors=True)
-
-    @classmethod
-    def writer(
-        cls, folder: Path, start: float, before: tuple[float, float, int], stop_after: int | None
-    ) -> Callable[[BudgetedTrials], None]:
-        """``on_checkpoint`` for :class:`BudgetedTrials`: writes one, then drops the older ones."""
-        written = [0]
-
-        def write(protocol: BudgetedTrials) -> None:
-            wall = before[0] + time.perf_counter() - start
-            checkpoint = cls.save(folder, protocol, wall, before)
-            for old in folder.glob("checkpoint-*"):
-                if old != checkpoint.folder:
-                    shutil.rmtree(old, ignore_errors=True)
-            written[0] += 1
-            if stop_after is not None and written[0] >= stop_after:
-                raise Interrupted(f"stopped after {written[0]} checkpoint(s), as asked")
-
-        return write
-
-    @classmethod
-    def save(cls, folder: Path, protocol: BudgetedTrials, wall: float, before: tuple[float, float, int]) -> Checkpoint:
-        model = protocol.model
-        target = folder / f"checkpoint-{model.num_timesteps}"
-        shutil.rmtree(target, ignore_errors=True)
-        target.mkdir(parents=True)
-        model.save(target / "model.zip")
-        model.save_replay_buffer(target / "replay_buffer.pkl")
-        numpy_state = np.random.get_state()
-        np.savez(
-            target / "rng.npz",
-            torch=torch.get_rng_state().numpy(),
-            numpy_keys=numpy_state[1],
-            numpy_rest=np.array(numpy_state[2:], dtype=np.float64),
-        )
-        env = model.get_env().envs[0]
-        state = {
-            "num_timesteps": model.num_timesteps,
-            "learning_episodes": protocol.learning_episodes,
-            "trials": [t.as_row() for t in protocol.trials],
-            "trial_steps": protocol.trial_steps,
-            "exposure": [observer.state() for observer in protocol.observers],
-            "env_before_reset": env.get_wrapper_attr("before_reset"),
-            "action_space": model.action_space.np_random.bit_generator.state,
-            "python_random": _python_state(random.getstate()),
-            "wall_seconds": wall,
-            "resumed": before[2],
-            "learn_seconds": before[1] + time.perf_counter() - protocol.learn_started,
-            # PWC-DQN's own stream (its exploration draws), rebuilt from the seed by load()
-            "model_rng": _own_stream(model).bit_generator.state if _own_stream(model) is not None else None,
-        }
-        write_text_atomically(target / "state.json", json.dumps(state))
-        write_text_atomically(folder / cls.POINTER, json.dumps({"latest": target.name}) + "\n")
-        return cls(target)
-
-    def restore(
-        self,
-        method: Method,
-        env: gym.Env,
-        spec: RunSpec,
-        demo_steps: int,
-        on_trial: Callable[[BudgetedTrials], None] | None,
-    ) -> tuple[BaseAlgorithm, BudgetedTrials, ExposureMonitor, tuple[float, float, int]]:
-        """The model (with its replay buffer), the protocol, its exposure monitor and every random stream as they
-        were at the checkpoint; the gradient steps the interrupted rollout had still to take are taken."""
-        from sb3_pwcq.experiment import trial_from_row
-
-        state = json.loads((self.folder / "state.json").read_text())
-        model = method.algorithm_class().load(self.folder / "model.zip", env=env, device="cpu")
-        model.load_replay_buffer(self.folder / "replay_buffer.pkl")
-        # load() reseeded every stream with the model's seed: put back the ones of the moment of the checkpoint
-        rng = np.load(self.folder / "rng.npz")
-        torch.set_rng_state(torch.from_numpy(rng["torch"]))
-        rest = rng["numpy_rest"].tolist()
-        np.random.set_state(("MT19937", rng["numpy_keys"], int(rest[0]), int(rest[1]), float(rest[2])))
-        random.setstate(_python_state_back(state["python_random"]))
-        model.action_space.np_random.bit_generator.state = state["action_space"]
-        if state.get("model_rng") is not None:
-            _own_stream(model).bit_generator.state = state["model_rng"]
-        venv = model.get_env()
-        venv._reset_seeds()  # the next reset must not reseed the env: its state is restored instead
-        venv.envs[0].get_wrapper_attr("restore_reset")(state["env_before_reset"])
-        model._last_obs = None  # learn() resets the env: the same start as the interrupted run's next episode
-        model.set_logger(Logger(folder=None, output_formats=[]))
-        _finish_rollout(model)
-        protocol = BudgetedTrials(spec.budget, demo_steps, on_trial=on_trial)
-        protocol.learning_episodes = state["learning_episodes"]
-        protocol.trials = [trial_from_row({k: str(v) for k, v in row.items()}) for row in state["trials"]]
-        protocol.trial_steps = state["trial_steps"]
-        protocol.last_checkpoint = state["num_timesteps"]
-        monitor = ExposureMonitor(protocol)
-        for observer_state in state.get("exposure", []):
-            monitor.restore(observer_state)
-        return model, protocol, monitor, (state["wall_seconds"], state["learn_seconds"], state["resumed"])
-
-
-def _own_stream(model: BaseAlgorithm) -> np.random.Generator | None:
-    """A model's own random stream beside the global ones (PWC-DQN's exploration draws), if it has one."""
-    stream = getattr(model, "_rng", None)
-    return stream if isinstance(stream, np.random.Generator) else None
-
-
-def _finish_rollout(model: BaseAlgorithm) -> None:
-    """The gradient steps SB3's ``learn`` takes after the rollout a checkpoint ended (as in its loop)."""
-    assert isinstance(model, OffPolicyAlgorithm)
-    if model.train_freq.unit != TrainFrequencyUnit.STEP:
-        raise ValueError("A checkpointed run needs train_freq in steps.")
-    if model.num_timesteps > 0 and model.num_timesteps > model.learning_starts:
-        gradient_steps = model.gradient_steps if model.gradient_steps >= 0 else model.train_freq.frequency
-        if gradient_steps > 0:
-            model.train(batch_size=model.batch_size, gradient_steps=gradient_steps)
-
-
-def _python_state(state: tuple) -> list:
-    version, internal, gauss = state
-    return [version, list(internal), gauss]
-
-
-def _python_state_back(saved: list) -> tuple:
-    version, internal, gauss = saved
-    return (version, tuple(internal), gauss)
+    """Raised by :func:`run` when an operator stop ended it."""
 
 
 # ----------------------------------------------------------------------------------------------- a run's scores
@@ -830,6 +754,7 @@ def search_table(data: Path) -> str:
                 f"{' '.join(map(str, tuned['seeds']))} | best {tuned['best_value']} (trial {tuned['best_trial']}) |"
             )
     return "\n".join(lines) + "\n"
+
 
 def zoo_entry(method: Method, hyperparameters: Mapping[str, Any], n_timesteps: int) -> dict[str, Any]:
     """rl-zoo3's entry for the method's env id: ``policy``, ``n_timesteps``, ``env_wrapper``, the hyperparameters

@@ -40,24 +40,37 @@ complete folder is taken.
 from __future__ import annotations
 
 import contextlib
+import copy
 import json
 import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 
 from sb3_pwcq.algorithms import load_model
 from sb3_pwcq.demonstrations import Demonstrations
-from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
+from sb3_pwcq.protocol import ExploitationTrials
+from sb3_pwcq.saving import load_buffer, random_states, restore_random_states, save_buffer, save_learner
 from sb3_pwcq.scaleout import replacing
 from sb3_pwcq.stopping import OperatorStop
 from sb3_pwcq.tabular import TabularAlgorithm
 
 FORMAT = "sb3-pwcq-checkpoint/1"
 RUN_FILE, DEMONSTRATIONS_FILE, LATEST_FILE, STATE_FILE = "run.json", "demonstrations.npz", "latest", "state.json"
+MODEL_FILE, BUFFER_FILE, RANDOM_FILE = "model.zip", "buffer.npz", "random.npz"
 
 
 class CheckpointError(ValueError):
@@ -100,45 +113,118 @@ def read_run(folder: Path) -> tuple[dict[str, Any], Demonstrations | None]:
 
 # ----------------------------------------------------------------------------------------------- writing
 class Checkpointer(BaseCallback):
-    """Writes a checkpoint when learning starts and after every learning episode's end (after the protocol's
-    trial: put it after the :class:`~sb3_pwcq.protocol.ExploitationTrials` in the callback list).
+    """Writes a checkpoint when learning starts and at learning episodes' ends (after the protocol's trial: put
+    it after the :class:`~sb3_pwcq.protocol.ExploitationTrials` in the callback list).
+
+    Where in the episode's end depends on the learner. A tabular one writes at the episode's last step. An
+    off-policy deep one (SB3's DQN, SAC, TD3, ours built on them) writes at the end of a rollout whose last step
+    ended an episode: the transition is stored and the next observation set then, and what is left of that
+    rollout (its gradient steps) is done by :func:`restore_checkpoint`. An on-policy one (PPO) writes at the
+    episode's last step with the rollout collected so far and that step in it (:func:`_rollout_with_step`);
+    the resumed run collects the rest of that rollout (:func:`_continue_rollout`).
 
     :param folder: the checkpoint folder (:func:`write_run` started it)
     :param protocol: the exploitation protocol whose counters and trials go into each checkpoint
     :param stop: an operator stop: once it is requested, no episode's checkpoint is written (the episode in
         progress was interrupted); for an env without a state, the stop's own checkpoint is (see the module)
     :param resumed: the run continues from this folder's newest checkpoint (none is written when it starts)
+    :param every_steps: learning env steps between two checkpoints at least (0: at every episode end it can)
+    :param clock: what the run has spent so far (``{"wall_seconds": ..., "resumed": ...}``), kept in each
+        checkpoint's state for the resumed run's summary
     """
 
     def __init__(
-        self, folder: Path, protocol: ExploitationTrials, stop: OperatorStop | None = None, resumed: bool = False
+        self,
+        folder: Path,
+        protocol: ExploitationTrials,
+        stop: OperatorStop | None = None,
+        resumed: bool = False,
+        every_steps: int = 0,
+        clock: Callable[[], dict[str, Any]] | None = None,
     ) -> None:
         super().__init__()
         self.folder = Path(folder)
         self.protocol = protocol
         self.stop = stop
         self.resumed = resumed
+        self.every_steps = every_steps
+        self.clock = clock
         self.written = 0  #: checkpoints written by this callback
+        self.last_steps = 0  #: the learner's env steps at the last checkpoint
 
     def _on_training_start(self) -> None:
+        self.last_steps = self.model.num_timesteps
         if not self.resumed:
             self._write()
 
+    def _stopped(self) -> bool:
+        return self.stop is not None and self.stop.requested is not None
+
+    def _due(self) -> bool:
+        ended = bool(self.locals["dones"][0]) and not self.protocol.abandoned and not self._stopped()
+        return ended and self.model.num_timesteps - self.last_steps >= self.every_steps
+
     def _on_step(self) -> bool:
-        stopped = self.stop is not None and self.stop.requested is not None
-        if self.locals["dones"][0] and not self.protocol.abandoned and not stopped:
-            self._write()
-        return not stopped
+        if not isinstance(self.model, OffPolicyAlgorithm) and self._due():
+            if not isinstance(self.model, OnPolicyAlgorithm):
+                self._write()
+            elif self.model.rollout_buffer.pos + 1 < self.model.rollout_buffer.buffer_size:
+                self._write(step_under_way=self.locals)
+            # else the step completes the rollout: its checkpoint comes at the rollout's end
+        return not self._stopped()
+
+    def _on_rollout_end(self) -> None:
+        if isinstance(self.model, OffPolicyAlgorithm | OnPolicyAlgorithm) and self._due():
+            self._write(pending_train=True)
 
     def _on_training_end(self) -> None:
-        if self.stop is None or self.stop.requested is None or _has_state(self.model):
+        if not self._stopped() or _has_state(self.model):
             return
-        self.model.truncate_open_segments()  # a real robot: keep what the interrupted episode taught
+        if isinstance(self.model, TabularAlgorithm):
+            self.model.truncate_open_segments()  # a real robot: keep what the interrupted episode taught
         self._write("-stopped")
 
-    def _write(self, suffix: str = "") -> None:
-        write_checkpoint(self.folder, self.model, self.protocol, suffix)
+    def _write(
+        self, suffix: str = "", pending_train: bool = False, step_under_way: dict[str, Any] | None = None
+    ) -> None:
+        elapsed = self.clock() if self.clock is not None else {}
+        write_checkpoint(self.folder, self.model, self.protocol, suffix, pending_train, elapsed, step_under_way)
         self.written += 1
+        self.last_steps = self.model.num_timesteps
+
+
+def _rollout_with_step(model: OnPolicyAlgorithm, step: dict[str, Any]) -> RolloutBuffer:
+    """A copy of an on-policy model's rollout buffer with the step under way added, as SB3's
+    ``collect_rollouts`` adds it once the callbacks' ``on_step`` returns (SB3 2.x: discrete actions as a column,
+    a time-limit end bootstrapped with the value of its last observation); ``step`` is ``on_step``'s locals."""
+    buffer = copy.deepcopy(model.rollout_buffer)
+    actions, rewards = step["actions"], np.array(step["rewards"], copy=True)
+    if isinstance(model.action_space, spaces.Discrete):
+        actions = actions.reshape(-1, 1)
+    for index, done in enumerate(step["dones"]):
+        info = step["infos"][index]
+        if done and info.get("terminal_observation") is not None and info.get("TimeLimit.truncated", False):
+            terminal = model.policy.obs_to_tensor(info["terminal_observation"])[0]
+            with th.no_grad():
+                rewards[index] += model.gamma * model.policy.predict_values(terminal)[0]
+    buffer.add(model._last_obs, actions, rewards, model._last_episode_starts, step["values"], step["log_probs"])
+    return buffer
+
+
+def _continue_rollout(model: OnPolicyAlgorithm) -> None:
+    """Make the next ``collect_rollouts`` of a resumed on-policy model fill the rest of the rollout its
+    checkpoint held (instead of starting a new one), then collect as SB3 does."""
+    start = model.rollout_buffer.pos
+
+    def rest_of_rollout(env: Any, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int) -> bool:
+        del model.collect_rollouts  # once: from the next rollout on, SB3's own
+        rollout_buffer.reset = lambda: None  # keep what the checkpoint held
+        try:
+            return type(model).collect_rollouts(model, env, callback, rollout_buffer, n_rollout_steps - start)
+        finally:
+            del rollout_buffer.reset
+
+    model.collect_rollouts = rest_of_rollout
 
 
 def checkpoint_name(protocol: ExploitationTrials) -> str:
@@ -155,10 +241,23 @@ def latest_name(folder: Path) -> str | None:
     return complete[-1] if complete else None
 
 
-def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: ExploitationTrials, suffix: str = "") -> Path:
+def write_checkpoint(
+    folder: Path,
+    model: BaseAlgorithm,
+    protocol: ExploitationTrials,
+    suffix: str = "",
+    pending_train: bool = False,
+    elapsed: dict[str, Any] | None = None,
+    step_under_way: dict[str, Any] | None = None,
+) -> Path:
     """Write one checkpoint of ``model`` and make it the newest; returns its folder.
 
     :param suffix: added to the name (``-stopped``: an operator's stop on an env without a state)
+    :param pending_train: the rollout the checkpoint ends still has its gradient steps to take (SB3's
+        off-policy learners: :func:`restore_checkpoint` takes them)
+    :param elapsed: what the run has spent so far (JSON data), for the resumed run's summary
+    :param step_under_way: an on-policy model's ``on_step`` locals at an episode's end: the checkpoint holds the
+        rollout with that step in it, and the observation after it
     """
     name = checkpoint_name(protocol) + suffix
     final = folder / name
@@ -166,17 +265,37 @@ def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: Exploitati
     for stray in folder.glob(".episode-*.partial"):  # left by a process that died while writing
         shutil.rmtree(stray, ignore_errors=True)
     partial.mkdir(parents=True)
-    model.save(partial / "model.zip")
+    if step_under_way is None:
+        save_learner(model, partial / MODEL_FILE)
+    else:  # the model as SB3 leaves it once the step is stored: its next observation is the step's
+        before = model._last_obs, model._last_episode_starts
+        buffer = _rollout_with_step(model, step_under_way)
+        model._last_obs, model._last_episode_starts = step_under_way["new_obs"], step_under_way["dones"]
+        try:
+            save_learner(model, partial / MODEL_FILE)
+        finally:
+            model._last_obs, model._last_episode_starts = before
+    files = [partial / MODEL_FILE]
+    if isinstance(model, OffPolicyAlgorithm):
+        files.append(save_buffer(model.replay_buffer, partial / BUFFER_FILE))
+    if isinstance(model, OnPolicyAlgorithm):
+        files.append(save_buffer(model.rollout_buffer if step_under_way is None else buffer, partial / BUFFER_FILE))
+    random_data, random_arrays = random_states(model)
+    np.savez(partial / RANDOM_FILE, **random_arrays)
+    files.append(partial / RANDOM_FILE)
     state = {
         "format": FORMAT,
-        "learning_episodes": protocol.learning_episodes,
-        "trials": [trial.as_row() for trial in protocol.trials],
+        **protocol.state(),
         # what watches the trials too (the exposure counts), so that a resumed run goes on with its rows
         "observers": [observer.state() for observer in protocol.observers if hasattr(observer, "state")],
         "env": _env_state(model),
+        "random": random_data,
+        "pending_train": pending_train,
+        "num_timesteps": int(model.num_timesteps),
+        "elapsed": elapsed or {},
     }
     (partial / STATE_FILE).write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
-    for path in (partial / "model.zip", partial / STATE_FILE, partial):
+    for path in (*files, partial / STATE_FILE, partial):
         _sync(path)
     if final.exists():  # left by a crash between the rename and `latest`: `latest` does not name it
         shutil.rmtree(final)
@@ -189,12 +308,12 @@ def write_checkpoint(folder: Path, model: TabularAlgorithm, protocol: Exploitati
     return final
 
 
-def _has_state(model: TabularAlgorithm) -> bool:
+def _has_state(model: BaseAlgorithm) -> bool:
     """Whether the learning env can be put back (``checkpoint_state``/``restore_checkpoint_state``)."""
     return model.get_env().has_attr("checkpoint_state")
 
 
-def _env_state(model: TabularAlgorithm) -> Any:
+def _env_state(model: BaseAlgorithm) -> Any:
     """The learning env's ``checkpoint_state()``, or None for an env that has none."""
     return model.get_env().env_method("checkpoint_state", indices=[0])[0] if _has_state(model) else None
 
@@ -218,30 +337,76 @@ def _sync(path: Path) -> None:
 
 
 # ----------------------------------------------------------------------------------------------- resuming
-def restore_checkpoint(folder: Path, env: gym.Env, protocol: ExploitationTrials) -> TabularAlgorithm:
-    """The model of the newest checkpoint in ``folder``, on ``env`` (a fresh env of the run's id), with the env
-    and ``protocol`` put back to where they were: ``model.learn(..., reset_num_timesteps=False)`` then goes on
-    as the run would have.
+def restore_checkpoint(
+    folder: Path,
+    env: gym.Env,
+    protocol: ExploitationTrials,
+    load: Callable[..., BaseAlgorithm] = load_model,
+) -> BaseAlgorithm:
+    """The model of the newest checkpoint in ``folder``, on ``env`` (a fresh env of the run's, with its
+    wrappers), with its buffer, every random stream, the env and ``protocol`` put back to where they were:
+    ``model.learn(..., reset_num_timesteps=False)`` then goes on as the run would have.
 
+    :param load: loads the checkpoint's ``model.zip`` on ``env`` (``load(path, env=env, force_reset=False)``;
+        default: the tabular algorithms' :func:`~sb3_pwcq.algorithms.load_model`)
     :raises CheckpointError: if there is no complete checkpoint
     """
     name = latest_name(folder)
     if name is None:
         raise CheckpointError(f"{folder} has no complete checkpoint yet: the run stopped before learning began.")
-    state = json.loads((folder / name / STATE_FILE).read_text())
-    model = load_model(folder / name / "model.zip", env=env, force_reset=False)
+    saved = folder / name
+    state = json.loads((saved / STATE_FILE).read_text())
+    model = load(saved / MODEL_FILE, env=env, force_reset=False)
+    if (saved / BUFFER_FILE).exists():
+        on_policy = isinstance(model, OnPolicyAlgorithm)
+        load_buffer(model.rollout_buffer if on_policy else model.replay_buffer, saved / BUFFER_FILE)
     venv = model.get_env()
     first_observation = venv.reset()  # the wrappers (time limit, monitor) must see a reset before a step
     if state["env"] is None:  # a real robot: the resumed run starts a fresh episode from the robot's reset
         model._last_obs = first_observation
+        if hasattr(model, "_last_episode_starts"):
+            model._last_episode_starts = np.ones((venv.num_envs,), dtype=bool)
     else:
         venv.env_method("restore_checkpoint_state", state["env"], indices=[0])
-    protocol.learning_episodes = state["learning_episodes"]
-    protocol.trials = [ExploitationTrial(**row) for row in state["trials"]]
+    protocol.restore(state)
     stateful = [observer for observer in protocol.observers if hasattr(observer, "restore")]
     for observer, observer_state in zip(stateful, state.get("observers", []), strict=False):
         observer.restore(observer_state)
+    if "random" in state:  # loading reseeded every stream with the model's seed
+        with np.load(saved / RANDOM_FILE, allow_pickle=False) as arrays:
+            restore_random_states(model, state["random"], dict(arrays))
+    if state.get("pending_train"):
+        finish_rollout(model)
+    elif isinstance(model, OnPolicyAlgorithm) and model.rollout_buffer.pos > 0:
+        _continue_rollout(model)
     return model
+
+
+def checkpoint_elapsed(folder: Path) -> dict[str, Any]:
+    """What the run had spent at its newest checkpoint (``Checkpointer``'s ``clock``), or nothing."""
+    name = latest_name(folder)
+    if name is None:
+        return {}
+    return json.loads((folder / name / STATE_FILE).read_text()).get("elapsed", {})
+
+
+def finish_rollout(model: BaseAlgorithm) -> None:
+    """What SB3's ``learn`` does after the rollout a checkpoint ended, before it collects the next one: the
+    off-policy learners' gradient steps (as in its loop), PPO's update of the rollout it holds."""
+    logger, model._logger = getattr(model, "_logger", None), Logger(folder=None, output_formats=[])
+    try:  # train() logs; learn() sets the run's own logger up again
+        if isinstance(model, OnPolicyAlgorithm):
+            model.train()
+            return
+        if model.train_freq.unit != TrainFrequencyUnit.STEP:
+            raise CheckpointError("A checkpointed off-policy run needs train_freq in steps.")
+        if model.num_timesteps > 0 and model.num_timesteps > model.learning_starts:
+            gradient_steps = model.gradient_steps if model.gradient_steps >= 0 else model.train_freq.frequency
+            if gradient_steps > 0:
+                model.train(batch_size=model.batch_size, gradient_steps=gradient_steps)
+    finally:
+        if logger is not None:
+            model._logger = logger
 
 
 def remove_checkpoints(folder: Path) -> None:

@@ -1,5 +1,14 @@
-"""The paper's two-phase experiment as one function: demonstrations → supervised phase → on-line learning
-with an exploitation trial every k episodes. The CLI's ``train`` and the benchmark grid both call it.
+"""The paper's two-phase experiment as one function, for every learner: demonstrations → supervised phase →
+on-line learning with an exploitation trial every k episodes. The CLI's ``train``, the Figure 2 grid and the
+deep baselines' harness (:func:`sb3_pwcq.baselines.run`) all call it.
+
+The learners: the five tabular algorithms (:data:`ALGORITHMS`) and SB3's deep learners of the fair fight
+(:data:`sb3_pwcq.baselines.METHODS`: ``sac``, ``sac_demos``, ``td3``, ``td3_demos``, ``ppo``, ``dqn``,
+``pwc_dqn``). A deep learner sees the observation as in the fair fight (:func:`sb3_pwcq.baselines.make_env`),
+starts from its tuned hyperparameters on the id they were tuned on (SB3's defaults elsewhere), and learns
+from the recording where it has a second buffer for it (``*_demos``); a continuous-command id's recording and
+reference controllers are its discrete twin's (:func:`sb3_pwcq.baselines.controllers_env_id`). A deep run
+uses one torch thread: its results then do not depend on the machine's core count.
 
 Env instances: the demonstrations are recorded on their own fresh env instance (a recording session), and
 learning runs on another fresh instance; so a recording can be reused across algorithms and each run's
@@ -23,15 +32,28 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 import sb3_pwcq_envs
+from sb3_pwcq import baselines
 from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
 from sb3_pwcq.callbacks import ControlPeriodLogger, ExposureMonitor
-from sb3_pwcq.checkpoints import Checkpointer, latest_name, read_run, restore_checkpoint, run_text, write_run
+from sb3_pwcq.checkpoints import (
+    Checkpointer,
+    checkpoint_elapsed,
+    latest_name,
+    read_run,
+    restore_checkpoint,
+    run_text,
+    write_run,
+)
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.exposure import EpisodeExposure, write_exposure_csv
 from sb3_pwcq.presets import load_preset
-from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials, run_episode
+from sb3_pwcq.protocol import BudgetedTrials, ExploitationTrial, ExploitationTrials, run_episode
+from sb3_pwcq.saving import save_learner
+from sb3_pwcq.scaleout import software_stack
 from sb3_pwcq.stopping import OperatorStop
 from sb3_pwcq.tabular import TabularAlgorithm
 from sb3_pwcq.wrappers import ControlPeriod
@@ -45,39 +67,77 @@ ALGORITHMS: dict[str, type[TabularAlgorithm]] = {
     "pwcqlb": PWCQLB,
 }
 DEFAULT_TIME_LIMIT = 1000  # env steps, for envs registered without one
+DEFAULT_DEMO_EPISODES = 60  #: the paper's recording, for the learners that learn from one
+RUN_FORMAT = "sb3-pwcq-run/1"  #: ``OUT/run.json``'s format
+
+
+def learner_names() -> list[str]:
+    """Every ``algo`` a run takes: the tabular algorithms, then the deep learners."""
+    return [*ALGORITHMS, *baselines.METHODS]
+
+
+def learns_from_recording(algo: str) -> bool:
+    """Whether ``algo`` uses a recording (every tabular algorithm; the deep ``*_demos`` learners)."""
+    return algo in ALGORITHMS or baselines.METHODS[algo].demonstrations
 
 
 @dataclass
 class TwoPhaseConfig:
     """One run of the experiment.
 
-    :param algo: one of :data:`ALGORITHMS` (``q``, ``qhat``, ``qlb``, ``pwcq``, ``pwcqlb``)
+    :param algo: one of :func:`learner_names`: a tabular algorithm of :data:`ALGORITHMS` (``q``, ``qhat``,
+        ``qlb``, ``pwcq``, ``pwcqlb``) or a deep learner of :data:`sb3_pwcq.baselines.METHODS`
     :param env_id: a registered gymnasium id
     :param seed: seeds the recording, the model and the learning env
-    :param demo_episodes: demonstration episodes (0: no supervised phase)
+    :param demo_episodes: demonstration episodes (0: no supervised phase); default 60 for a learner that
+        learns from a recording (:func:`learns_from_recording`), 0 for the others (they take none)
     :param episodes: on-line learning episodes
     :param exploit_every: learning episodes between two exploitation trials
-    :param hyperparameters: overrides of the env's preset (see :mod:`sb3_pwcq.presets`)
+    :param hyperparameters: overrides of the env's preset (tabular, see :mod:`sb3_pwcq.presets`) or of the
+        deep learner's tuned values (flat, as :func:`sb3_pwcq.baselines.model_kwargs` takes them)
     :param env_kwargs: keyword arguments of ``gym.make``
     :param tensorboard_log: folder for tensorboard logs, or None
+    :param budget: env steps the run may take, the recording's, learning's and the trials' together (the fair
+        fight's equal budget; learning stops at the first of it and ``episodes``); None: ``episodes`` decides
+    :param checkpoint_every: learning env steps between two checkpoints at least (0: at every episode end)
+    :param tuned: a deep learner starts from its tuned values on the id they were tuned on (False: from
+        SB3's defaults; ``hyperparameters`` then hold all there is)
     """
 
     algo: str = "pwcqlb"
     env_id: str = "OmniRobotKickoff-v0"
     seed: int = 0
-    demo_episodes: int = 60
+    demo_episodes: int | None = None
     episodes: int = 150
     exploit_every: int = 5
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     tensorboard_log: str | None = None
+    budget: int | None = None
+    checkpoint_every: int = 0
+    tuned: bool = True
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGORITHMS:
-            raise ValueError(f"algo={self.algo!r}: choose one of {sorted(ALGORITHMS)}.")
-        for name in ("demo_episodes", "episodes", "exploit_every"):
-            if getattr(self, name) < (0 if name == "demo_episodes" else 1):
+        if self.algo not in learner_names():
+            raise ValueError(f"algo={self.algo!r}: choose one of {', '.join(learner_names())}.")
+        recording = learns_from_recording(self.algo)
+        if self.demo_episodes is None:
+            self.demo_episodes = DEFAULT_DEMO_EPISODES if recording else 0
+        if self.demo_episodes and not recording:
+            raise ValueError(
+                f"demo_episodes={self.demo_episodes}: {self.algo} learns without a recording; use 0, or "
+                f"{self.algo}_demos (the recording in a second replay buffer) where there is one."
+            )
+        for name in ("demo_episodes", "episodes", "exploit_every", "checkpoint_every"):
+            if getattr(self, name) < (1 if name in ("episodes", "exploit_every") else 0):
                 raise ValueError(f"{name}={getattr(self, name)} is out of range.")
+        if self.budget is not None and self.budget < 1:
+            raise ValueError(f"budget={self.budget} is out of range: use a positive number of env steps, or None.")
+
+    @property
+    def deep(self) -> bool:
+        """Whether the learner is one of SB3's deep ones (:data:`sb3_pwcq.baselines.METHODS`)."""
+        return self.algo not in ALGORITHMS
 
 
 @dataclass
@@ -90,16 +150,27 @@ class TwoPhaseResult:
     trials: list[ExploitationTrial]
     reference_steps: dict[str, float]
     learning_steps: int  #: env steps of the on-line phase (exploitation trials excluded)
-    wall_seconds: float
+    wall_seconds: float  #: of the whole run, over every process that took part in it
     protocol: ExploitationTrials | None = None  #: the exploitation protocol that ran (a subclass records more)
     stopped: str | None = None  #: what stopped learning early (an operator stop: ``"SIGINT"``, ...), or None
     exposure: list[EpisodeExposure] = field(default_factory=list)  #: every on-line episode's, in order
+    resumed: int = 0  #: how many times the run continued from a checkpoint
+    learn_seconds: float = 0.0  #: of which on-line learning and trials
+    hyperparameters: dict[str, Any] = field(default_factory=dict)  #: the deep learner's, as it was built
+    source: str = ""  #: where the deep learner's hyperparameters come from (its tuned YAML, SB3's defaults)
+
+    @property
+    def demo_steps(self) -> int:
+        return len(self.demonstrations) if self.demonstrations is not None else 0
+
+    @property
+    def trial_steps(self) -> int:
+        return sum(t.steps for t in self.trials)
 
     @property
     def total_env_steps(self) -> int:
         """Every env step the run took: demonstrations, learning and exploitation trials."""
-        demo = len(self.demonstrations) if self.demonstrations is not None else 0
-        return demo + self.learning_steps + sum(t.steps for t in self.trials)
+        return self.demo_steps + self.learning_steps + self.trial_steps
 
 
 def make_controller(name: str, env: gym.Env) -> Any:
@@ -114,10 +185,11 @@ def record_demonstrations(config: TwoPhaseConfig) -> Demonstrations | None:
     """The preset's demonstrator drives a fresh env for ``demo_episodes`` episodes (None if 0)."""
     if config.demo_episodes == 0:
         return None
-    preset = load_preset(config.env_id)
+    env_id = baselines.controllers_env_id(config.env_id)  # a continuous id's demonstrator drives its twin
+    preset = load_preset(env_id)
     if preset.demonstration_controller is None:
         raise ValueError(f"{config.env_id} has no demonstration controller in its preset; use demo_episodes=0.")
-    env = gym.make(config.env_id, **config.env_kwargs)
+    env = gym.make(env_id, **config.env_kwargs)
     try:
         expert = make_controller(preset.demonstration_controller, env)
         return collect_demonstrations(
@@ -128,7 +200,9 @@ def record_demonstrations(config: TwoPhaseConfig) -> Demonstrations | None:
 
 
 def reference_steps(env_id: str, n_episodes: int = 20, seed: int = 10_000, **env_kwargs: Any) -> dict[str, float]:
-    """Mean episode length of each of the preset's reference controllers from the default start."""
+    """Mean episode length of each of the preset's reference controllers from the default start (a
+    continuous-command id's: its discrete twin's, :func:`sb3_pwcq.baselines.controllers_env_id`)."""
+    env_id = baselines.controllers_env_id(env_id)
     means = {}
     for label, name in load_preset(env_id).reference_controllers.items():
         env = gym.make(env_id, **env_kwargs)
@@ -147,6 +221,7 @@ def run_two_phase(
     protocol_class: Callable[..., ExploitationTrials] = ExploitationTrials,
     checkpoints: Path | None = None,
     stop: OperatorStop | None = None,
+    on_trial: Callable[[ExploitationTrials], None] | None = None,
 ) -> TwoPhaseResult:
     """Run the experiment: record (unless ``demonstrations`` are given), pretrain, learn with trials.
 
@@ -160,26 +235,115 @@ def run_two_phase(
         :func:`resume_two_phase` (:mod:`sb3_pwcq.checkpoints`); None: none
     :param stop: an operator stop (:class:`~sb3_pwcq.stopping.OperatorStop`) that can end learning early;
         the result then says so in ``stopped`` and has no references
+    :param on_trial: called with the protocol after each exploitation trial (Optuna's pruning; it may raise)
     """
     start = time.perf_counter()
     if checkpoints is not None:
         run_text(dataclasses.asdict(config))  # a run that cannot be written down fails now, not after recording
     if demonstrations is None:
         demonstrations = record_demonstrations(config)
-    env = gym.make(config.env_id, **config.env_kwargs)
-    env.reset(seed=config.seed)  # seeds the learning env's random stream; learn() resets it again
-    # the constructor fills what is not overridden from the env's preset (one source for CLI and Python)
-    model = ALGORITHMS[config.algo](
-        env,
-        seed=config.seed,
-        tensorboard_log=config.tensorboard_log,
-        demonstrations=demonstrations,
-        **config.hyperparameters,
-    )  # learn() replays the demonstrations first
-    protocol = make_protocol(config, on_episode, stop, protocol_class)
+    model, hyperparameters, source = build_learner(config, demonstrations)  # learn() replays a recording first
+    protocol = make_protocol(config, on_episode, stop, protocol_class, demonstrations, on_trial)
     if checkpoints is not None:
         write_run(checkpoints, dataclasses.asdict(config), demonstrations)
-    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start, False)
+    spent = Spent(start)
+    result = learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, spent, False)
+    return dataclasses.replace(result, hyperparameters=hyperparameters, source=source)
+
+
+def build_learner(
+    config: TwoPhaseConfig, demonstrations: Demonstrations | None
+) -> tuple[BaseAlgorithm, dict[str, Any], str]:
+    """The run's model on a fresh env of its id, its hyperparameters and where they come from.
+
+    A tabular one takes the env's preset with ``config.hyperparameters`` over it (its constructor fills the
+    rest: one source for the CLI and Python). A deep one: :func:`sb3_pwcq.baselines.make_env`, its tuned
+    values (:func:`sb3_pwcq.baselines.tuned_hyperparameters`) with ``config.hyperparameters`` over them, the
+    replay buffer capped at the run's on-line steps, the recording (``*_demos``) in its second buffer.
+    """
+    if not config.deep:
+        env = gym.make(config.env_id, **config.env_kwargs)
+        env.reset(seed=config.seed)  # seeds the learning env's random stream; learn() resets it again
+        model = ALGORITHMS[config.algo](
+            env,
+            seed=config.seed,
+            tensorboard_log=config.tensorboard_log,
+            demonstrations=demonstrations,
+            **config.hyperparameters,
+        )
+        return model, dict(config.hyperparameters), f"the preset of {config.env_id}"
+    torch.set_num_threads(1)
+    method = baselines.METHODS[config.algo]
+    hyperparameters, source = deep_hyperparameters(config)
+    env = baselines.make_env(method, config.env_id, config.env_kwargs)
+    try:
+        demo_steps = len(demonstrations) if demonstrations is not None else 0
+        kwargs = baselines.model_kwargs(method, hyperparameters, learning_steps_bound(config, env, demo_steps))
+        commands = baselines.demonstrations_for(env, demonstrations)
+        model = baselines.build_model(method, env, config.seed, kwargs, commands, config.tensorboard_log)
+    except BaseException:
+        env.close()
+        raise
+    return model, hyperparameters, source
+
+
+def deep_hyperparameters(config: TwoPhaseConfig) -> tuple[dict[str, Any], str]:
+    """A deep run's flat hyperparameters: the tuned ones (``config.tuned``) with ``config.hyperparameters``
+    over them, and where they come from."""
+    base, source = baselines.tuned_hyperparameters(config.algo, config.env_id) if config.tuned else ({}, "")
+    if not config.tuned:
+        source = "given in full" if config.hyperparameters else "untuned: SB3's defaults"
+    elif config.hyperparameters:
+        source += "; with " + ", ".join(f"{key}={value!r}" for key, value in config.hyperparameters.items())
+    return {**base, **config.hyperparameters}, source
+
+
+def learning_steps_bound(config: TwoPhaseConfig, env: gym.Env, demo_steps: int) -> int:
+    """The on-line phase's env steps at most: what the budget leaves after the recording, or ``episodes`` ×
+    the time limit (``learn``'s ``total_timesteps``: the schedules run over it)."""
+    if config.budget is not None:
+        if config.budget <= demo_steps:
+            raise ValueError(f"budget={config.budget} does not outlast the recording ({demo_steps} env steps).")
+        return config.budget - demo_steps
+    time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
+    return config.episodes * time_limit
+
+
+def make_learning_env(config: TwoPhaseConfig) -> gym.Env:
+    """A fresh env of the run, as its learner sees it (the deep learners' wrappers)."""
+    if config.deep:
+        return baselines.make_env(baselines.METHODS[config.algo], config.env_id, config.env_kwargs)
+    return gym.make(config.env_id, **config.env_kwargs)
+
+
+def load_for_run(config: TwoPhaseConfig) -> Callable[..., BaseAlgorithm]:
+    """``load(path, env=..., force_reset=...)`` for the run's learner."""
+    if not config.deep:
+        from sb3_pwcq.algorithms import load_model
+
+        return load_model
+    learner = baselines.METHODS[config.algo].algorithm_class()
+    return lambda path, **kwargs: learner.load(path, device="cpu", **kwargs)
+
+
+@dataclass
+class Spent:
+    """What a run has spent: wall time since ``start`` in this process, on top of what earlier processes spent
+    (``before``, a checkpoint's ``elapsed``), and of which the on-line phase."""
+
+    start: float
+    before: dict[str, Any] = field(default_factory=dict)
+    resumed: bool = False
+    learn_start: float | None = None
+
+    def now(self) -> dict[str, Any]:
+        now = time.perf_counter()
+        learning = now - self.learn_start if self.learn_start is not None else 0.0
+        return {
+            "wall_seconds": float(self.before.get("wall_seconds", 0.0)) + now - self.start,
+            "learn_seconds": float(self.before.get("learn_seconds", 0.0)) + learning,
+            "resumed": int(self.before.get("resumed", 0)) + int(self.resumed),
+        }
 
 
 def resume_two_phase(
@@ -188,6 +352,7 @@ def resume_two_phase(
     on_episode: Callable[[int], None] | None = None,
     stop: OperatorStop | None = None,
     tensorboard_log: str | None = None,
+    on_trial: Callable[[ExploitationTrials], None] | None = None,
 ) -> TwoPhaseResult:
     """Continue a run of :func:`run_two_phase` from its newest checkpoint, as if it had never stopped. A run
     that stopped before its first checkpoint (while its learning env was being reset) starts again from its
@@ -199,6 +364,7 @@ def resume_two_phase(
     :param stop: as for :func:`run_two_phase`
     :param tensorboard_log: where the logs go from now on (default: where the run put them), e.g. the run's
         folder seen from another working directory
+    :param on_trial: as for :func:`run_two_phase`
     :raises ~sb3_pwcq.checkpoints.CheckpointError: if the folder holds no run
     """
     start = time.perf_counter()
@@ -208,10 +374,15 @@ def resume_two_phase(
         config = dataclasses.replace(config, tensorboard_log=tensorboard_log)
     if latest_name(checkpoints) is None:
         return run_two_phase(config, demonstrations, references, on_episode, checkpoints=checkpoints, stop=stop)
-    protocol = make_protocol(config, on_episode, stop)
-    model = restore_checkpoint(checkpoints, gym.make(config.env_id, **config.env_kwargs), protocol)
+    protocol = make_protocol(config, on_episode, stop, demonstrations=demonstrations, on_trial=on_trial)
+    if config.deep:
+        torch.set_num_threads(1)
+    model = restore_checkpoint(checkpoints, make_learning_env(config), protocol, load_for_run(config))
     model.tensorboard_log = config.tensorboard_log
-    return learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, start, True)
+    spent = Spent(start, checkpoint_elapsed(checkpoints), resumed=True)
+    result = learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, spent, True)
+    hyperparameters, source = deep_hyperparameters(config) if config.deep else (dict(config.hyperparameters), "")
+    return dataclasses.replace(result, hyperparameters=hyperparameters, source=source)
 
 
 def make_protocol(
@@ -219,11 +390,28 @@ def make_protocol(
     on_episode: Callable[[int], None] | None,
     stop: OperatorStop | None,
     protocol_class: Callable[..., ExploitationTrials] = ExploitationTrials,
+    demonstrations: Demonstrations | None = None,
+    on_trial: Callable[[ExploitationTrials], None] | None = None,
 ) -> ExploitationTrials:
-    """The run's exploitation protocol, with an :class:`~sb3_pwcq.callbacks.ExposureMonitor` watching its
-    trials (:func:`exposure_monitor`); an operator stop also abandons a trial in progress."""
+    """The run's exploitation protocol (with a ``budget``, :class:`~sb3_pwcq.protocol.BudgetedTrials`, the
+    recording's steps counted in it), with an :class:`~sb3_pwcq.callbacks.ExposureMonitor` watching its trials
+    (:func:`exposure_monitor`); an operator stop also abandons a trial in progress."""
     abandon = stop.is_requested if stop is not None else None
-    protocol = protocol_class(config.exploit_every, config.episodes, on_episode=on_episode, abandon=abandon)
+    if config.budget is not None:
+        demo_steps = len(demonstrations) if demonstrations is not None else 0
+        protocol = BudgetedTrials(
+            config.budget,
+            demo_steps,
+            config.exploit_every,
+            config.episodes,
+            on_trial,
+            on_episode=on_episode,
+            abandon=abandon,
+        )
+    else:
+        protocol = protocol_class(config.exploit_every, config.episodes, on_episode=on_episode, abandon=abandon)
+        if on_trial is not None:
+            raise ValueError("on_trial needs a budgeted run (config.budget).")
     ExposureMonitor(protocol)
     return protocol
 
@@ -241,23 +429,29 @@ def learn_with_trials(
     references: dict[str, float] | None,
     checkpoints: Path | None,
     stop: OperatorStop | None,
-    start: float,
+    spent: Spent,
     resumed: bool,
 ) -> TwoPhaseResult:
     """The on-line phase of a new or a resumed run, then the references."""
     env = model.get_env().envs[0]
-    time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
+    demo_steps = len(demonstrations) if demonstrations is not None else 0
+    total_timesteps = learning_steps_bound(config, env, demo_steps)
     if protocol.learning_episodes < config.episodes:
-        checkpointer = Checkpointer(checkpoints, protocol, stop, resumed) if checkpoints is not None else None
+        checkpointer = (
+            Checkpointer(checkpoints, protocol, stop, resumed, config.checkpoint_every, spent.now)
+            if checkpoints is not None
+            else None
+        )
         # a robot's env that keeps its control period has it logged (tensorboard's time/control_* keys)
         periods = ControlPeriodLogger() if any(model.get_env().env_is_wrapped(ControlPeriod)) else None
         # the monitor before the protocol, the checkpointer after both: a checkpoint holds the episode's rows
         monitor = exposure_monitor(protocol)
         callbacks = [c for c in (stop, monitor, protocol, checkpointer, periods) if c is not None]
+        spent.learn_start = time.perf_counter()
         try:
             # the ε and α schedules run over the whole run's steps: a resumed learn() gets the rest of them
             model.learn(
-                total_timesteps=config.episodes * time_limit - model.num_timesteps,
+                total_timesteps=total_timesteps - model.num_timesteps,
                 callback=callbacks if len(callbacks) > 1 else protocol,
                 log_interval=config.exploit_every,
                 reset_num_timesteps=not resumed,
@@ -266,6 +460,7 @@ def learn_with_trials(
             model.get_env().close()
             raise
     stopped = stop.requested if stop is not None else None
+    elapsed = spent.now()
     if references is None and stopped is None:
         references = reference_steps(config.env_id, **config.env_kwargs)
     return TwoPhaseResult(
@@ -275,10 +470,12 @@ def learn_with_trials(
         trials=protocol.trials,
         reference_steps=references or {},
         learning_steps=model.num_timesteps,
-        wall_seconds=time.perf_counter() - start,
+        wall_seconds=elapsed["wall_seconds"],
         protocol=protocol,
         stopped=stopped,
         exposure=list(monitor.rows) if (monitor := exposure_monitor(protocol)) is not None else [],
+        resumed=elapsed["resumed"],
+        learn_seconds=elapsed["learn_seconds"],
     )
 
 
@@ -311,30 +508,52 @@ def read_trials_csv(path: Path) -> list[ExploitationTrial]:
 
 def write_outputs(result: TwoPhaseResult, out_dir: Path) -> dict[str, Path]:
     """``model.zip``, ``demonstrations.npz``, ``exploit.csv``, ``exposure.csv`` (:mod:`sb3_pwcq.exposure`),
-    ``references.json`` (the reference controllers'
-    mean steps), ``learning_curve.png`` and the model's pictures (``policy_map.png`` where the grid allows,
+    ``references.json`` (the reference controllers' mean steps), ``run.json`` (:func:`run_record`),
+    ``learning_curve.png`` and a tabular model's pictures (``policy_map.png`` where the grid allows,
     ``q_values.png``; also logged as tensorboard images)."""
     from sb3_pwcq.pictures import log_pictures, save_pictures
     from sb3_pwcq.plots import plot_learning_curve
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {"model": out_dir / "model.zip"}
-    result.model.save(paths["model"])
+    save_learner(result.model, paths["model"])  # the same bytes for the same model (a resumed run's too)
     if result.demonstrations is not None:
         paths["demonstrations"] = result.demonstrations.save(out_dir / "demonstrations.npz")
     paths["exploit"] = write_trials_csv(result.trials, out_dir / "exploit.csv")
     paths["exposure"] = write_exposure_csv(result.exposure, out_dir / "exposure.csv")
     paths["references"] = out_dir / "references.json"
     paths["references"].write_text(json.dumps(result.reference_steps, indent=1) + "\n")
+    paths["run"] = out_dir / "run.json"
+    paths["run"].write_text(json.dumps(run_record(result), indent=1) + "\n")
     title = f"{type(result.model).__name__} on {result.config.env_id}, seed {result.config.seed}"
     time_limit = result.model.env.envs[0].spec.max_episode_steps if result.model.env is not None else None
     paths["learning_curve"] = plot_learning_curve(
         result.trials, result.reference_steps, out_dir / "learning_curve.png", title, time_limit
     )
-    for picture in save_pictures(result.model, out_dir, type(result.model).__name__):
-        paths[picture.stem] = picture
-    log_pictures(result.model)  # the same pictures as tensorboard images
+    if isinstance(result.model, TabularAlgorithm):
+        for picture in save_pictures(result.model, out_dir, type(result.model).__name__):
+            paths[picture.stem] = picture
+        log_pictures(result.model)  # the same pictures as tensorboard images
     return paths
+
+
+def run_record(result: TwoPhaseResult) -> dict[str, Any]:
+    """``run.json``: what the run was (its config, its learner's class and hyperparameters) and what it took
+    (env steps of each phase, wall time, resumes, the software it ran on); ``sb3-pwcq compare`` reads it."""
+    return {
+        "format": RUN_FORMAT,
+        "config": dataclasses.asdict(result.config),
+        "learner": type(result.model).__name__,
+        "hyperparameters": result.hyperparameters,
+        "source": result.source,
+        "demo_steps": result.demo_steps,
+        "learning_steps": result.learning_steps,
+        "trial_steps": result.trial_steps,
+        "total_env_steps": result.total_env_steps,
+        "wall_seconds": round(result.wall_seconds, 1),
+        "resumed": result.resumed,
+        "stack": software_stack(),
+    }
 
 
 def check_config(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> None:
@@ -345,6 +564,10 @@ def check_config(config: TwoPhaseConfig, demonstrations: Demonstrations | None =
     :param demonstrations: a recording to be reused: its spaces must be the env's
     :raises ValueError, TypeError: what ``gym.make`` or the constructor raise (and a recording of other spaces)
     """
+    if config.deep:
+        model, _, _ = build_learner(config, demonstrations)
+        model.get_env().close()
+        return
     env = gym.make(config.env_id, **config.env_kwargs)
     try:
         ALGORITHMS[config.algo](env, seed=config.seed, **config.hyperparameters)  # the preset fills the rest

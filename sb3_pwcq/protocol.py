@@ -21,7 +21,7 @@ run under the same protocol.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
@@ -134,6 +134,19 @@ class ExploitationTrials(BaseCallback):
         if self.verbose:
             print(f"exploitation trial {trial.index}: {steps} steps, return {episode_return:.1f}, success {success}")
 
+    @property
+    def trial_steps(self) -> int:
+        """Env steps of the trials so far."""
+        return sum(trial.steps for trial in self.trials)
+
+    def state(self) -> dict[str, Any]:
+        """The counters and trials, as JSON data (a checkpoint's; :meth:`restore` puts them back)."""
+        return {"learning_episodes": self.learning_episodes, "trials": [trial.as_row() for trial in self.trials]}
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        self.learning_episodes = int(state["learning_episodes"])
+        self.trials = [ExploitationTrial(**row) for row in state["trials"]]
+
     def _observe_trial_step(self, info: Mapping[str, Any], done: bool) -> None:
         for observer in self.observers:
             observer.trial_step(info, done)
@@ -146,6 +159,59 @@ class ExploitationTrials(BaseCallback):
             # SB3's own algorithms store the step's local ``new_obs`` as their next observation after this
             # callback returns; VecEnvs return a fresh array each step, so overwriting it in place is safe.
             self.locals["new_obs"][...] = observation
+
+
+class BudgetedTrials(ExploitationTrials):
+    """The paper's protocol that also stops learning once the robot's env steps — ``offset`` (the recording) +
+    learning + trials — reach ``budget`` (the deep baselines' equal-steps comparison), at the first of that and
+    ``max_learning_episodes``.
+
+    :param budget: env steps the run may take (a trial under way when they are reached finishes first)
+    :param offset: env steps taken before learning (the recording's)
+    :param every: learning episodes between two trials
+    :param max_learning_episodes: as for :class:`ExploitationTrials`
+    :param on_trial: called after each trial with this callback (e.g. to report to Optuna; it may raise)
+    :param kwargs: :class:`ExploitationTrials`' ``on_episode``, ``abandon``, ``verbose``
+    """
+
+    def __init__(
+        self,
+        budget: int,
+        offset: int = 0,
+        every: int = 5,
+        max_learning_episodes: int | None = None,
+        on_trial: Callable[[BudgetedTrials], None] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(every, max_learning_episodes, **kwargs)
+        self.budget, self.offset = budget, offset
+        self.on_trial = on_trial
+
+    @property
+    def env_steps(self) -> int:
+        """Every env step the robot has taken: recording, learning, trials."""
+        return self.offset + self.model.num_timesteps + self.trial_steps
+
+    def _on_step(self) -> bool:
+        trials = len(self.trials)
+        keep_going = super()._on_step()
+        if len(self.trials) > trials and self.on_trial is not None:
+            self.on_trial(self)
+        return keep_going and self.env_steps < self.budget
+
+    def trial_env_steps(self) -> list[int]:
+        """Env steps the robot had taken when each trial began (recording and earlier trials included)."""
+        return trial_x(self.trials, self.offset)
+
+
+def trial_x(trials: Sequence[ExploitationTrial] | Sequence[Mapping[str, Any]], offset: int) -> list[int]:
+    """Env steps taken before each trial: ``offset`` + learning steps + the earlier trials' steps."""
+    rows = [t.as_row() if isinstance(t, ExploitationTrial) else t for t in trials]
+    before, xs = 0, []
+    for row in rows:
+        xs.append(offset + int(row["learning_timesteps"]) + before)
+        before += int(row["steps"])
+    return xs
 
 
 #: ``attribute(name)`` reads an attribute of the (unwrapped) env, ``final`` is the episode's last observation

@@ -87,6 +87,15 @@ def _without_addresses(data: Any) -> Any:
     return _ADDRESS.sub(">", data) if isinstance(data, str) else data
 
 
+def save_learner(model: BaseAlgorithm, path: pathlib.Path) -> None:
+    """``model.save(path)`` for a class that saves reproducibly itself (the tabular algorithms), else
+    :func:`save_model`."""
+    if getattr(model, "saves_reproducibly", False):
+        model.save(path)
+    else:
+        save_model(model, path)
+
+
 # ----------------------------------------------------------------------------------------------- buffers
 def buffer_arrays(buffer: ReplayBuffer, prefix: str = "") -> dict[str, np.ndarray]:
     """Every array a replay buffer holds, its position and whether it is full; a second buffer it keeps (the
@@ -123,6 +132,8 @@ def _fill(buffer: ReplayBuffer, arrays: dict[str, np.ndarray], prefix: str) -> N
                 raise ValueError(f"The saved buffer's {key} does not fit this model's buffer: not the same run.")
             setattr(buffer, name, arrays[key].astype(value.dtype, copy=True))
     buffer.pos, buffer.full = int(arrays[prefix + "pos"]), bool(arrays[prefix + "full"])
+    if hasattr(buffer, "generator_ready"):  # a rollout buffer: its arrays are back in their collected shape
+        buffer.generator_ready = False
     if f"{prefix}demos.pos" in arrays:
         size = int(arrays[f"{prefix}demos.rewards"].shape[0])
         second = ReplayBuffer(

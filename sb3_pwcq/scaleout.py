@@ -173,6 +173,7 @@ class Grid:
     def _start_ray(self) -> None:
         require_extra("ray", "The Ray backend")
         import ray
+
         if not ray.is_initialized():
             options: dict[str, Any] = {"address": self.address, "include_dashboard": False, "log_to_driver": False}
             if self.address is None:

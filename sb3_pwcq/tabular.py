@@ -395,6 +395,8 @@ class TabularAlgorithm(BaseAlgorithm):
         excluded = ["explorer", "rule", "collector", "_rng", "exploration_schedule", "demonstrations"]
         return [*super()._excluded_save_params(), *excluded, *RUN_BOOKKEEPING]
 
+    saves_reproducibly: ClassVar[bool] = True  #: :meth:`save` gives the same bytes for the same model
+
     def save(
         self,
         path: str | pathlib.Path | io.BufferedIOBase,

@@ -115,6 +115,15 @@ class PolarFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self._distance_scale = 2.0 / (high - low)
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
 
+    def constants(self) -> dict[str, Any]:
+        """The wrapper as JSON data (an exported policy applies it with numpy alone)."""
+        return {"kind": "polar", "distance_low": self._distance_low, "distance_scale": self._distance_scale}
+
+    @staticmethod
+    def check_space(space: spaces.Space) -> None:
+        """:raises TypeError: unless ``space`` is the robot's ``[distance, angle deg]`` Box (see the class)"""
+        _polar_bounds(space)
+
     def observation(self, observation: np.ndarray) -> np.ndarray:
         distance, angle = np.asarray(observation, dtype=np.float64).tolist()
         scaled = (distance - self._distance_low) * self._distance_scale - 1.0
