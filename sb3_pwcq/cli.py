@@ -3,6 +3,8 @@
     sb3-pwcq train --algo pwcqlb --env OmniRobotKickoff-v0 --demo-episodes 60 --episodes 150 \\
                    --exploit-every 5 --seed 0 --out results/pwcqlb-s0
     sb3-pwcq train --resume results/pwcqlb-s0  # after a stop (Ctrl-C, SIGTERM, the robot's e-stop)
+    sb3-pwcq train --algo sac_demos --env OmniRobotKickoffContinuous-v0 --out results/sac_demos-s0
+    sb3-pwcq compare results/pwcqlb-s0 results/sac_demos-s0 [--figure compare.png]
     sb3-pwcq evaluate results/pwcqlb-s0/model.zip --episodes 20
     sb3-pwcq show results/pwcqlb-s0/model.zip [--video]
     sb3-pwcq export results/pwcqlb-s0/model.zip [--out policy.npz]
@@ -75,6 +77,8 @@ RUN_OPTIONS = (
     "exploit_every",
 )
 MAX_SEED = 2**32 - 1  #: SB3 seeds numpy's legacy generator, which takes seeds in [0, 2**32)
+TABULAR = ("q", "qhat", "qlb", "pwcq", "pwcqlb")  #: sb3_pwcq.experiment.ALGORITHMS (named here: no torch to parse)
+DEEP = ("sac", "sac_demos", "td3", "td3_demos", "ppo", "dqn", "pwc_dqn")  #: sb3_pwcq.baselines.METHODS
 #: constructor parameters that ``--set`` does not take, and what sets them instead (None: nothing)
 NOT_HYPERPARAMETERS: dict[str, str | None] = {
     "self": None,
@@ -165,9 +169,15 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     train = commands.add_parser("train", help="demonstrations, supervised phase, on-line learning with trials")
-    train.add_argument("--algo", default="pwcqlb", choices=["q", "qhat", "qlb", "pwcq", "pwcqlb"])
+    train.add_argument(
+        "--algo", default="pwcqlb", choices=[*TABULAR, *DEEP], help="a tabular algorithm or a deep learner of SB3's"
+    )
     train.add_argument("--env", default="OmniRobotKickoff-v0", help="registered gymnasium id")
-    train.add_argument("--demo-episodes", type=integer_at_least(0), default=60, help="demonstration episodes (0: none)")
+    train.add_argument(
+        "--demo-episodes",
+        type=integer_at_least(0),
+        help="demonstration episodes (0: none; default 60 for the learners that use a recording, else 0)",
+    )
     train.add_argument("--demos", type=Path, help="reuse a recording (.npz) instead of recording one")
     train.add_argument("--episodes", type=integer_at_least(1), default=150, help="on-line learning episodes")
     train.add_argument(
@@ -188,7 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a preset hyperparameter (JSON value), e.g. --set learning_rate=0.2; repeatable",
+        help="override a preset (tabular) or tuned (deep) hyperparameter (JSON value), e.g. --set "
+        "learning_rate=0.2; repeatable",
     )
     train.add_argument("--env-kwargs", type=parse_json_object, default={}, help="JSON, e.g. '{\"is_slippery\": false}'")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -210,6 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument(
         "--out", type=Path, help="the policy file, or a folder for its policy.npz (default: the model's folder)"
     )
+    compare = commands.add_parser("compare", help="runs of train side by side: steps, timeouts, exposure, intervals")
+    compare.add_argument("runs", type=Path, nargs="+", metavar="OUT", help="output folders of sb3-pwcq train")
+    compare.add_argument("--figure", type=Path, help="the figure's file (default: compare.png in the first OUT)")
+    compare.add_argument("--late-episode", type=integer_at_least(0), default=50, help="trials after it are late")
     reproduce = commands.add_parser(
         "reproduce", add_help=False, help="the Figure 2 grid (sb3-pwcq reproduce --help for its options)"
     )
@@ -366,11 +381,12 @@ def check_model_path(path: Path) -> Path:
 
 
 def load_checked_model(path: Path) -> TabularAlgorithm:
-    """The model saved at ``path`` (a file :func:`check_model_path` found)."""
-    from sb3_pwcq.algorithms import load_model
+    """The model saved at ``path`` (a file :func:`check_model_path` found): a tabular or a deep learner's."""
+    from sb3_pwcq.algorithms import load_learner
 
     try:
-        return load_model(path, device="cpu")
+        with native_output_silenced():
+            return load_learner(path, device="cpu")
     except (ValueError, OSError, KeyError) as error:
         raise UsageError(f"model {path} cannot be loaded: {error}") from None
 
@@ -402,13 +418,13 @@ def check_run(config: TwoPhaseConfig, demonstrations: Demonstrations | None = No
 
     :raises UsageError: what making the env or the model raised on the user's choices
     """
-    from sb3_pwcq.experiment import ALGORITHMS, check_config
+    from sb3_pwcq.experiment import check_config
 
     try:
         with native_output_silenced():
             check_config(config, demonstrations)
     except env_check_errors() as error:
-        name = ALGORITHMS[config.algo].__name__
+        name = learner_class(config.algo).__name__
         text = error_text(error).removeprefix(f"{name}: ")  # the constructor's messages may start so
         with_kwargs = f" with --env-kwargs {json.dumps(config.env_kwargs)}" if config.env_kwargs else ""
         raise UsageError(f"{name} on {config.env_id}{with_kwargs}: {text}") from None
@@ -422,9 +438,18 @@ def make_checked_vec_env(env_id: str, env_kwargs: dict[str, Any], seed: int, mod
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
 
+    learner = getattr(model, "sb3_pwcq_learner", None)
+
+    def make() -> gym.Env:
+        if learner is None:
+            return gym.make(env_id, **env_kwargs)
+        from sb3_pwcq.baselines import METHODS, make_env
+
+        return make_env(METHODS[learner], env_id, env_kwargs)  # the wrappers it learned through
+
     try:
         with native_output_silenced():
-            venv = make_vec_env(lambda: gym.make(env_id, **env_kwargs), n_envs=1, seed=seed)
+            venv = make_vec_env(make, n_envs=1, seed=seed)
     except env_check_errors() as error:
         with_kwargs = f" with --env-kwargs {json.dumps(env_kwargs)}" if env_kwargs else ""
         raise UsageError(f"{env_id}{with_kwargs}: {error_text(error)}") from None
@@ -499,27 +524,50 @@ def describe(hint: Any) -> str:
     return getattr(hint, "__name__", str(hint))
 
 
-def hyperparameters_of(algo: str) -> dict[str, Any]:
-    """The hyperparameters ``--set`` takes for ``algo``: the constructor's parameters and their annotations."""
-    from sb3_pwcq.experiment import ALGORITHMS
+def learner_class(algo: str) -> type:
+    """The class ``train --algo`` builds."""
+    if algo in TABULAR:
+        from sb3_pwcq.experiment import ALGORITHMS
 
-    init = ALGORITHMS[algo].__init__
-    names, _ = keyword_parameters(init)
-    hints = type_hints(init)
-    return {name: hints.get(name, Any) for name in names if name not in NOT_HYPERPARAMETERS}
+        return ALGORITHMS[algo]
+    from sb3_pwcq.baselines import METHODS
+
+    return METHODS[algo].algorithm_class()
+
+
+#: the deep learners' flat hyperparameters that are not constructor arguments (sb3_pwcq.baselines.model_kwargs)
+DEEP_EXTRAS: dict[str, Any] = {"net_arch": list[int], "log_std_init": float, "action_noise_sigma": float}
+
+
+def hyperparameters_of(algo: str) -> dict[str, Any]:
+    """The hyperparameters ``--set`` takes for ``algo``: the constructor's parameters (through the classes it
+    hands ``**kwargs`` on to) and their annotations; for a deep learner also :data:`DEEP_EXTRAS`."""
+    found: dict[str, Any] = {}
+    for cls in learner_class(algo).__mro__:
+        if "__init__" not in vars(cls):
+            continue
+        init = cls.__init__
+        names, takes_more = keyword_parameters(init)
+        hints = type_hints(init)
+        for name in names:
+            if name not in NOT_HYPERPARAMETERS and name != "demonstrations":
+                found.setdefault(name, hints.get(name, Any))
+        if not takes_more:
+            break
+    if algo in DEEP:
+        found.update(DEEP_EXTRAS)
+    return found
 
 
 def check_overrides(algo: str, overrides: dict[str, Any]) -> None:
     """``--set``: keys that are hyperparameters of ``algo``, values of their types (ranges: the constructor)."""
-    from sb3_pwcq.experiment import ALGORITHMS
-
     valid = hyperparameters_of(algo)
     for key, value in overrides.items():
         if key in NOT_HYPERPARAMETERS:
             instead = NOT_HYPERPARAMETERS[key]
             raise UsageError(f"--set {key}: not a hyperparameter" + (f"; use {instead}." if instead else "."))
         if key not in valid:
-            name, hint = ALGORITHMS[algo].__name__, unknown_key_message(key, [*valid])
+            name, hint = learner_class(algo).__name__, unknown_key_message(key, [*valid])
             raise UsageError(f"--set {key}: {name} has no hyperparameter {key!r}; {hint}.")
         problem = value_problem(value, valid[key])
         if problem:
@@ -536,9 +584,10 @@ def envs_with_demonstrator() -> list[str]:
 
 
 def check_demonstrator(env_id: str, demo_episodes: int) -> None:
+    from sb3_pwcq.baselines import controllers_env_id
     from sb3_pwcq.presets import load_preset
 
-    if demo_episodes and load_preset(env_id).demonstration_controller is None:
+    if demo_episodes and load_preset(controllers_env_id(env_id)).demonstration_controller is None:
         raise UsageError(
             f"--demo-episodes {demo_episodes}: {env_id} has no demonstrator in its preset; use --demo-episodes 0 "
             f"(no supervised phase) or an env that has one: {', '.join(envs_with_demonstrator())}."
@@ -600,14 +649,15 @@ def check_train(args: argparse.Namespace) -> TrainPlan:
     overrides = dict(args.overrides)
     check_overrides(args.algo, overrides)
     check_env_kwargs(env_id, args.env_kwargs)
+    demo_episodes = check_recording_options(args)
     demonstrations = load_checked_demonstrations(args.demos) if args.demos else None
     if demonstrations is None:
-        check_demonstrator(env_id, args.demo_episodes)
+        check_demonstrator(env_id, demo_episodes)
     config = TwoPhaseConfig(
         algo=args.algo,
         env_id=env_id,
         seed=args.seed,
-        demo_episodes=args.demo_episodes,
+        demo_episodes=demo_episodes,
         episodes=args.episodes,
         exploit_every=args.exploit_every,
         hyperparameters=overrides,
@@ -617,6 +667,24 @@ def check_train(args: argparse.Namespace) -> TrainPlan:
     check_run(config, demonstrations)
     check_out_dir(args.out)
     return TrainPlan(config, demonstrations, args.out)
+
+
+def check_recording_options(args: argparse.Namespace) -> int:
+    """``--demo-episodes`` as the run takes it (default 60 for a learner that uses a recording, else 0); a
+    learner that learns without one refuses it and ``--demos``.
+
+    :raises UsageError: for a recording given to such a learner
+    """
+    from sb3_pwcq.experiment import DEFAULT_DEMO_EPISODES, learns_from_recording
+
+    if learns_from_recording(args.algo):
+        return DEFAULT_DEMO_EPISODES if args.demo_episodes is None else args.demo_episodes
+    given = "--demos" if args.demos else (f"--demo-episodes {args.demo_episodes}" if args.demo_episodes else None)
+    if given:
+        demos = f"{args.algo}_demos" if f"{args.algo}_demos" in DEEP else None
+        instead = f"use --algo {demos} (the recording in a second replay buffer), or" if demos else "use"
+        raise UsageError(f"{given}: {args.algo} learns without a recording; {instead} --demo-episodes 0.")
+    return 0
 
 
 def check_resume(args: argparse.Namespace) -> TrainPlan:
@@ -736,9 +804,10 @@ def write_outputs_or_rescue(result: TwoPhaseResult, out: Path, parser: argparse.
 def rescue_outputs(result: TwoPhaseResult) -> Path:
     """Save what a run cannot do again cheaply (``model.zip``, ``exploit.csv``, ``demonstrations.npz``)."""
     from sb3_pwcq.experiment import write_trials_csv
+    from sb3_pwcq.saving import save_learner
 
     folder = Path(tempfile.mkdtemp(prefix="sb3-pwcq-rescue-"))
-    result.model.save(folder / "model.zip")
+    save_learner(result.model, folder / "model.zip")
     write_trials_csv(result.trials, folder / "exploit.csv")
     if result.demonstrations is not None:
         result.demonstrations.save(folder / "demonstrations.npz")
@@ -830,9 +899,11 @@ def model_env_id(model: TabularAlgorithm, env_id: str | None, path: Path) -> str
     """``--env`` if given, else the env the model was trained on (both checked)."""
     if env_id is not None:
         return check_env_id(env_id, "--env")
-    if model.env_id is None:
+    wrappers = getattr(model, "sb3_pwcq_wrappers", None)
+    known = wrappers["env_id"] if wrappers is not None else getattr(model, "env_id", None)
+    if known is None:
         raise UsageError(f"model {path} does not know its env; pass --env ID.")
-    return check_env_id(model.env_id, "the model's env")
+    return check_env_id(known, "the model's env")
 
 
 def run_evaluate(args: argparse.Namespace, plan: EvaluatePlan) -> None:
@@ -845,7 +916,8 @@ def run_evaluate(args: argparse.Namespace, plan: EvaluatePlan) -> None:
         returns.append(episode_return)
         successes.append(success)
     plan.venv.close()
-    table = Table(title=f"{plan.model.algorithm_name} on {plan.env_id}: {args.episodes} greedy episodes")
+    name = getattr(plan.model, "algorithm_name", type(plan.model).__name__)
+    table = Table(title=f"{name} on {plan.env_id}: {args.episodes} greedy episodes")
     for column in ("mean steps", "std", "mean return", "success"):
         table.add_column(column, justify="right")
     table.add_row(
@@ -873,6 +945,11 @@ def check_show(args: argparse.Namespace) -> ShowPlan:
     """:raises UsageError: on a missing model, an unwritable output folder, or an env that cannot be filmed"""
     path = check_model_path(args.model)
     model = load_checked_model(path)
+    if getattr(model, "sb3_pwcq_learner", None) is not None:
+        raise UsageError(
+            f"show draws a table's policy map and Q-values; model {path} is a {type(model).__name__} network: "
+            "use sb3-pwcq evaluate or compare for it."
+        )
     env_id = model_env_id(model, args.env, args.model) if args.video or args.env else None
     if args.video:
         check_renders_frames(env_id, model)
@@ -927,13 +1004,61 @@ def export_path(out: Path | None, model_path: Path) -> Path:
 
 
 def run_export(args: argparse.Namespace, plan: ExportPlan) -> None:
+    from sb3_pwcq.network_policy import export_network
+
+    deep = getattr(plan.model, "sb3_pwcq_learner", None) is not None
     try:
-        path = plan.model.export_policy(plan.out)
+        path = export_network(plan.model, plan.out) if deep else plan.model.export_policy(plan.out)
     except OSError as error:
         args.parser.exit(1, f"{args.parser.prog}: error: writing {plan.out} failed ({one_line(error)}).\n")
-    n_states, n_actions = plan.model.q_table.shape
-    name = plan.model.algorithm_name
-    console.print(f"wrote {path} ({name}, {n_states} cells × {n_actions} actions; sb3_pwcq.deploy.load runs it)")
+    except ValueError as error:
+        args.parser.exit(2, f"{args.parser.prog}: error: {one_line(error)}\n")
+    if deep:
+        kinds = [w["kind"] for w in plan.model.sb3_pwcq_wrappers["observation"]] or ["none"]
+        what = f"{type(plan.model).__name__}'s deterministic policy, observation wrappers inside: {', '.join(kinds)}"
+    else:
+        n_states, n_actions = plan.model.q_table.shape
+        what = f"{plan.model.algorithm_name}, {n_states} cells × {n_actions} actions"
+    console.print(f"wrote {path} ({what}; sb3_pwcq.deploy.load runs it with numpy alone)")
+
+
+# ----------------------------------------------------------------------------- compare
+@dataclass
+class ComparePlan:
+    """What ``compare`` checked: the runs, read, and the figure's file (its folder writable)."""
+
+    runs: list[Any]
+    figure: Path
+
+
+def check_compare(args: argparse.Namespace) -> ComparePlan:
+    """:raises UsageError: on a folder that holds no finished run of ``train``, or a figure that cannot be written"""
+    from sb3_pwcq.compare import NotARun, read_trained_run
+
+    runs = []
+    for folder in args.runs:
+        try:
+            with native_output_silenced():
+                runs.append(read_trained_run(folder))
+        except NotARun as error:
+            raise UsageError(str(error)) from None
+    figure = args.figure if args.figure is not None else args.runs[0] / "compare.png"
+    check_out_dir(figure.parent, "--figure")
+    return ComparePlan(runs, figure)
+
+
+def run_compare(args: argparse.Namespace, plan: ComparePlan) -> None:
+    from sb3_pwcq.compare import COLUMNS, comparison, comparison_figure, describe
+
+    rows, notes = comparison(plan.runs, args.late_episode)
+    table = Table(title=f"{len(plan.runs)} runs of sb3-pwcq train")
+    for column in COLUMNS:
+        table.add_column(column, justify="left" if column == "learner" else "right")
+    for row in rows:
+        table.add_row(*row)
+    table.caption = "\n".join([*notes, *describe(plan.runs)])
+    console.print(table)
+    console.print(f"wrote {comparison_figure(plan.runs, plan.figure)}")
 
 
 # ----------------------------------------------------------------------------- reproduce
@@ -1041,7 +1166,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         delegated[args.command](args.arguments)
         return
     checks = {"train": check_train, "evaluate": check_evaluate, "show": check_show, "export": check_export}
+    checks["compare"] = check_compare
     runs = {"train": run_train, "evaluate": run_evaluate, "show": run_show, "export": run_export}
+    runs["compare"] = run_compare
     try:
         plan = checks[args.command](args)
     except UsageError as error:

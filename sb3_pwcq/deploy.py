@@ -1,4 +1,6 @@
-"""A greedy policy without torch: export a trained model to ``.npz``, run it with numpy alone.
+"""A greedy policy without torch: export a trained model to ``.npz``, run it with numpy alone. This module
+holds the tables' format; a deep learner's (its network, :mod:`sb3_pwcq.network_policy`) is read by the same
+:func:`load`.
 
 On the machine that trained the model (torch, Stable-Baselines3, gymnasium)::
 
@@ -54,6 +56,9 @@ from typing import Any
 import numpy as np
 
 from sb3_pwcq.cells import BOX, CELL_KINDS, INDEX, CellMap
+from sb3_pwcq.network_policy import FORMAT_NAME as NETWORK_FORMAT
+from sb3_pwcq.network_policy import FORMAT_VERSION as NETWORK_VERSION
+from sb3_pwcq.network_policy import NetworkPolicy, from_arrays
 from sb3_pwcq.npz_files import read_field, read_meta
 
 FORMAT_NAME, FORMAT_VERSION = "sb3-pwcq-policy", 1
@@ -227,13 +232,24 @@ def _space_description(space: Any) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- reading
-def load(path: str | Path) -> GreedyPolicy:
-    """Read a policy file written by :func:`export_policy` (or ``model.export_policy``, ``sb3-pwcq export``).
+def load(path: str | Path) -> GreedyPolicy | NetworkPolicy:
+    """Read a policy file written by ``sb3-pwcq export``: a table's (:func:`export_policy`, this module's
+    format) or a deep learner's (:func:`sb3_pwcq.network_policy.export_network`).
 
     :param path: the ``.npz`` file
-    :return: the greedy policy
+    :return: the greedy policy, or the deep learner's deterministic one
     :raises PolicyFormatError: if the file is not an exported sb3-pwcq policy of this format version, or is damaged
     """
+    network = _network_meta(path)
+    if network is not None:
+        arrays = _read_arrays(path, everything=True)
+        meta = read_meta(
+            arrays.pop("meta"), path, NETWORK_FORMAT, NETWORK_VERSION, "an exported policy", PolicyFormatError
+        )
+        try:
+            return from_arrays(meta, arrays, path)
+        except ValueError as error:
+            raise PolicyFormatError(str(error)) from None
     arrays = _read_arrays(path)
     meta = _read_meta(arrays.pop("meta"), path)
     _check_consistent(meta, arrays, path)
@@ -253,8 +269,18 @@ def load(path: str | Path) -> GreedyPolicy:
     )
 
 
-def _read_arrays(path: str | Path) -> dict[str, np.ndarray]:
-    """Every field of the file, read without pickle."""
+def _network_meta(path: str | Path) -> str | None:
+    """The format a deep learner's file names in its ``meta`` (None for any other file)."""
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            meta = json.loads(str(archive["meta"]))
+    except Exception:  # not ours, or damaged: the table format's reading says what is wrong
+        return None
+    return meta.get("format") if isinstance(meta, dict) and meta.get("format") == NETWORK_FORMAT else None
+
+
+def _read_arrays(path: str | Path, everything: bool = False) -> dict[str, np.ndarray]:
+    """Every field of the file (the table format's, or all with ``everything``), read without pickle."""
     try:
         archive = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as error:
@@ -262,10 +288,11 @@ def _read_arrays(path: str | Path) -> dict[str, np.ndarray]:
     if not isinstance(archive, np.lib.npyio.NpzFile):
         raise PolicyFormatError(f"{path} holds a single array, not an exported sb3-pwcq policy (.npz).")
     with archive:
-        missing = [name for name in FIELDS if name not in archive.files]
+        names = archive.files if everything else FIELDS
+        missing = [name for name in names if name not in archive.files]
         if missing:
             raise PolicyFormatError(f"{path} lacks the field(s) {missing}; is it an exported sb3-pwcq policy?")
-        return {name: read_field(archive, name, path, PolicyFormatError) for name in FIELDS}
+        return {name: read_field(archive, name, path, PolicyFormatError) for name in names}
 
 
 def _read_meta(raw: np.ndarray, path: str | Path) -> dict[str, Any]:
