@@ -51,7 +51,8 @@ class NetworkPolicy:
     def __init__(self, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> None:
         self.meta = dict(meta)
         self._arrays = {name: np.asarray(value) for name, value in arrays.items()}
-        self.observation_shape = tuple(int(n) for n in self.meta["observation_space"]["shape"])
+        space = self.meta["observation_space"]
+        self.observation_shape = np.shape(space["low"]) if space.get("type") == "Box" else ()
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
