@@ -1051,11 +1051,12 @@ def run_compare(args: argparse.Namespace, plan: ComparePlan) -> None:
     from sb3_pwcq.compare import COLUMNS, comparison, comparison_figure, describe
 
     rows, notes = comparison(plan.runs, args.late_episode)
-    table = Table(title=f"{len(plan.runs)} runs of sb3-pwcq train")
-    for column in COLUMNS:
-        table.add_column(column, justify="left" if column == "learner" else "right")
+    table = Table(title=f"{len(plan.runs)} runs of sb3-pwcq train")  # a learner per column: fits a narrow terminal
+    table.add_column("", justify="left", no_wrap=True)
     for row in rows:
-        table.add_row(*row)
+        table.add_column(row[0], justify="right")
+    for index, label in enumerate(COLUMNS[1:], start=1):
+        table.add_row(label, *(row[index] for row in rows))
     table.caption = "\n".join([*notes, *describe(plan.runs)])
     console.print(table)
     console.print(f"wrote {comparison_figure(plan.runs, plan.figure)}")
