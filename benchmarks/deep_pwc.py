@@ -1,17 +1,10 @@
-"""PWC-DQN against DQN: on the robot under the paper's protocol, on MountainCar-v0, and their throughput.
+"""PWC-DQN against DQN on MountainCar-v0, and their throughput.
 
-``robot``
-    ``OmniRobotGoToBall-v0`` exactly as :mod:`baselines` runs DQN (observation rescaled to [−1, 1], the 1296
-    actions flattened, rl-zoo3's LunarLander DQN hyperparameters with ``net_arch=[64, 64]``, one env, an
-    exploitation trial every 5 learning episodes, budget 1× = 37,645 env steps, 10× = ten times that). Methods:
-    ``dqn``, ``dqn-demos`` (the 60-episode recording of the tabular runs of that seed in the replay buffer, its
-    steps counted in the budget), ``pwc-dqn`` (the same DQN, each action held until the robot's own grid cell —
-    the preset's 5 × 24 distance/angle grid, mapped onto the rescaled observation — changes), ``pwc-dqn-demos``
-    (the recording cut into segments in its buffer). ``--demo-gradient-steps N`` adds N supervised gradient
-    steps on the recording before learning, for both ``*-demos`` methods. ``--local`` gives the PWC methods
-    the preset's local ε-greedy (δ = [2, 1, 2] over the three actuators) instead of DQN's uniform ε-greedy.
-    Writes ``{method}-{budget}-s{seed}.csv`` and ``runs.json`` as :mod:`baselines` does, and the table and plot
-    with :func:`baselines.report` (``deep_pwc_robot.{md,png,csv}``), PWC-Q_LB from ``--tabular-results``.
+The robot under the paper's protocol is no longer here: PWC-DQN is one of the fair fight's learners
+(``pwc_dqn`` of :data:`sb3_pwcq.baselines.METHODS`), run through the one runner by ``sb3-pwcq train --algo pwc_dqn``
+and ``benchmarks/baselines.py run --methods pwc_dqn``. This script's ``robot`` command ran on the first harness
+(``benchmarks/legacy_baselines.py``), retired in issue 35; its recorded table (``docs/results/pwc-dqn-robot.md``)
+stays as it was measured.
 
 ``classic``
     An env from outside this project where holding an action should help: ``MountainCar-v0`` (the car must
@@ -28,8 +21,6 @@
     each), with rl-zoo3's MountainCar hyperparameters (``train``) and with no gradient step (``collect``:
     only acting and storing, where the bookkeeping's cost is not hidden by the gradient steps).
 
-    python benchmarks/deep_pwc.py robot --which 1x --seeds 0 --methods pwc-dqn pwc-dqn-demos
-    python benchmarks/deep_pwc.py robot --report-only --tabular-results results/figure2/runs --tabular-demo-steps 9213
     python benchmarks/deep_pwc.py classic --env-id MountainCar-v0 --timesteps 40000 --seeds 0 1 2
     python benchmarks/deep_pwc.py throughput --repeats 2 --timesteps 5000
 """
@@ -43,17 +34,11 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import legacy_baselines as baselines  # benchmarks/legacy_baselines.py (the script's folder is on sys.path)
 import numpy as np
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's env ids)
-from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, write_trials_csv
 from sb3_pwcq.extras import require_extra
-from sb3_pwcq.presets import load_preset
-from sb3_pwcq.protocol import ExploitationTrials
 
-ROBOT_ENV = "OmniRobotGoToBall-v0"
-ROBOT_METHODS = ("dqn", "dqn-demos", "pwc-dqn", "pwc-dqn-demos")
 CLASSIC_METHODS = ("dqn", "pwc-dqn")
 DEFAULT_BINS: dict[str, list[Any]] = {"MountainCar-v0": [8, 8]}
 FINAL_EPISODES = 20
@@ -63,111 +48,6 @@ def _torch_one_thread() -> None:
     import torch
 
     torch.set_num_threads(1)  # the machine is shared
-
-
-# ----------------------------------------------------------------------------------------------- the robot
-def robot_model(method: str, env: gym.Env, seed: int, demos: Any, local: bool, demo_gradient_steps: int) -> Any:
-    """``method``'s model on ``make_env``'s robot env, with the recording (raw env format) if it takes one."""
-    from stable_baselines3 import DQN
-
-    from sb3_pwcq.deep import PWCDQN, add_demonstrations, convert_demonstrations, rescale_bins
-
-    hyperparameters = {**baselines.HYPERPARAMETERS["dqn"], "seed": seed, "device": "cpu", "verbose": 0}
-    if not method.startswith("pwc"):
-        model = DQN("MlpPolicy", env, **hyperparameters)
-        if demos is not None:
-            add_demonstrations(model, convert_demonstrations(demos, env), gradient_steps=demo_gradient_steps)
-        return model
-    raw = env.unwrapped
-    bins = rescale_bins(raw.pwcq_defaults["bins"], raw.observation_space, env.observation_space)
-    extra: dict[str, Any] = {"bins": bins}
-    if local:
-        extra["exploration_delta"] = load_preset(ROBOT_ENV).hyperparameters_for("pwcqlb")["exploration_delta"]
-    if demos is not None:  # the raw recording: PWCDQN converts it through the env's wrappers
-        extra.update(demonstrations=demos, demo_gradient_steps=demo_gradient_steps)
-    return PWCDQN("MlpPolicy", env, **hyperparameters, **extra)
-
-
-def run_robot(
-    method: str, seed: int, budget: int, budget_name: str, out_dir: Path, local: bool, demo_gradient_steps: int
-) -> dict[str, Any]:
-    """One run under the exploitation protocol; writes its trials CSV, returns its ``runs.json`` entry."""
-    _torch_one_thread()
-    start = time.perf_counter()
-    env = baselines.make_env("dqn", ROBOT_ENV)  # rescaled observation, flattened actions
-    env.reset(seed=seed)
-    demos = None
-    if method.endswith("-demos"):
-        demos = record_demonstrations(
-            TwoPhaseConfig(env_id=ROBOT_ENV, seed=seed, demo_episodes=baselines.DEMO_EPISODES)
-        )
-    demo_steps = len(demos) if demos is not None else 0
-    model = robot_model(method, env, seed, demos, local, demo_gradient_steps)
-    protocol = ExploitationTrials(every=5)
-    learn_start = time.perf_counter()
-    model.learn(total_timesteps=budget - demo_steps, callback=protocol)
-    learn_wall = time.perf_counter() - learn_start
-    env.close()
-    name = f"{method}-{budget_name}-s{seed}"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_trials_csv(protocol.trials, out_dir / f"{name}.csv")
-    trial_steps = sum(t.steps for t in protocol.trials)
-    segments = getattr(model, "n_segments", None)
-    return {
-        "name": name,
-        "method": method,
-        "env_id": ROBOT_ENV,
-        "seed": seed,
-        "budget": budget,
-        "budget_name": budget_name,
-        "wall_seconds": time.perf_counter() - start,
-        "trials": len(protocol.trials),
-        "demo_steps": demo_steps,
-        "learning_steps": model.num_timesteps,
-        "trial_steps": trial_steps,
-        "env_steps_per_second": (model.num_timesteps + trial_steps) / learn_wall,
-        "segments": segments,
-        "hold_steps_mean": model.num_timesteps / segments if segments else None,
-        "local_exploration": local and method.startswith("pwc"),
-        "demo_gradient_steps": demo_gradient_steps if demos is not None else 0,
-    }
-
-
-def robot_main(args: argparse.Namespace) -> None:
-    budgets = {"1x": args.budget, f"{args.budget_multiplier}x": args.budget * args.budget_multiplier}
-    chosen = {"both": list(budgets), "1x": ["1x"], "multiplied": [f"{args.budget_multiplier}x"]}[args.which]
-    if not args.report_only:
-        for budget_name in chosen:
-            for seed in args.seeds:
-                for method in args.methods:
-                    meta = run_robot(
-                        method, seed, budgets[budget_name], budget_name, args.out, args.local, args.demo_gradient_steps
-                    )
-                    runs = baselines.load_runs(args.out)
-                    runs[meta["name"]] = meta
-                    (args.out / "runs.json").write_text(json.dumps(runs, indent=1, sort_keys=True))
-                    print(f"{meta['name']}: {meta['trials']} trials, {meta['wall_seconds']:.0f} s", flush=True)
-    tabular = None
-    if args.tabular_results is not None:
-        tabular = baselines.load_tabular(args.tabular_results, ROBOT_ENV, "pwcqlb", args.tabular_demo_steps)
-    text = baselines.report(args.out, ROBOT_ENV, tabular, {k: budgets[k] for k in chosen})
-    for suffix in ("md", "png", "csv"):  # baselines.report's names, renamed beside the baseline table's
-        (args.out / f"baselines.{suffix}").replace(args.out / f"deep_pwc_robot.{suffix}")
-    runs = [r for r in baselines.load_runs(args.out).values() if r["env_id"] == ROBOT_ENV]
-    extra = [
-        "",
-        "| run | env steps/s (learning + trials) | segments | hold steps mean | wall s |",
-        "|---|---|---|---|---|",
-    ]
-    for r in sorted(runs, key=lambda r: r["name"]):
-        hold = f"{r['hold_steps_mean']:.2f}" if r.get("hold_steps_mean") else "–"
-        segments = r.get("segments") or "–"
-        extra.append(
-            f"| {r['name']} | {r['env_steps_per_second']:.0f} | {segments} | {hold} | {r['wall_seconds']:.0f} |"
-        )
-    text += "\n".join(extra) + "\n"
-    (args.out / "deep_pwc_robot.md").write_text(text)
-    print(text)
 
 
 # ----------------------------------------------------------------------------------------------- MountainCar
@@ -397,18 +277,6 @@ def throughput_main(args: argparse.Namespace) -> None:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
-    robot = commands.add_parser("robot", help="the robot under the exploitation protocol")
-    robot.add_argument("--methods", nargs="+", choices=ROBOT_METHODS, default=list(ROBOT_METHODS))
-    robot.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    robot.add_argument("--budget", type=int, default=37_645, help="the 1x budget (the deep-baseline table's)")
-    robot.add_argument("--budget-multiplier", type=int, default=10)
-    robot.add_argument("--which", choices=["both", "1x", "multiplied"], default="1x")
-    robot.add_argument("--local", action="store_true", help="the PWC methods explore locally (the preset's delta)")
-    robot.add_argument("--demo-gradient-steps", type=int, default=0, help="supervised steps on the recording")
-    robot.add_argument("--out", type=Path, default=Path("results/deep_pwc/robot"))
-    robot.add_argument("--tabular-results", type=Path, default=None, help="PWCQLB runs (e.g. results/figure2/runs)")
-    robot.add_argument("--tabular-demo-steps", type=int, default=None)
-    robot.add_argument("--report-only", action="store_true")
     classic = commands.add_parser("classic", help="DQN vs PWC-DQN on a classic-control env")
     classic.add_argument("--env-id", default="MountainCar-v0")
     classic.add_argument("--methods", nargs="+", choices=CLASSIC_METHODS, default=list(CLASSIC_METHODS))
@@ -432,7 +300,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     if args.command in ("classic", "throughput"):  # rl-zoo3's tuned DQN entries
         require_extra("zoo", f"benchmarks/deep_pwc.py {args.command}", command=True)
-    {"robot": robot_main, "classic": classic_main, "throughput": throughput_main}[args.command](args)
+    {"classic": classic_main, "throughput": throughput_main}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -7,8 +7,11 @@ tabular preset starts every entry at q_init = -100 = -1 / (1 - gamma), the value
 so an untried entry never rises above a tried one: after pretraining the greedy action is a recorded one.
 
 Measured on the recorded states of one 60-episode recording (the Figure 2 runs' recording for the seed):
-- DQN (``benchmarks/legacy_baselines.py``'s hyperparameters) trained on the recording alone, one gradient step per
-  recorded step (the zoo's replay ratio), the target network copied every 250 steps as in learning;
+- DQN (the first harness's hyperparameters: rl-zoo3's LunarLander DQN with ``net_arch=[64, 64]``, kept here
+  since that harness was retired) trained on the recording alone, one gradient step per recorded step (the
+  zoo's replay ratio), the target network copied every 250 steps as in learning; the observation rescaled to
+  [-1, 1] and the 1296 actions flattened, the recording put in through the same wrappers
+  (:func:`sb3_pwcq.deep.add_demonstrations`);
 - PWC-Q_LB from the robot preset after ``pretrain`` on the same recording.
 For each: the share of recorded states whose greedy action is the one recorded there, the share whose
 greedy action was recorded anywhere in the recording, and the mean of ``max_a Q(s, a) - Q(s, a_recorded)``.
@@ -23,16 +26,31 @@ import argparse
 import gymnasium as gym
 import numpy as np
 import torch
-from legacy_baselines import HYPERPARAMETERS, as_dqn_sees, make_env, seed_replay_buffer
 from stable_baselines3 import DQN
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import polyak_update
 
+from sb3_pwcq.deep import add_demonstrations, convert_demonstrations
 from sb3_pwcq.experiment import ALGORITHMS, TwoPhaseConfig, record_demonstrations
 from sb3_pwcq.presets import load_preset
+from sb3_pwcq.wrappers import FlattenMultiDiscreteAction, scale_observation
 
 ENV = "OmniRobotGoToBall-v0"
-TARGET_UPDATE = HYPERPARAMETERS["dqn"]["target_update_interval"]
+#: rl-zoo3 hyperparams/dqn.yml, LunarLander-v2 ("Tuned"), with SB3's default net (the first harness's DQN)
+DQN_HYPERPARAMETERS = {
+    "learning_rate": 6.3e-4,
+    "batch_size": 128,
+    "buffer_size": 50_000,
+    "learning_starts": 0,
+    "gamma": 0.99,
+    "target_update_interval": 250,
+    "train_freq": 4,
+    "gradient_steps": -1,
+    "exploration_fraction": 0.12,
+    "exploration_final_eps": 0.1,
+    "policy_kwargs": {"net_arch": [64, 64]},
+}
+TARGET_UPDATE = DQN_HYPERPARAMETERS["target_update_interval"]
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 parser.add_argument("--seed", type=int, default=0)
@@ -43,14 +61,15 @@ demos = record_demonstrations(TwoPhaseConfig(env_id=ENV, seed=args.seed, demo_ep
 print(f"recording: {len(demos)} steps, {demos.n_episodes} episodes, seed {args.seed}")
 
 # DQN on the recording alone
-env = make_env("dqn-demos", ENV)
-dqn = DQN("MlpPolicy", env, seed=args.seed, device="cpu", **HYPERPARAMETERS["dqn"])
+env = FlattenMultiDiscreteAction(scale_observation(gym.make(ENV)))
+dqn = DQN("MlpPolicy", env, seed=args.seed, device="cpu", **DQN_HYPERPARAMETERS)
 dqn.set_logger(configure(folder=None, format_strings=[]))
-seed_replay_buffer(dqn, env, demos)
+seen = convert_demonstrations(demos, env)  # observations rescaled, actions flattened, as DQN sees them
+add_demonstrations(dqn, seen)
 for _ in range(len(demos) // TARGET_UPDATE):
-    dqn.train(gradient_steps=TARGET_UPDATE, batch_size=HYPERPARAMETERS["dqn"]["batch_size"])
+    dqn.train(gradient_steps=TARGET_UPDATE, batch_size=DQN_HYPERPARAMETERS["batch_size"])
     polyak_update(dqn.q_net.parameters(), dqn.q_net_target.parameters(), 1.0)
-observations, _, recorded = as_dqn_sees(env, demos)
+observations, recorded = seen.observations.astype(np.float32), np.asarray(seen.actions).reshape(-1).astype(int)
 with torch.no_grad():
     dqn_q = dqn.q_net(torch.as_tensor(observations)).numpy()
 

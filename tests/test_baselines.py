@@ -232,17 +232,21 @@ def test_a_tiny_run_of_each_method_writes_its_runs_csv_row_and_trials(tmp_path: 
 
 
 def test_an_interrupted_run_resumes_from_its_checkpoint_bit_identical(tmp_path: Path) -> None:
-    """Stopped right after its first checkpoint (what a kill leaves on disk), rerun: the same trials and the
-    same final network as a run that was never stopped, and the harness says it resumed."""
+    """Stopped right after its first checkpoint past the start (what a kill leaves on disk), rerun: the same
+    trials and the same final network as a run that was never stopped, and the harness says it resumed."""
+    from sb3_pwcq.checkpoints import RUN_FILE, latest_name
+    from sb3_pwcq.stopping import OperatorStop
+
     spec = B.RunSpec("sac", 5, "1x", 1100, {**SMALL, "net_arch": [16, 16]}, "tiny")
     uninterrupted = B.run(spec)
     work = tmp_path / "out" / "work" / spec.key
+    stop = OperatorStop(e_stop=lambda: (latest_name(work) or "episode-00000") > "episode-00000")
     with pytest.raises(B.Interrupted):
-        B.run(spec, work, checkpoint_every=400, interrupt_after_checkpoints=1)
-    assert (work / "checkpoint.json").exists() and len(list(work.glob("checkpoint-*"))) == 1
+        B.run(spec, work, checkpoint_every=400, stop=stop)
+    assert (work / RUN_FILE).exists() and latest_name(work) > "episode-00000"
     baselines = harness()
     (result,) = baselines.run_all([spec], run_args(tmp_path, workers=1, checkpoint_every=400))
-    assert result["summary"]["resumed"] == 1 and not (work / "checkpoint.json").exists()
+    assert result["summary"]["resumed"] == 1 and not work.exists()
     assert result["summary"]["policy_sha256"] == uninterrupted.policy_sha256
     assert result["trials"] == [t.as_row() for t in uninterrupted.trials]
     assert result["summary"]["learning_steps"] == uninterrupted.learning_steps

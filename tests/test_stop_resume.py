@@ -229,7 +229,7 @@ def test_a_checkpoint_is_complete_or_absent(tmp_path: Path, monkeypatch: pytest.
     config = TwoPhaseConfig(env_id=ROBOT, seed=2, demo_episodes=1, episodes=6, exploit_every=2)
     run_stopped(config, tmp_path, 3, monkeypatch)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demonstrations.npz", "episode-00003", "latest", "run.json"]
-    assert sorted(p.name for p in (tmp_path / "episode-00003").iterdir()) == ["model.zip", "state.json"]
+    assert sorted(p.name for p in (tmp_path / "episode-00003").iterdir()) == ["model.zip", "random.npz", "state.json"]
     (tmp_path / "latest").unlink()  # lost in a power cut: the newest complete folder is taken
     assert latest_name(tmp_path) == "episode-00003"
     (tmp_path / "episode-00003" / "state.json").unlink()
