@@ -70,7 +70,8 @@ def overruns_table(data: Path) -> str:
     result = json.loads((data / "learner-overruns.json").read_text())
     lines = [
         f"Each learner on `ControlPeriod(env, {result['period_s']})` of the simulated robot, one core, "
-        f"{result['steps']:,} paced steps (PPO: to the end of its rollout) after {result['warmup']} unpaced ones, `learning_starts` 0; "
+        f"{result['steps']:,} paced steps (PPO: to the end of its rollout) after {result['warmup']} unpaced ones, "
+        "`learning_starts` 0; "
         f"{result['date']}, {result['processor']}, load average {result['load_average']:.2f} at the start; "
         f"{result['stack']}.",
         "",
