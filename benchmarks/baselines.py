@@ -69,7 +69,7 @@ FIGURE = ROOT / "benchmarks" / "figures" / "baselines.png"
 TABLE = "deep-baselines.md"
 TRIAL_FIELDS = [*ExploitationTrial.__dataclass_fields__, "env_steps"]
 #: env steps/s per worker (two workers on this 2-core machine), to submit the longest runs first
-SPEED = {"ppo": 700.0, "dqn": 400.0, "pwc_dqn": 400.0, "sac": 60.0, "td3": 80.0, "sac_demos": 25.0}
+SPEED = {"ppo": 700.0, "dqn": 400.0, "pwc_dqn": 400.0, "sac": 60.0, "td3": 80.0, "sac_demos": 25.0, "td3_demos": 30.0}
 
 
 # ----------------------------------------------------------------------------------------------- the runs to make
@@ -494,7 +494,7 @@ def plot_sample_efficiency(data: Path, path: Path) -> Path:
     points = np.geomspace(1_000, top, 40)
     fig, ax = plt.subplots(figsize=(9, 5), constrained_layout=True)
     # not orange, green or red: the reference lines' colours
-    palette = ["tab:blue", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black"]
+    palette = ["tab:blue", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black", "tab:gray"]
     colours = dict(zip(["pwcqlb", *B.METHODS], palette, strict=True))
     for (method, budget_name), runs in groups.items():
         if not runs:

@@ -185,15 +185,6 @@ METHODS: dict[str, Method] = {
             fixed={"demo_fraction": 0.5},
         ),
         Method(
-            "td3_demos",
-            "TD3 + recording",
-            "td3_demos",
-            CONTINUOUS,
-            demonstrations=True,
-            space={**TD3_SPACE, "learning_starts": {"choices": [0, 1000, 5000]}},
-            fixed={"demo_fraction": 0.5},
-        ),
-        Method(
             "pwc_dqn",
             "PWC-DQN",
             "pwc_dqn",
@@ -202,6 +193,15 @@ METHODS: dict[str, Method] = {
             flatten=True,
             space=DQN_SPACE,
             actions="discrete",
+        ),
+        Method(
+            "td3_demos",
+            "TD3 + recording",
+            "td3_demos",
+            CONTINUOUS,
+            demonstrations=True,
+            space={**TD3_SPACE, "learning_starts": {"choices": [0, 1000, 5000]}},
+            fixed={"demo_fraction": 0.5},
         ),
     )
 }
