@@ -638,10 +638,12 @@ def last10_mean(steps: Sequence[int]) -> float:
     return float(np.mean(steps[-stats.LAST :])) if len(steps) else math.nan
 
 
-def late_timeouts(trials: Sequence[Mapping[str, Any]]) -> tuple[int, int]:
-    """The trials after learning episode :data:`LATE_EPISODE` that hit the time limit, and how many there were."""
-    late = [int(t["steps"]) for t in trials if int(t["learning_episodes"]) > LATE_EPISODE]
-    return sum(s >= TIME_LIMIT for s in late), len(late)
+def late_timeouts(
+    trials: Sequence[Mapping[str, Any]], late_episode: int = LATE_EPISODE, time_limit: int = TIME_LIMIT
+) -> tuple[int, int]:
+    """The trials after learning episode ``late_episode`` that hit the time limit, and how many there were."""
+    late = [int(t["steps"]) for t in trials if int(t["learning_episodes"]) > late_episode]
+    return sum(s >= time_limit for s in late), len(late)
 
 
 def first_reaching(trials: Sequence[Mapping[str, Any]], offset: int, threshold: float, strictly: bool) -> int | None:

@@ -29,10 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from sb3_pwcq.baselines import LATE_EPISODE, first_reaching, last10_mean, late_timeouts
 from sb3_pwcq.exposure import EpisodeExposure, read_exposure_csv
 from sb3_pwcq.protocol import ExploitationTrial, trial_x
-
-LATE_EPISODE = 50  #: trials after this learning episode are late (as the Figure 2 tables count them)
 
 
 class NotARun(ValueError):
@@ -113,21 +112,18 @@ def time_limit(env_id: str) -> int:
 
 # ----------------------------------------------------------------------------------------------- the counts
 def last10(run: TrainedRun) -> float:
-    from sb3_pwcq.stats import LAST
-
-    return float(np.mean([t.steps for t in run.trials][-LAST:]))
+    return last10_mean([t.steps for t in run.trials])
 
 
 def late_at_limit(run: TrainedRun, late_episode: int) -> tuple[int, int]:
-    late = [t.steps for t in run.trials if t.learning_episodes > late_episode]
-    return sum(steps >= run.time_limit for steps in late), len(late)
+    return late_timeouts([t.as_row() for t in run.trials], late_episode, run.time_limit)
 
 
 def steps_to_beat_demonstrator(run: TrainedRun) -> int | None:
     if run.demonstrator is None:
         return None
-    bar = run.references[run.demonstrator]
-    return next((x for x, t in zip(run.trial_env_steps, run.trials, strict=True) if t.steps < bar), None)
+    rows = [t.as_row() for t in run.trials]
+    return first_reaching(rows, run.demo_steps, run.references[run.demonstrator], strictly=True)
 
 
 def exposure_counts(run: TrainedRun) -> dict[str, float] | None:
