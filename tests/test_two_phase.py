@@ -324,7 +324,7 @@ def test_cli_overrides_and_reused_demos(tmp_path, robot_demos: Demonstrations) -
     model = load_model(tmp_path / "run" / "model.zip")
     assert model.exploration_delta == [0, 1, 0] and model.q_init == 50 and model.algorithm_name == "QHat"
     with pytest.raises(SystemExit, match=r"^2$"):  # argparse: invalid choice
-        main(["train", "--algo", "dqn", "--out", str(tmp_path / "x")])
+        main(["train", "--algo", "a2c", "--out", str(tmp_path / "x")])
 
 
 def test_module_entry_point() -> None:
