@@ -244,7 +244,7 @@ def test_evaluate_and_show_mistakes(capfd, no_work, files, lake) -> None:
     model = str(lake / "model.zip")
     expect_usage_error(capfd, ["evaluate", str(lake)], "is a folder", f"did you mean {lake / 'model.zip'}?")
     expect_usage_error(capfd, ["evaluate", str(files.text_zip)], "cannot be loaded", "is not a saved SB3 model")
-    expect_usage_error(capfd, ["evaluate", str(files.other_zip)], "not saved by an sb3-pwcq algorithm")
+    expect_usage_error(capfd, ["evaluate", str(files.other_zip)], "was not saved by sb3-pwcq train")
     expect_usage_error(capfd, ["evaluate", model, "--episodes", "0"], "--episodes: 0 is out of range")
     expect_usage_error(capfd, ["evaluate", model, "--env", "NoSuchEnv-v0"], "'NoSuchEnv-v0' is not a registered")
     expect_usage_error(capfd, ["evaluate", model, "--env", "CliffWalking-v1"], "Discrete(16)", "Discrete(48)")
