@@ -261,8 +261,8 @@ def build_learner(
     values (:func:`sb3_pwcq.baselines.tuned_hyperparameters`) with ``config.hyperparameters`` over them, the
     replay buffer capped at the run's on-line steps, the recording (``*_demos``) in its second buffer.
     """
+    env = make_learning_env(config)
     if not config.deep:
-        env = gym.make(config.env_id, **config.env_kwargs)
         env.reset(seed=config.seed)  # seeds the learning env's random stream; learn() resets it again
         model = ALGORITHMS[config.algo](
             env,
@@ -275,7 +275,6 @@ def build_learner(
     torch.set_num_threads(1)
     method = baselines.METHODS[config.algo]
     hyperparameters, source = deep_hyperparameters(config)
-    env = baselines.make_env(method, config.env_id, config.env_kwargs)
     try:
         demo_steps = len(demonstrations) if demonstrations is not None else 0
         kwargs = baselines.model_kwargs(method, hyperparameters, learning_steps_bound(config, env, demo_steps))
