@@ -220,9 +220,11 @@ def comparison(runs: Sequence[TrainedRun], late_episode: int = LATE_EPISODE) -> 
     groups = by_learner(runs)
     rows = [learner_row(group, late_episode) for group in groups.values()]
     notes = improvement_lines(groups)
-    envs = sorted({run.env_id for run in runs})
-    if len(envs) > 1:
-        notes.append(f"the runs are on different envs ({', '.join(envs)}): compare with care")
+    from sb3_pwcq.baselines import controllers_env_id
+
+    tasks = sorted({controllers_env_id(run.env_id) for run in runs})  # an id and its action twin: one task
+    if len(tasks) > 1:
+        notes.append(f"the runs are on different tasks ({', '.join(tasks)}): compare with care")
     return rows, notes
 
 
