@@ -243,13 +243,14 @@ def comparison_figure(runs: Sequence[TrainedRun], path: Path) -> Path:
         colour = colours[index % len(colours)]
         for number, run in enumerate(group):
             label = f"{learner} ({len(group)} run{'s' if len(group) > 1 else ''})" if number == 0 else None
-            axes.plot(run.trial_env_steps, [t.steps for t in run.trials], color=colour, alpha=0.8, lw=1.2, label=label)
+            xs, ys = run.trial_env_steps, [t.steps for t in run.trials]
+            axes.plot(xs, ys, color=colour, alpha=0.8, lw=1.2, marker="o", ms=2.5, label=label)
     references: dict[str, float] = {}
     for run in runs:
         references.update(run.references)
     for name, steps in references.items():
         axes.axhline(steps, color="grey", ls="--", lw=0.8)
-        axes.annotate(f"{name} {steps:.0f}", (0, steps), fontsize=8, color="grey", va="bottom")
+        axes.text(0.01, steps, f"{name} {steps:.0f}", transform=axes.get_yaxis_transform(), fontsize=8, color="grey")
     axes.set_xlabel("env steps taken (recording, learning, trials)")
     axes.set_ylabel("greedy trial steps (fewer is better)")
     axes.legend(fontsize=8)
