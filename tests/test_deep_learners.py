@@ -87,8 +87,8 @@ def test_train_sac_demos_stopped_by_sigint_then_resumed_writes_the_same_bytes(tm
     """The issue's bar at a small size: exit 130 at SIGINT, then ``--resume``: model.zip, exploit.csv and
     exposure.csv byte-identical to the run never stopped, in the same folder."""
     out = tmp_path / "run"
-    train = ["train", "--algo", "sac_demos", "--env", CONTINUOUS, "--demo-episodes", "2", "--episodes", "10"]
-    train += ["--exploit-every", "5", "--seed", "0", "--no-progress", "--out", str(out)]
+    train = ["train", "--algo", "sac_demos", "--env", CONTINUOUS, "--demo-episodes", "2", "--episodes", "8"]
+    train += ["--exploit-every", "4", "--seed", "0", "--no-progress", "--out", str(out)]
     train += ["--set", "net_arch=[16, 16]", "--set", "batch_size=32", "--set", "gradient_steps=1"]
     subprocess.run(command(*train), check=True, capture_output=True)
     whole = {name: (out / name).read_bytes() for name in ("model.zip", "exploit.csv", "exposure.csv")}
@@ -100,7 +100,7 @@ def test_train_sac_demos_stopped_by_sigint_then_resumed_writes_the_same_bytes(tm
     process = subprocess.Popen(command(*train), stderr=subprocess.PIPE, text=True)
     from tests.test_stop_resume import interrupt_when
 
-    interrupt_when(out, process, 4, signal.SIGINT)
+    interrupt_when(out, process, 3, signal.SIGINT)
     _, stderr = process.communicate(timeout=300)
     assert process.returncode == 130 and "stopped by SIGINT after" in stderr, stderr
     subprocess.run(command("train", "--resume", str(out), "--no-progress"), check=True, capture_output=True)
