@@ -44,7 +44,6 @@ import json
 import multiprocessing
 import os
 import platform
-import statistics
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -291,15 +290,11 @@ def robot_time(steps: float) -> str:
 
 
 def time_to(values: Sequence[int | None]) -> str:
-    """The median over runs of the env steps until a bar was first reached, a run that never did counting as
-    never (so the median is "never" when half the runs or more never got there), with robot minutes."""
-    reached = sorted(v for v in values if v is not None)
-    n, k = len(values), len(reached)
-    if 2 * k <= n:  # the median run never got there
-        median = "never" if k == 0 or 2 * k < n else f"≥ {reached[-1]:,}"
-        return f"{median} ({k}/{n} runs)"
-    median = statistics.median(reached + [float("inf")] * (n - k))
-    return f"{median:,.0f} · {robot_time(median)} ({k}/{n} runs)"
+    """:func:`sb3_pwcq.baselines.reached_median` of the runs, with robot minutes and how many runs got there."""
+    median, text = B.reached_median(values)
+    reached = sum(v is not None for v in values)
+    shown = text if median is None else f"{text} · {robot_time(median)}"
+    return f"{shown} ({reached}/{len(values)} runs)"
 
 
 def grid_rows(data: Path) -> list[dict[str, Any]]:

@@ -656,6 +656,18 @@ def first_reaching(trials: Sequence[Mapping[str, Any]], offset: int, threshold: 
     return None
 
 
+def reached_median(values: Sequence[int | None]) -> tuple[float | None, str]:
+    """The median over runs of the env steps until a bar was first reached, a run that never did counting as
+    never (after every number): the median (None when it is never) and its text ("never" when fewer than half
+    the runs got there, "≥ X" when exactly half did, X the last of them)."""
+    reached = sorted(v for v in values if v is not None)
+    n, k = len(values), len(reached)
+    if 2 * k <= n:  # the median run never got there
+        return None, "never" if k == 0 or 2 * k < n else f"≥ {reached[-1]:,}"
+    median = statistics.median(reached + [math.inf] * (n - k))
+    return median, f"{median:,.0f}"
+
+
 def run_row(summary: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], references: Mapping[str, float]) -> dict:
     """One ``runs.csv`` row from a run's summary and its trials."""
     offset = int(summary["demo_steps"])

@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_pwcq.baselines import LATE_EPISODE, first_reaching, last10_mean, late_timeouts
-from sb3_pwcq.exposure import EpisodeExposure, read_exposure_csv
+from sb3_pwcq.baselines import LATE_EPISODE, first_reaching, last10_mean, late_timeouts, reached_median
+from sb3_pwcq.exposure import EPISODE_KINDS, EpisodeExposure, read_exposure_csv, run_summary
 from sb3_pwcq.protocol import ExploitationTrial, trial_x
 
 
@@ -127,14 +127,16 @@ def steps_to_beat_demonstrator(run: TrainedRun) -> int | None:
 
 
 def exposure_counts(run: TrainedRun) -> dict[str, float] | None:
-    """Hard touches per 100 on-line episodes, episodes touching the boards, steps beyond the lines."""
+    """Hard touches per 100 on-line episodes, episodes touching the boards, steps beyond the lines: the
+    learning episodes' and the trials' :func:`sb3_pwcq.exposure.run_summary` together."""
     if not run.exposure:
         return None
-    episodes = len(run.exposure)
+    kinds = [run_summary(run.exposure, kind) for kind in EPISODE_KINDS]
+    total = {name: sum(kind[name] for kind in kinds) for name in ("episodes", "hard_touches", "wall_episodes")}
     return {
-        "hard_per_100": 100.0 * sum(row.hard_touches for row in run.exposure) / episodes,
-        "board_episodes": float(sum(row.wall_touch_steps > 0 for row in run.exposure)),
-        "outside_steps": float(sum(row.outside_steps for row in run.exposure)),
+        "hard_per_100": 100.0 * total["hard_touches"] / total["episodes"],
+        "board_episodes": float(total["wall_episodes"]),
+        "outside_steps": float(sum(kind["outside_steps"] for kind in kinds)),
     }
 
 
@@ -189,14 +191,10 @@ def learner_row(runs: Sequence[TrainedRun], late_episode: int) -> list[str]:
 
 
 def median_reached(values: Sequence[int | None]) -> str:
-    """The median over runs of a count some runs never reached (None: they count as never, after every
-    number), with how many reached it."""
-    reached = sorted(v for v in values if v is not None)
-    if len(values) == 1:
-        return f"{reached[0]:,}" if reached else "never"
-    ordered = [*reached, *[None] * (len(values) - len(reached))]
-    middle = ordered[(len(values) - 1) // 2]
-    return ("never" if middle is None else f"{middle:,}") + f" ({len(reached)}/{len(values)} runs)"
+    """:func:`sb3_pwcq.baselines.reached_median`'s text, with how many runs got there when there are several."""
+    _, text = reached_median(values)
+    reached = sum(v is not None for v in values)
+    return text if len(values) == 1 else f"{text} ({reached}/{len(values)} runs)"
 
 
 def improvement_lines(groups: dict[str, list[TrainedRun]]) -> list[str]:
