@@ -90,6 +90,7 @@ class ExploitationTrials(BaseCallback):
         self.abandoned = False  #: a trial was abandoned (``abandon``): training stopped there
         self.learning_episodes = 0
         self.trials: list[ExploitationTrial] = []
+        self._trial_steps = self._counted = 0  #: :attr:`trial_steps` and how many trials it counts
         self.observers: list[TrialObserver] = []  #: told about every trial step (:class:`TrialObserver`)
 
     def _init_callback(self) -> None:
@@ -136,8 +137,10 @@ class ExploitationTrials(BaseCallback):
 
     @property
     def trial_steps(self) -> int:
-        """Env steps of the trials so far."""
-        return sum(trial.steps for trial in self.trials)
+        """Env steps of the trials so far (kept as they come: a budgeted run reads it at every env step)."""
+        if self._counted != len(self.trials):  # trials appended or put back since the last count
+            self._trial_steps, self._counted = sum(trial.steps for trial in self.trials), len(self.trials)
+        return self._trial_steps
 
     def state(self) -> dict[str, Any]:
         """The counters and trials, as JSON data (a checkpoint's; :meth:`restore` puts them back)."""
