@@ -49,7 +49,8 @@ require_extra("tune", "benchmarks/tune_baselines.py", command=__name__ == "__mai
 import optuna  # noqa: E402
 from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
-from sb3_pwcq import baselines as B  # noqa: E402
+from sb3_pwcq import fair_fight, learners, stats, tuned  # noqa: E402
+from sb3_pwcq.protocol import BudgetedTrials  # noqa: E402
 from sb3_pwcq.scaleout import Grid  # noqa: E402
 from sb3_pwcq.tune import Dimension, counted, fail_dead_trials, open_storage, parse_space, worker_seed  # noqa: E402
 
@@ -65,7 +66,7 @@ WARMUP_TENTHS = 5  #: no pruning before the first seed has spent half its budget
 
 def space(method: str) -> list[Dimension]:
     """The method's search space as :mod:`sb3_pwcq.tune` samples it."""
-    return parse_space(dict(B.METHODS[method].space), f"sb3_pwcq.baselines.METHODS[{method!r}].space")
+    return parse_space(dict(learners.LEARNERS[method].space), f"sb3_pwcq.baselines.METHODS[{method!r}].space")
 
 
 def study_name(method: str) -> str:
@@ -76,7 +77,7 @@ def protocol(method: str, budget: int, seeds: Sequence[int]) -> dict[str, Any]:
     """What a study's values mean: its trials compare only under one protocol."""
     return {
         "method": method,
-        "env_id": B.METHODS[method].env_id,
+        "env_id": learners.LEARNERS[method].env_id,
         "budget": budget,
         "seeds": list(seeds),
         "objective": f"mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget ({budget})",
@@ -107,11 +108,11 @@ class Objective:
         try:
             for index, seed in enumerate(self.seeds):
                 report = self.reporter(trial, index, means)
-                spec = B.RunSpec(self.method, seed, "1x", self.budget, hyperparameters, "tuning")
-                result = B.run(spec, on_trial=report)
+                spec = fair_fight.RunSpec(self.method, seed, "1x", self.budget, hyperparameters, "tuning")
+                result = fair_fight.run(spec, on_trial=report)
                 rows = [t.as_row() for t in result.trials]
-                means[str(seed)] = B.last10_mean([t.steps for t in result.trials]) if rows else B.TIME_LIMIT
-                late[str(seed)] = list(B.late_timeouts(rows))
+                means[str(seed)] = stats.last10_mean([t.steps for t in result.trials]) if rows else stats.TIME_LIMIT
+                late[str(seed)] = list(stats.late_timeouts(rows))
                 speeds.append(result.summary()["env_steps_per_second"] or 0.0)
         finally:  # pruned or not: what was measured is kept
             trial.set_user_attr("seed_last_means", means)
@@ -125,13 +126,13 @@ class Objective:
         (1 to 9: the run's end is its value, never pruned), report the running value and prune a bad one."""
         reported = [0]  # the last tenth reported
 
-        def report(protocol: B.BudgetedTrials) -> None:
+        def report(protocol: BudgetedTrials) -> None:
             tenth = 10 * protocol.env_steps // protocol.budget
             if tenth <= reported[0] or tenth >= 10:  # the trial that ends the run: its value, not a report
                 return
             reported[0] = tenth
             steps = [t.steps for t in protocol.trials]
-            value = statistics.mean([*done.values(), B.last10_mean(steps)])
+            value = statistics.mean([*done.values(), stats.last10_mean(steps)])
             trial.report(value, index * SEED_STEP + tenth * TENTH_STEP)
             if "rerun_of" not in trial.user_attrs and trial.should_prune():  # a rerun runs in full
                 raise optuna.TrialPruned(f"running value {value:.1f} at seed {index + 1}, {tenth}/10 of its budget")
@@ -259,7 +260,7 @@ def record(
 
 
 def header(method: str, entry: dict[str, Any]) -> str:
-    spec = B.METHODS[method]
+    spec = learners.LEARNERS[method]
     return (
         f"rl-zoo3 hyperparameters of {spec.label} on the robot's kick-off task ({spec.env_id}), tuned by\n"
         f"benchmarks/tune_baselines.py: Optuna study {entry['study']!r}, {entry['trials']} trials ({entry['complete']} "
@@ -267,7 +268,7 @@ def header(method: str, entry: dict[str, Any]) -> str:
         f"best: trial {entry['best_trial']}, value {entry['best_value']} = {entry['objective']} (lower is better).\n"
         "benchmarks/baselines.py reads `tuning:` below; rl-zoo3 reads the env id's entry:\n"
         f"  python -m sb3_pwcq.zoo train --algo {spec.algorithm} --env {spec.env_id} "
-        f"-conf sb3_pwcq/zoo_hyperparams/{B.hyperparams_file(method).name}\n"
+        f"-conf sb3_pwcq/zoo_hyperparams/{tuned.hyperparams_file(method).name}\n"
         "The search space is sb3_pwcq.baselines.METHODS[...].space (docs/results/baselines-search.md)."
     )
 
@@ -277,7 +278,7 @@ def write_winner(study: optuna.Study, method: str, args: argparse.Namespace, bud
         print(f"{method}: no finished trial yet, no YAML written")
         return None
     entry = record(study, method, budget, args.seeds, args.storage, args.startup_trials)
-    path = B.write_tuned(method, entry, header(method, entry), args.yaml_dir / B.hyperparams_file(method).name)
+    path = tuned.write_tuned(method, entry, header(method, entry), args.yaml_dir / tuned.hyperparams_file(method).name)
     print(f"{method}: best trial {entry['best_trial']} ({entry['best_value']}) of {entry['trials']} → {path}")
     return path
 
@@ -285,7 +286,7 @@ def write_winner(study: optuna.Study, method: str, args: argparse.Namespace, bud
 # ----------------------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--methods", nargs="+", choices=list(B.METHODS), default=["ppo", "dqn", "sac", "sac_demos"])
+    parser.add_argument("--methods", nargs="+", choices=list(learners.DEEP), default=["ppo", "dqn", "sac", "sac_demos"])
     parser.add_argument("--trials", type=int, default=20, help="trials each study should hold (the same for all)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[100], help="tuning seeds (100 and up)")
     parser.add_argument("--workers", type=int, default=2)
@@ -293,7 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sampler-seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/tune_baselines"))
     parser.add_argument("--storage", help=f"an Optuna journal file (default {STUDIES.relative_to(ROOT)})")
-    parser.add_argument("--yaml-dir", type=Path, default=B.HYPERPARAMS_DIR, help="where the winners' YAML go")
+    parser.add_argument("--yaml-dir", type=Path, default=tuned.HYPERPARAMS_DIR, help="where the winners' YAML go")
     parser.add_argument("--budget-steps", type=int, help="override the computed 1x budget (tests, smoke runs)")
     parser.add_argument("--report-only", action="store_true", help="only rewrite the YAML from the studies")
     return parser
@@ -301,11 +302,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> dict[str, optuna.Study]:
     args = build_parser().parse_args(argv)
-    if set(args.seeds) & set(B.REPORTED_SEEDS):
+    if set(args.seeds) & set(stats.REPORTED_SEEDS):
         sys.exit("--seeds: tune on seeds the docs do not report (100 and up), not 0-19.")
     args.out.mkdir(parents=True, exist_ok=True)
     args.storage = str(Path(args.storage or STUDIES).resolve())
-    budget = args.budget_steps or B.budget_steps(DATA, "1x")
+    budget = args.budget_steps or fair_fight.budget_steps(DATA, "1x")
     studies = {}
     for method in args.methods:
         if args.report_only:

@@ -27,8 +27,8 @@ _HOMES = {
     "TabularAlgorithm": "sb3_pwcq.tabular",
     "TabularPolicy": "sb3_pwcq.policies",
     "collect_demonstrations": "sb3_pwcq.demonstrations",
-    "load_learner": "sb3_pwcq.algorithms",
-    "load_model": "sb3_pwcq.algorithms",
+    "load_learner": "sb3_pwcq.learners",
+    "load_model": "sb3_pwcq.learners",
 }
 __all__ = list(_HOMES)
 

@@ -60,8 +60,8 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 
-from sb3_pwcq.algorithms import load_model
 from sb3_pwcq.demonstrations import Demonstrations
+from sb3_pwcq.learners import load_learner
 from sb3_pwcq.protocol import ExploitationTrials
 from sb3_pwcq.saving import load_buffer, random_states, restore_random_states, save_buffer, save_learner
 from sb3_pwcq.scaleout import replacing
@@ -341,14 +341,14 @@ def restore_checkpoint(
     folder: Path,
     env: gym.Env,
     protocol: ExploitationTrials,
-    load: Callable[..., BaseAlgorithm] = load_model,
+    load: Callable[..., BaseAlgorithm] = load_learner,
 ) -> BaseAlgorithm:
     """The model of the newest checkpoint in ``folder``, on ``env`` (a fresh env of the run's, with its
     wrappers), with its buffer, every random stream, the env and ``protocol`` put back to where they were:
     ``model.learn(..., reset_num_timesteps=False)`` then goes on as the run would have.
 
     :param load: loads the checkpoint's ``model.zip`` on ``env`` (``load(path, env=env, force_reset=False)``;
-        default: the tabular algorithms' :func:`~sb3_pwcq.algorithms.load_model`)
+        default: any learner's :func:`~sb3_pwcq.learners.load_learner`)
     :raises CheckpointError: if there is no complete checkpoint
     """
     name = latest_name(folder)

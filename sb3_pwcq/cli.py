@@ -30,7 +30,6 @@ import contextlib
 import difflib
 import importlib
 import importlib.util
-import inspect
 import json
 import math
 import os
@@ -52,6 +51,7 @@ from rich.table import Table
 
 from sb3_pwcq.exposure import summary_line as exposure_summary_line
 from sb3_pwcq.extras import missing_extra_message, require_extra
+from sb3_pwcq.learners import DEEP, LEARNERS, learner_class  # the list imports no torch: parsing needs none
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
@@ -77,18 +77,7 @@ RUN_OPTIONS = (
     "exploit_every",
 )
 MAX_SEED = 2**32 - 1  #: SB3 seeds numpy's legacy generator, which takes seeds in [0, 2**32)
-TABULAR = ("q", "qhat", "qlb", "pwcq", "pwcqlb")  #: sb3_pwcq.experiment.ALGORITHMS (named here: no torch to parse)
-DEEP = ("sac", "sac_demos", "td3", "td3_demos", "ppo", "dqn", "pwc_dqn")  #: sb3_pwcq.baselines.METHODS
 #: constructor parameters that ``--set`` does not take, and what sets them instead (None: nothing)
-NOT_HYPERPARAMETERS: dict[str, str | None] = {
-    "self": None,
-    "env": "--env",
-    "policy": None,
-    "seed": "--seed",
-    "tensorboard_log": "--out (OUT/tensorboard)",
-    "device": None,
-    "_init_setup_model": None,
-}
 #: what making an env or a model raises on the user's choices (gymnasium checks some with ``assert``, and an
 #: env may look a bad keyword value up in a table); gymnasium's own ``Error`` is added when imported
 ENV_CHECK_ERRORS: tuple[type[Exception], ...] = (ValueError, TypeError, LookupError, AssertionError)
@@ -170,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser("train", help="demonstrations, supervised phase, on-line learning with trials")
     train.add_argument(
-        "--algo", default="pwcqlb", choices=[*TABULAR, *DEEP], help="a tabular algorithm or a deep learner of SB3's"
+        "--algo", default="pwcqlb", choices=list(LEARNERS), help="a tabular algorithm or a deep learner of SB3's"
     )
     train.add_argument("--env", default="OmniRobotKickoff-v0", help="registered gymnasium id")
     train.add_argument(
@@ -296,24 +285,6 @@ def env_creator(env_id: str) -> Any:
         return load_env_creator(entry_point)
 
 
-def keyword_parameters(function: Any) -> tuple[list[str], bool]:
-    """The names ``function`` takes by keyword, and whether it also takes ``**kwargs``."""
-    try:
-        parameters = inspect.signature(function).parameters.values()
-    except (TypeError, ValueError):
-        return [], True
-    names = [p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"]
-    return names, any(p.kind is p.VAR_KEYWORD for p in parameters)
-
-
-def type_hints(function: Any) -> dict[str, Any]:
-    """``function``'s evaluated annotations, or none if they cannot be evaluated."""
-    try:
-        return typing.get_type_hints(function)
-    except Exception:  # an annotation naming what its module does not import: nothing to check against
-        return {}
-
-
 def unknown_key_message(key: str, valid: Sequence[str]) -> str:
     close = difflib.get_close_matches(key, valid, n=1)
     return (f"did you mean {close[0]}? " if close else "") + f"valid keys: {', '.join(valid)}"
@@ -327,6 +298,8 @@ def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
     ``render_mode`` (a string or None) are checked for every env.
     """
     import gymnasium as gym
+
+    from sb3_pwcq.builder import keyword_parameters, type_hints
 
     if not env_kwargs:
         return
@@ -382,7 +355,7 @@ def check_model_path(path: Path) -> Path:
 
 def load_checked_model(path: Path) -> TabularAlgorithm:
     """The model saved at ``path`` (a file :func:`check_model_path` found): a tabular or a deep learner's."""
-    from sb3_pwcq.algorithms import load_learner
+    from sb3_pwcq.learners import load_learner
 
     try:
         with native_output_silenced():
@@ -414,11 +387,11 @@ def native_output_silenced() -> Iterator[None]:
 
 
 def check_run(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> None:
-    """The env's and the constructor's own validation of a run (:func:`sb3_pwcq.experiment.check_config`).
+    """The env's and the constructor's own validation of a run (:func:`sb3_pwcq.builder.check_config`).
 
     :raises UsageError: what making the env or the model raised on the user's choices
     """
-    from sb3_pwcq.experiment import check_config
+    from sb3_pwcq.builder import check_config
 
     try:
         with native_output_silenced():
@@ -443,9 +416,9 @@ def make_checked_vec_env(env_id: str, env_kwargs: dict[str, Any], seed: int, mod
     def make() -> gym.Env:
         if learner is None:
             return gym.make(env_id, **env_kwargs)
-        from sb3_pwcq.baselines import METHODS, make_env
+        from sb3_pwcq.builder import make_env
 
-        return make_env(METHODS[learner], env_id, env_kwargs)  # the wrappers it learned through
+        return make_env(LEARNERS[learner], env_id, env_kwargs)  # the wrappers it learned through
 
     try:
         with native_output_silenced():
@@ -524,43 +497,10 @@ def describe(hint: Any) -> str:
     return getattr(hint, "__name__", str(hint))
 
 
-def learner_class(algo: str) -> type:
-    """The class ``train --algo`` builds."""
-    if algo in TABULAR:
-        from sb3_pwcq.experiment import ALGORITHMS
-
-        return ALGORITHMS[algo]
-    from sb3_pwcq.baselines import METHODS
-
-    return METHODS[algo].algorithm_class()
-
-
-#: the deep learners' flat hyperparameters that are not constructor arguments (sb3_pwcq.baselines.model_kwargs)
-DEEP_EXTRAS: dict[str, Any] = {"net_arch": list[int], "log_std_init": float, "action_noise_sigma": float}
-
-
-def hyperparameters_of(algo: str) -> dict[str, Any]:
-    """The hyperparameters ``--set`` takes for ``algo``: the constructor's parameters (through the classes it
-    hands ``**kwargs`` on to) and their annotations; for a deep learner also :data:`DEEP_EXTRAS`."""
-    found: dict[str, Any] = {}
-    for cls in learner_class(algo).__mro__:
-        if "__init__" not in vars(cls):
-            continue
-        init = cls.__init__
-        names, takes_more = keyword_parameters(init)
-        hints = type_hints(init)
-        for name in names:
-            if name not in NOT_HYPERPARAMETERS and name != "demonstrations":
-                found.setdefault(name, hints.get(name, Any))
-        if not takes_more:
-            break
-    if algo in DEEP:
-        found.update(DEEP_EXTRAS)
-    return found
-
-
 def check_overrides(algo: str, overrides: dict[str, Any]) -> None:
     """``--set``: keys that are hyperparameters of ``algo``, values of their types (ranges: the constructor)."""
+    from sb3_pwcq.builder import NOT_HYPERPARAMETERS, hyperparameters_of
+
     valid = hyperparameters_of(algo)
     for key, value in overrides.items():
         if key in NOT_HYPERPARAMETERS:
@@ -584,7 +524,7 @@ def envs_with_demonstrator() -> list[str]:
 
 
 def check_demonstrator(env_id: str, demo_episodes: int) -> None:
-    from sb3_pwcq.baselines import controllers_env_id
+    from sb3_pwcq.builder import controllers_env_id
     from sb3_pwcq.presets import load_preset
 
     if demo_episodes and load_preset(controllers_env_id(env_id)).demonstration_controller is None:
@@ -675,9 +615,9 @@ def check_recording_options(args: argparse.Namespace) -> int:
 
     :raises UsageError: for a recording given to such a learner
     """
-    from sb3_pwcq.experiment import DEFAULT_DEMO_EPISODES, learns_from_recording
+    from sb3_pwcq.learners import DEFAULT_DEMO_EPISODES
 
-    if learns_from_recording(args.algo):
+    if LEARNERS[args.algo].demonstrations:
         return DEFAULT_DEMO_EPISODES if args.demo_episodes is None else args.demo_episodes
     given = "--demos" if args.demos else (f"--demo-episodes {args.demo_episodes}" if args.demo_episodes else None)
     if given:
@@ -720,7 +660,7 @@ def check_resume(args: argparse.Namespace) -> TrainPlan:
 
 def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
     from sb3_pwcq.checkpoints import remove_checkpoints
-    from sb3_pwcq.experiment import resume_two_phase, run_two_phase
+    from sb3_pwcq.experiment import run_or_resume
     from sb3_pwcq.stopping import OperatorStop
 
     stop = OperatorStop()
@@ -741,14 +681,14 @@ def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
             progress.update(task, completed=episodes)
 
         try:
-            if plan.resume:
-                result = resume_two_phase(
-                    plan.checkpoints, on_episode=on_episode, stop=stop, tensorboard_log=plan.config.tensorboard_log
-                )
-            else:
-                result = run_two_phase(
-                    plan.config, plan.demonstrations, on_episode=on_episode, checkpoints=plan.checkpoints, stop=stop
-                )
+            result = run_or_resume(
+                plan.config,
+                plan.checkpoints,
+                plan.demonstrations,
+                on_episode=on_episode,
+                stop=stop,
+                tensorboard_log=plan.config.tensorboard_log if plan.resume else None,
+            )
         except KeyboardInterrupt as interrupt:  # outside learning: recording, a reset, measuring the references
             exit_stopped(args.parser, plan, str(interrupt) or "SIGINT", learning=False)
     if result.stopped is not None:

@@ -29,9 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from sb3_pwcq.baselines import LATE_EPISODE, first_reaching, last10_mean, late_timeouts, reached_median
+from sb3_pwcq import builder
 from sb3_pwcq.exposure import EPISODE_KINDS, EpisodeExposure, read_exposure_csv, run_summary
 from sb3_pwcq.protocol import ExploitationTrial, trial_x
+from sb3_pwcq.stats import LATE_EPISODE, first_reaching, last10_mean, late_timeouts, reached_median
 
 
 class NotARun(ValueError):
@@ -85,7 +86,7 @@ def read_trained_run(folder: Path) -> TrainedRun:
         trials=read_trials_csv(folder / "exploit.csv"),
         references=references,
         demonstrator=demonstrator_key(config["env_id"], references),
-        time_limit=time_limit(config["env_id"]),
+        time_limit=builder.time_limit(config["env_id"]),
         exposure=read_exposure_csv(exposure_path) if exposure_path.is_file() else [],
     )
 
@@ -94,20 +95,11 @@ def demonstrator_key(env_id: str, references: dict[str, float]) -> str | None:
     """The reference controller that is the preset's demonstrator (``sub_optimal`` on the robot)."""
     import gymnasium as gym  # noqa: F401  (the registry)
 
-    from sb3_pwcq.baselines import controllers_env_id
     from sb3_pwcq.presets import load_preset
 
-    preset = load_preset(controllers_env_id(env_id))
+    preset = load_preset(builder.controllers_env_id(env_id))
     keys = [k for k, name in preset.reference_controllers.items() if name == preset.demonstration_controller]
     return next((k for k in keys if k in references), None)
-
-
-def time_limit(env_id: str) -> int:
-    import gymnasium as gym
-
-    from sb3_pwcq.experiment import DEFAULT_TIME_LIMIT
-
-    return gym.spec(env_id).max_episode_steps or DEFAULT_TIME_LIMIT
 
 
 # ----------------------------------------------------------------------------------------------- the counts
@@ -191,7 +183,7 @@ def learner_row(runs: Sequence[TrainedRun], late_episode: int) -> list[str]:
 
 
 def median_reached(values: Sequence[int | None]) -> str:
-    """:func:`sb3_pwcq.baselines.reached_median`'s text, with how many runs got there when there are several."""
+    """:func:`sb3_pwcq.stats.reached_median`'s text, with how many runs got there when there are several."""
     _, text = reached_median(values)
     reached = sum(v is not None for v in values)
     return text if len(values) == 1 else f"{text} ({reached}/{len(values)} runs)"
@@ -218,9 +210,8 @@ def comparison(runs: Sequence[TrainedRun], late_episode: int = LATE_EPISODE) -> 
     groups = by_learner(runs)
     rows = [learner_row(group, late_episode) for group in groups.values()]
     notes = improvement_lines(groups)
-    from sb3_pwcq.baselines import controllers_env_id
 
-    tasks = sorted({controllers_env_id(run.env_id) for run in runs})  # an id and its action twin: one task
+    tasks = sorted({builder.controllers_env_id(run.env_id) for run in runs})  # an id and its action twin: one task
     if len(tasks) > 1:
         notes.append(f"the runs are on different tasks ({', '.join(tasks)}): compare with care")
     return rows, notes

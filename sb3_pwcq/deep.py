@@ -40,7 +40,6 @@ every batch from it, their critics normalise every hidden layer (:class:`LayerNo
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -87,7 +86,6 @@ __all__ = [
     "Segments",
     "add_demonstrations",
     "convert_demonstrations",
-    "register_zoo",
     "rescale_bins",
 ]
 
@@ -1087,19 +1085,6 @@ def rescale_bins(bins: BinsSpec, from_space: spaces.Box, to_space: spaces.Box) -
         scale = (new_high - new_low) / (high - low)
         result.append([new_low + (float(edge) - low) * scale for edge in spec])
     return result
-
-
-def register_zoo() -> None:
-    """Add ``pwc_dqn`` (and, with sb3-contrib, ``pwc_qrdqn``) to rl-zoo3's algorithm table; then
-    ``python -m sb3_pwcq.zoo train --algo pwc_dqn --env ... -conf FILE.yml`` runs them (rl-zoo3's YAML for
-    ``dqn`` works too, with ``-params bins:"[8, 8]"`` for a Box observation without ``pwcq_defaults``). Also
-    ``sac_demos`` (:class:`DemoSAC`; a recording in the model's spaces goes in as ``demonstrations: FILE.npz``)."""
-    from rl_zoo3 import utils
-
-    utils.ALGOS["pwc_dqn"] = PWCDQN
-    utils.ALGOS["sac_demos"] = DemoSAC
-    with contextlib.suppress(ImportError):  # sb3-contrib is rl-zoo3's dependency
-        utils.ALGOS["pwc_qrdqn"] = __getattr__("PWCQRDQN")
 
 
 def _first_env(venv: VecEnv) -> gym.Env | None:

@@ -1,14 +1,8 @@
-"""The paper's two-phase experiment as one function, for every learner: demonstrations → supervised phase →
-on-line learning with an exploitation trial every k episodes. The CLI's ``train``, the Figure 2 grid and the
-deep baselines' harness (:func:`sb3_pwcq.baselines.run`) all call it.
-
-The learners: the five tabular algorithms (:data:`ALGORITHMS`) and SB3's deep learners of the fair fight
-(:data:`sb3_pwcq.baselines.METHODS`: ``sac``, ``sac_demos``, ``td3``, ``td3_demos``, ``ppo``, ``dqn``,
-``pwc_dqn``). A deep learner sees the observation as in the fair fight (:func:`sb3_pwcq.baselines.make_env`),
-starts from its tuned hyperparameters on the id they were tuned on (SB3's defaults elsewhere), and learns
-from the recording where it has a second buffer for it (``*_demos``); a continuous-command id's recording and
-reference controllers are its discrete twin's (:func:`sb3_pwcq.baselines.controllers_env_id`). A deep run
-uses one torch thread: its results then do not depend on the machine's core count.
+"""The runner: the paper's two-phase experiment as one function, for every learner of
+:data:`sb3_pwcq.learners.LEARNERS`: demonstrations → supervised phase → on-line learning with an exploitation
+trial every k episodes. The CLI's ``train`` and ``--resume``, the tuner, the Figure 2 grid and the fair fight
+(:func:`sb3_pwcq.fair_fight.run`) all call it, and :func:`run_or_resume` makes their one "resume or start"
+decision. The model and its env come from :mod:`sb3_pwcq.builder`; checkpoints are :mod:`sb3_pwcq.checkpoints`'.
 
 Env instances: the demonstrations are recorded on their own fresh env instance (a recording session), and
 learning runs on another fresh instance; so a recording can be reused across algorithms and each run's
@@ -33,13 +27,19 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3.common.base_class import BaseAlgorithm
 
-import sb3_pwcq_envs
-from sb3_pwcq import baselines
-from sb3_pwcq.algorithms import PWCQ, PWCQLB, QLB, QHat, QLearning
+from sb3_pwcq.builder import (
+    build_learner,
+    controllers_env_id,
+    deep_hyperparameters,
+    learning_steps_bound,
+    load_for_run,
+    make_controller,
+    make_learning_env,
+)
 from sb3_pwcq.callbacks import ControlPeriodLogger, ExposureMonitor
 from sb3_pwcq.checkpoints import (
+    RUN_FILE,
     Checkpointer,
     checkpoint_elapsed,
     latest_name,
@@ -50,6 +50,7 @@ from sb3_pwcq.checkpoints import (
 )
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.exposure import EpisodeExposure, write_exposure_csv
+from sb3_pwcq.learners import DEFAULT_DEMO_EPISODES, LEARNERS, check_name
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import BudgetedTrials, ExploitationTrial, ExploitationTrials, run_episode
 from sb3_pwcq.saving import save_learner
@@ -58,43 +59,24 @@ from sb3_pwcq.stopping import OperatorStop
 from sb3_pwcq.tabular import TabularAlgorithm
 from sb3_pwcq.wrappers import ControlPeriod
 
-#: the CLI's names of the five algorithms
-ALGORITHMS: dict[str, type[TabularAlgorithm]] = {
-    "q": QLearning,
-    "qhat": QHat,
-    "qlb": QLB,
-    "pwcq": PWCQ,
-    "pwcqlb": PWCQLB,
-}
-DEFAULT_TIME_LIMIT = 1000  # env steps, for envs registered without one
-DEFAULT_DEMO_EPISODES = 60  #: the paper's recording, for the learners that learn from one
 RUN_FORMAT = "sb3-pwcq-run/1"  #: ``OUT/run.json``'s format
-
-
-def learner_names() -> list[str]:
-    """Every ``algo`` a run takes: the tabular algorithms, then the deep learners."""
-    return [*ALGORITHMS, *baselines.METHODS]
-
-
-def learns_from_recording(algo: str) -> bool:
-    """Whether ``algo`` uses a recording (every tabular algorithm; the deep ``*_demos`` learners)."""
-    return algo in ALGORITHMS or baselines.METHODS[algo].demonstrations
 
 
 @dataclass
 class TwoPhaseConfig:
     """One run of the experiment.
 
-    :param algo: one of :func:`learner_names`: a tabular algorithm of :data:`ALGORITHMS` (``q``, ``qhat``,
-        ``qlb``, ``pwcq``, ``pwcqlb``) or a deep learner of :data:`sb3_pwcq.baselines.METHODS`
+    :param algo: a name of :data:`sb3_pwcq.learners.LEARNERS`: a tabular algorithm (``q``, ``qhat``, ``qlb``,
+        ``pwcq``, ``pwcqlb``) or a deep learner (``sac``, ``sac_demos``, ``td3``, ``td3_demos``, ``ppo``, ``dqn``,
+        ``pwc_dqn``)
     :param env_id: a registered gymnasium id
     :param seed: seeds the recording, the model and the learning env
     :param demo_episodes: demonstration episodes (0: no supervised phase); default 60 for a learner that
-        learns from a recording (:func:`learns_from_recording`), 0 for the others (they take none)
+        learns from a recording (:attr:`~sb3_pwcq.learners.Learner.demonstrations`), 0 for the others (they take none)
     :param episodes: on-line learning episodes
     :param exploit_every: learning episodes between two exploitation trials
     :param hyperparameters: overrides of the env's preset (tabular, see :mod:`sb3_pwcq.presets`) or of the
-        deep learner's tuned values (flat, as :func:`sb3_pwcq.baselines.model_kwargs` takes them)
+        deep learner's tuned values (flat, as :func:`sb3_pwcq.builder.model_kwargs` takes them)
     :param env_kwargs: keyword arguments of ``gym.make``
     :param tensorboard_log: folder for tensorboard logs, or None
     :param budget: env steps the run may take, the recording's, learning's and the trials' together (the fair
@@ -118,9 +100,7 @@ class TwoPhaseConfig:
     tuned: bool = True
 
     def __post_init__(self) -> None:
-        if self.algo not in learner_names():
-            raise ValueError(f"algo={self.algo!r}: choose one of {', '.join(learner_names())}.")
-        recording = learns_from_recording(self.algo)
+        recording = check_name(self.algo).demonstrations
         if self.demo_episodes is None:
             self.demo_episodes = DEFAULT_DEMO_EPISODES if recording else 0
         if self.demo_episodes and not recording:
@@ -136,8 +116,8 @@ class TwoPhaseConfig:
 
     @property
     def deep(self) -> bool:
-        """Whether the learner is one of SB3's deep ones (:data:`sb3_pwcq.baselines.METHODS`)."""
-        return self.algo not in ALGORITHMS
+        """Whether the learner is one of SB3's deep ones (else a tabular algorithm)."""
+        return not LEARNERS[self.algo].tabular
 
 
 @dataclass
@@ -173,19 +153,11 @@ class TwoPhaseResult:
         return self.demo_steps + self.learning_steps + self.trial_steps
 
 
-def make_controller(name: str, env: gym.Env) -> Any:
-    """A reference controller of :mod:`sb3_pwcq_envs` by class name."""
-    try:
-        return getattr(sb3_pwcq_envs, name)(env)
-    except AttributeError:
-        raise ValueError(f"No controller named {name!r} in sb3_pwcq_envs.") from None
-
-
 def record_demonstrations(config: TwoPhaseConfig) -> Demonstrations | None:
     """The preset's demonstrator drives a fresh env for ``demo_episodes`` episodes (None if 0)."""
     if config.demo_episodes == 0:
         return None
-    env_id = baselines.controllers_env_id(config.env_id)  # a continuous id's demonstrator drives its twin
+    env_id = controllers_env_id(config.env_id)  # a continuous id's demonstrator drives its twin
     preset = load_preset(env_id)
     if preset.demonstration_controller is None:
         raise ValueError(f"{config.env_id} has no demonstration controller in its preset; use demo_episodes=0.")
@@ -201,8 +173,8 @@ def record_demonstrations(config: TwoPhaseConfig) -> Demonstrations | None:
 
 def reference_steps(env_id: str, n_episodes: int = 20, seed: int = 10_000, **env_kwargs: Any) -> dict[str, float]:
     """Mean episode length of each of the preset's reference controllers from the default start (a
-    continuous-command id's: its discrete twin's, :func:`sb3_pwcq.baselines.controllers_env_id`)."""
-    env_id = baselines.controllers_env_id(env_id)
+    continuous-command id's: its discrete twin's, :func:`sb3_pwcq.builder.controllers_env_id`)."""
+    env_id = controllers_env_id(env_id)
     means = {}
     for label, name in load_preset(env_id).reference_controllers.items():
         env = gym.make(env_id, **env_kwargs)
@@ -249,80 +221,6 @@ def run_two_phase(
     spent = Spent(start)
     result = learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, spent, False)
     return dataclasses.replace(result, hyperparameters=hyperparameters, source=source)
-
-
-def build_learner(
-    config: TwoPhaseConfig, demonstrations: Demonstrations | None
-) -> tuple[BaseAlgorithm, dict[str, Any], str]:
-    """The run's model on a fresh env of its id, its hyperparameters and where they come from.
-
-    A tabular one takes the env's preset with ``config.hyperparameters`` over it (its constructor fills the
-    rest: one source for the CLI and Python). A deep one: :func:`sb3_pwcq.baselines.make_env`, its tuned
-    values (:func:`sb3_pwcq.baselines.tuned_hyperparameters`) with ``config.hyperparameters`` over them, the
-    replay buffer capped at the run's on-line steps, the recording (``*_demos``) in its second buffer.
-    """
-    env = make_learning_env(config)
-    if not config.deep:
-        env.reset(seed=config.seed)  # seeds the learning env's random stream; learn() resets it again
-        model = ALGORITHMS[config.algo](
-            env,
-            seed=config.seed,
-            tensorboard_log=config.tensorboard_log,
-            demonstrations=demonstrations,
-            **config.hyperparameters,
-        )
-        return model, dict(config.hyperparameters), f"the preset of {config.env_id}"
-    torch.set_num_threads(1)
-    method = baselines.METHODS[config.algo]
-    hyperparameters, source = deep_hyperparameters(config)
-    try:
-        demo_steps = len(demonstrations) if demonstrations is not None else 0
-        kwargs = baselines.model_kwargs(method, hyperparameters, learning_steps_bound(config, env, demo_steps))
-        commands = baselines.demonstrations_for(env, demonstrations)
-        model = baselines.build_model(method, env, config.seed, kwargs, commands, config.tensorboard_log)
-    except BaseException:
-        env.close()
-        raise
-    return model, hyperparameters, source
-
-
-def deep_hyperparameters(config: TwoPhaseConfig) -> tuple[dict[str, Any], str]:
-    """A deep run's flat hyperparameters: the tuned ones (``config.tuned``) with ``config.hyperparameters``
-    over them, and where they come from."""
-    base, source = baselines.tuned_hyperparameters(config.algo, config.env_id) if config.tuned else ({}, "")
-    if not config.tuned:
-        source = "given in full" if config.hyperparameters else "untuned: SB3's defaults"
-    elif config.hyperparameters:
-        source += "; with " + ", ".join(f"{key}={value!r}" for key, value in config.hyperparameters.items())
-    return {**base, **config.hyperparameters}, source
-
-
-def learning_steps_bound(config: TwoPhaseConfig, env: gym.Env, demo_steps: int) -> int:
-    """The on-line phase's env steps at most: what the budget leaves after the recording, or ``episodes`` ×
-    the time limit (``learn``'s ``total_timesteps``: the schedules run over it)."""
-    if config.budget is not None:
-        if config.budget <= demo_steps:
-            raise ValueError(f"budget={config.budget} does not outlast the recording ({demo_steps} env steps).")
-        return config.budget - demo_steps
-    time_limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else DEFAULT_TIME_LIMIT
-    return config.episodes * time_limit
-
-
-def make_learning_env(config: TwoPhaseConfig) -> gym.Env:
-    """A fresh env of the run, as its learner sees it (the deep learners' wrappers)."""
-    if config.deep:
-        return baselines.make_env(baselines.METHODS[config.algo], config.env_id, config.env_kwargs)
-    return gym.make(config.env_id, **config.env_kwargs)
-
-
-def load_for_run(config: TwoPhaseConfig) -> Callable[..., BaseAlgorithm]:
-    """``load(path, env=..., force_reset=...)`` for the run's learner."""
-    if not config.deep:
-        from sb3_pwcq.algorithms import load_model
-
-        return load_model
-    learner = baselines.METHODS[config.algo].algorithm_class()
-    return lambda path, **kwargs: learner.load(path, device="cpu", **kwargs)
 
 
 @dataclass
@@ -375,13 +273,34 @@ def resume_two_phase(
         return run_two_phase(config, demonstrations, references, on_episode, checkpoints=checkpoints, stop=stop)
     protocol = make_protocol(config, on_episode, stop, demonstrations=demonstrations, on_trial=on_trial)
     if config.deep:
-        torch.set_num_threads(1)
+        torch.set_num_threads(1)  # as build_learner: the results do not depend on the machine's cores
     model = restore_checkpoint(checkpoints, make_learning_env(config), protocol, load_for_run(config))
     model.tensorboard_log = config.tensorboard_log
     spent = Spent(start, checkpoint_elapsed(checkpoints), resumed=True)
     result = learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, spent, True)
     hyperparameters, source = deep_hyperparameters(config) if config.deep else (dict(config.hyperparameters), "")
     return dataclasses.replace(result, hyperparameters=hyperparameters, source=source)
+
+
+def run_or_resume(
+    config: TwoPhaseConfig,
+    checkpoints: Path | None,
+    demonstrations: Demonstrations | None = None,
+    references: dict[str, float] | None = None,
+    on_episode: Callable[[int], None] | None = None,
+    stop: OperatorStop | None = None,
+    on_trial: Callable[[ExploitationTrials], None] | None = None,
+    tensorboard_log: str | None = None,
+) -> TwoPhaseResult:
+    """The one "resume or start" decision (``train``, ``train --resume``, the fair fight): continue the run whose
+    ``run.json`` is in ``checkpoints`` (:func:`resume_two_phase`: the folder holds the run, its recording and
+    its logs' place, ``tensorboard_log`` if given), else start ``config`` (:func:`run_two_phase`, with
+    ``demonstrations`` if given, writing checkpoints into ``checkpoints`` unless it is None)."""
+    if checkpoints is not None and (checkpoints / RUN_FILE).exists():
+        return resume_two_phase(checkpoints, references, on_episode, stop, tensorboard_log, on_trial)
+    return run_two_phase(
+        config, demonstrations, references, on_episode, checkpoints=checkpoints, stop=stop, on_trial=on_trial
+    )
 
 
 def make_protocol(
@@ -553,27 +472,3 @@ def run_record(result: TwoPhaseResult) -> dict[str, Any]:
         "resumed": result.resumed,
         "stack": software_stack(),
     }
-
-
-def check_config(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> None:
-    """Build the run's model as :func:`run_two_phase` would, on a fresh env, then close it: the env's and the
-    constructor's own validation of the spaces and hyperparameters, in milliseconds, before any recording.
-
-    :param config: the run
-    :param demonstrations: a recording to be reused: its spaces must be the env's
-    :raises ValueError, TypeError: what ``gym.make`` or the constructor raise (and a recording of other spaces)
-    """
-    if config.deep:
-        model, _, _ = build_learner(config, demonstrations)
-        model.get_env().close()
-        return
-    env = gym.make(config.env_id, **config.env_kwargs)
-    try:
-        ALGORITHMS[config.algo](env, seed=config.seed, **config.hyperparameters)  # the preset fills the rest
-        if demonstrations is not None:
-            for kind in ("observation_space", "action_space"):
-                theirs, ours = getattr(demonstrations, kind), getattr(env, kind)
-                if theirs != ours:
-                    raise ValueError(f"the recording's {kind} {theirs} is not {config.env_id}'s {ours}.")
-    finally:
-        env.close()

@@ -128,7 +128,7 @@ class NetworkPolicy:
 def export_network(model: Any, path: str | Path) -> Path:
     """Write a deep model's deterministic policy (the module's format).
 
-    :param model: a model built by ``sb3-pwcq train`` (or :func:`sb3_pwcq.baselines.build_model`), which knows
+    :param model: a model built by ``sb3-pwcq train`` (or :func:`sb3_pwcq.builder.build_model`), which knows
         its wrappers (``sb3_pwcq_wrappers``): SAC, TD3, their ``*_demos``, PPO, DQN, PWC-DQN
     :raises ValueError: for a model without them, or a network of layers this format does not hold
     """

@@ -24,8 +24,8 @@ from matplotlib.ticker import MaxNLocator
 from PIL import Image
 from stable_baselines3.common.logger import Figure as LoggedFigure
 
-from sb3_pwcq.algorithms import load_model
 from sb3_pwcq.grid import gym_action
+from sb3_pwcq.learners import load_learner
 from sb3_pwcq.tabular import TabularAlgorithm
 from sb3_pwcq_envs.actions import ACTION_NVEC, SPEED_VALUES, action_to_command
 
@@ -357,7 +357,7 @@ def show(model_path: str, out_dir: str | None = None, video: bool = False, env_i
     :param env_id: env of the rollout (default: the env the model was trained on)
     :return: the paths written
     """
-    model = load_model(model_path, device="cpu")
+    model = load_learner(model_path)
     out = Path(out_dir) if out_dir is not None else Path(model_path).resolve().parent
     paths = save_pictures(model, out, model.algorithm_name)
     if video:

@@ -58,6 +58,7 @@ from sb3_pwcq.experiment import (
 )
 from sb3_pwcq.exposure import COLUMNS as EXPOSURE_COLUMNS
 from sb3_pwcq.exposure import read_exposure_csv, row_from_dict, summary_columns, write_exposure_csv
+from sb3_pwcq.learners import LEARNERS, TABULAR
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.scaleout import (
@@ -71,16 +72,13 @@ from sb3_pwcq.scaleout import (
     software_stack,
     write_text_atomically,
 )
+from sb3_pwcq.stats import LATE_EPISODE, REPORTED_SEEDS, TIME_LIMIT
 from sb3_pwcq_envs import ANY_BEARING_IDS, KICKOFF_IDS
 
 ENVS = KICKOFF_IDS  #: the default grid: the paper's task (the kick-off start) on the stationary and the faulty robot
-ALGOS = ("q", "qhat", "qlb", "pwcq", "pwcqlb")
+ALGOS = TABULAR  #: the grid's algorithms
 LABELS = {
-    "q": "Q-learning",
-    "qhat": "Q̂ (Heger)",
-    "qlb": "Q_LB",
-    "pwcq": "PWC-Q",
-    "pwcqlb": "PWC-Q_LB",
+    **{name: LEARNERS[name].label for name in TABULAR},
     "pwcqlb-paper-exact": "PWC-Q_LB, paper-exact (first-index ties; the preset's α, ε, δ)",
     "pwcqlb-earlier-preset": "PWC-Q_LB, paper-exact with the earlier preset's α, ε, δ",
     "pwcqlb-reverse-replay": "PWC-Q_LB + reverse replay, 10 passes (a departure)",
@@ -112,9 +110,6 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "pwcqlb-no-demos": ("pwcqlb", {"demo_episodes": 0}),
     "pwcqlb-demonstrated": ("pwcqlb", {"hyperparameters": {"policy_kwargs": {"uninformed_action": "demonstrated"}}}),
 }
-TIME_LIMIT = 200
-REPORTED_SEEDS = range(20)  #: the docs report seeds 0-19; tuning uses seeds from 100 on
-LATE_EPISODE = 50  # "hit 200 steps after trial 50": after learning episode 50
 
 
 # ----------------------------------------------------------------------------- the jobs (run in workers)

@@ -26,6 +26,8 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
+import statistics
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,9 +36,14 @@ from typing import Any
 import numpy as np
 from rliable import library, metrics
 
+from sb3_pwcq.protocol import trial_x
+
 LAST = 10  #: the last-10 trials
-TIME_LIMIT = 200
+TIME_LIMIT = 200  #: the robot's ids' episode limit, in env steps
 EARLY_TRIALS = 10  #: trials up to this one (learning episode 50 at one trial every 5) are not "late"
+LATE_EPISODE = 50  #: trials after this learning episode are "late" ("hit 200 steps after trial 50")
+EXPERT_FACTOR = 1.2  #: "expert level": a trial within 1.2× the expert's mean steps
+REPORTED_SEEDS = range(20)  #: the runs the docs report; tuning uses seeds from 100 on
 #: bootstrap replications: rliable's default for performance profiles. Its 50,000 for point estimates costs
 #: minutes per table here (a Python call per replication); at 2,000 a CI bound moves by well under its width.
 REPS = 2_000
@@ -306,3 +313,39 @@ def improvement_record(p: Improvement, prefix: str) -> dict[str, float]:
         for what in ("steps", "timeouts")
         for part in ("value", "low", "high")
     }
+
+
+# ----------------------------------------------------------------------------------------------- a run's scores
+def last10_mean(steps: Sequence[int]) -> float:
+    """The mean steps of a run's last :data:`LAST` trials (NaN without a trial)."""
+    return float(np.mean(steps[-LAST:])) if len(steps) else math.nan
+
+
+def late_timeouts(
+    trials: Sequence[Mapping[str, Any]], late_episode: int = LATE_EPISODE, time_limit: int = TIME_LIMIT
+) -> tuple[int, int]:
+    """The trials after learning episode ``late_episode`` that hit the time limit, and how many there were."""
+    late = [int(t["steps"]) for t in trials if int(t["learning_episodes"]) > late_episode]
+    return sum(s >= time_limit for s in late), len(late)
+
+
+def first_reaching(trials: Sequence[Mapping[str, Any]], offset: int, threshold: float, strictly: bool) -> int | None:
+    """Env steps taken before the first trial with fewer (``strictly``) or at most ``threshold`` steps; None if
+    no trial got there."""
+    for x, trial in zip(trial_x(trials, offset), trials, strict=True):
+        steps = int(trial["steps"])
+        if steps < threshold or (not strictly and steps <= threshold):
+            return x
+    return None
+
+
+def reached_median(values: Sequence[int | None]) -> tuple[float | None, str]:
+    """The median over runs of the env steps until a bar was first reached, a run that never did counting as
+    never (after every number): the median (None when it is never) and its text ("never" when fewer than half
+    the runs got there, "≥ X" when exactly half did, X the last of them)."""
+    reached = sorted(v for v in values if v is not None)
+    n, k = len(values), len(reached)
+    if 2 * k <= n:  # the median run never got there
+        return None, "never" if k == 0 or 2 * k < n else f"≥ {reached[-1]:,}"
+    median = statistics.median(reached + [math.inf] * (n - k))
+    return median, f"{median:,.0f}"

@@ -47,10 +47,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import inspect
 import json
 import math
 import os
+import shlex
 import socket
 import statistics
 import sys
@@ -70,21 +70,21 @@ require_extra_at_import("tune", __name__, "sb3_pwcq.tune")
 import optuna  # noqa: E402
 from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
+from sb3_pwcq.learners import DEFAULT_DEMO_EPISODES, LEARNERS  # noqa: E402
+from sb3_pwcq.stats import EARLY_TRIALS, REPORTED_SEEDS  # noqa: E402
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
 DEFAULT_SEEDS = tuple(range(100, 110))  #: not among the README's seeds 0–19
-REPORTED_SEEDS = range(20)  #: the seeds the README reports
 MIN_SEEDS = 10  #: fewer seeds than this cannot tell the settings apart (warned)
-EARLY_TRIALS = 10  #: 200-step trials are counted after this many exploitation trials (as option_sweep)
 HEARTBEAT_SECONDS = 10  #: a database storage's heartbeat of a running trial
 GRACE_SECONDS = 60  #: a running trial without a heartbeat for this long was left by a dead process
 JOURNAL_SUFFIXES = (".log", ".journal", ".jsonl")
 SQLITE_SUFFIXES = (".db", ".sqlite", ".sqlite3")
 #: constructor parameters that are not hyperparameters (what the protocol or the machine sets)
-NOT_HYPERPARAMETERS = frozenset({"self", "env", "policy", "seed", "tensorboard_log", "device", "verbose"})
 RANGE_KEYS = frozenset({"low", "high", "log", "int", "step"})
 STUDY_ATTR = "sb3_pwcq_tune"  #: the study's user attribute holding its protocol
 TOP = 5  #: best trials in the printed table
@@ -194,10 +194,15 @@ def parse_space(table: Any, where: str) -> list[Dimension]:
     return dimensions
 
 
-def read_space(env_id: str, path: Path | None) -> tuple[list[Dimension], str]:
-    """The search space of ``--space PATH``, else of the env's preset; and where it was read."""
+def read_space(env_id: str, path: Path | None, algo: str = "pwcqlb") -> tuple[list[Dimension], str]:
+    """The search space of ``--space PATH``, else a deep learner's of the list
+    (:data:`sb3_pwcq.learners.LEARNERS`) or a tabular algorithm's of the env's preset; and where it was read."""
     from sb3_pwcq.presets import load_preset
 
+    learner = LEARNERS[algo]
+    if path is None and not learner.tabular:
+        where = f"sb3_pwcq.learners.LEARNERS[{algo!r}].space"
+        return parse_space(dict(learner.space or {}), where), where
     if path is None:
         path = load_preset(env_id).source
         if path is None:
@@ -223,42 +228,36 @@ def read_space(env_id: str, path: Path | None) -> tuple[list[Dimension], str]:
 
 
 def hyperparameter_names(algo: str) -> list[str]:
-    """What the algorithm's constructor takes, but the protocol's and the machine's arguments."""
-    from sb3_pwcq.experiment import ALGORITHMS
+    """What the learner takes as hyperparameters (:func:`sb3_pwcq.builder.hyperparameters_of`), but its
+    verbosity."""
+    from sb3_pwcq.builder import hyperparameters_of
 
-    names = inspect.signature(ALGORITHMS[algo]).parameters
-    return [name for name in names if name not in NOT_HYPERPARAMETERS and not name.startswith("_")]
+    return [name for name in hyperparameters_of(algo) if name != "verbose"]
 
 
 def check_space(dimensions: Sequence[Dimension], where: str, env_id: str, algo: str) -> None:
     """Every name is a hyperparameter of ``algo``, and the algorithm accepts both ends of each range and each
     choice (with the other dimensions at their low end, on top of the preset): a bad range is refused in
     milliseconds, not after an hour of trials."""
-    import gymnasium as gym
+    from sb3_pwcq.builder import check_config
+    from sb3_pwcq.experiment import TwoPhaseConfig
 
-    from sb3_pwcq.experiment import ALGORITHMS
-    from sb3_pwcq.presets import load_preset
-
+    name = LEARNERS[algo].algorithm_class().__name__
     known = hyperparameter_names(algo)
     for dimension in dimensions:
         if dimension.name not in known:
             raise UsageError(
-                f"{where}: {dimension.name} is not a hyperparameter of {ALGORITHMS[algo].__name__}; "
-                f"choose among {', '.join(known)}."
+                f"{where}: {dimension.name} is not a hyperparameter of {name}; choose among {', '.join(known)}."
             )
     low = {d.name: d.corners()[0] for d in dimensions}
     candidates = [low] + [{**low, d.name: value} for d in dimensions for value in d.corners()[1:]]
-    preset = load_preset(env_id).hyperparameters_for(algo)
-    env = gym.make(env_id)
-    try:
-        for candidate in candidates:
-            try:
-                ALGORITHMS[algo](env, seed=0, **{**preset, **candidate})
-            except (ValueError, TypeError) as error:
-                shown = ", ".join(f"{k}={json.dumps(v)}" for k, v in candidate.items())
-                raise UsageError(f"{where}: {ALGORITHMS[algo].__name__} refuses {shown}: {error}") from None
-    finally:
-        env.close()
+    for candidate in candidates:  # each built as a run builds it: on the env's preset, or SB3's defaults
+        config = TwoPhaseConfig(algo, env_id, demo_episodes=0, episodes=1, hyperparameters=candidate, tuned=False)
+        try:
+            check_config(config)
+        except (ValueError, TypeError) as error:
+            shown = ", ".join(f"{k}={json.dumps(v)}" for k, v in candidate.items())
+            raise UsageError(f"{where}: {name} refuses {shown}: {error}") from None
 
 
 # ----------------------------------------------------------------------------- the objective
@@ -273,9 +272,13 @@ class Protocol:
     demo_episodes: int
     exploit_every: int
     last: int
+    budget: int | None = None  #: the fair fight's equal env steps (``--budget``; None: ``episodes`` decides)
 
     def as_json(self) -> dict[str, Any]:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        record = json.loads(json.dumps(dataclasses.asdict(self)))
+        if self.budget is None:  # as studies made before the option recorded their protocol
+            del record["budget"]
+        return record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -315,18 +318,12 @@ def run_seed(protocol: Protocol, hyperparameters: dict[str, Any], seed: int, dem
         episodes=protocol.episodes,
         exploit_every=protocol.exploit_every,
         hyperparameters=hyperparameters,
+        budget=protocol.budget,
+        tuned=False,  # a deep learner: the sampled values over SB3's defaults (a tabular one: over the preset)
     )
     # references={}: the reference controllers' measurement is not part of the objective
     result = run_two_phase(config, load_recording(demos) if demos else None, references={})
     return [trial.steps for trial in result.trials]
-
-
-def time_limit(env_id: str) -> int:
-    import gymnasium as gym
-
-    from sb3_pwcq.experiment import DEFAULT_TIME_LIMIT
-
-    return gym.spec(env_id).max_episode_steps or DEFAULT_TIME_LIMIT
 
 
 class Objective:
@@ -336,6 +333,8 @@ class Objective:
 
     def __init__(self, spec: TuneSpec) -> None:
         self.spec = spec
+        from sb3_pwcq.builder import time_limit
+
         self.time_limit = time_limit(spec.protocol.env_id)
 
     def __call__(self, trial: Trial) -> float:
@@ -579,6 +578,12 @@ def preset_snippet(study: optuna.Study, spec: TuneSpec) -> str:
         "# the other hyperparameters are the preset's. Report it on seeds 0-19, which the search did not see.",
         "[hyperparameters]",
     ]
+    if not LEARNERS[protocol.algo].tabular:  # a deep learner has no preset: its values go to train's --set
+        lines[3:5] = [
+            f"# Tuned for {protocol.algo}: the others are SB3's defaults; give these to train --algo "
+            f"{protocol.algo} with --set.",
+            "# Report it on seeds 0-19, which the search did not see.",
+        ]
     lines += [f"{name} = {toml_value(value)}" for name, value in hyperparameters_of(best, spec.space).items()]
     return "\n".join(lines) + "\n"
 
@@ -663,11 +668,18 @@ def report(study: optuna.Study, spec: TuneSpec, out: Path) -> str | None:
     print(f"\n{snippet}")  # plain print: rich would take [hyperparameters] for markup
     print(f"(written to {out / 'best_preset.toml'})")
     reported = " ".join(map(str, REPORTED_SEEDS))
-    print(
-        f"Report it on seeds {reported}, which the search did not see: put these lines in the preset and run "
-        f"sb3-pwcq reproduce --algos {spec.protocol.algo} --envs {spec.protocol.env_id} --seeds {reported} "
-        "--no-ablations"
-    )
+    protocol = spec.protocol
+    if LEARNERS[protocol.algo].tabular:
+        how = (
+            f"put these lines in the preset and run sb3-pwcq reproduce --algos {protocol.algo} --envs "
+            f"{protocol.env_id} --seeds {reported} --no-ablations"
+        )
+    else:  # a deep learner's values go to train as they are: the list's search space over SB3's defaults
+        best = hyperparameters_of(study.best_trial, spec.space)
+        compact = {k: json.dumps(v, separators=(",", ":")) for k, v in best.items()}
+        values = " ".join(f"--set {shlex.quote(f'{k}={v}')}" for k, v in compact.items())
+        how = f"run sb3-pwcq train --algo {protocol.algo} --env {protocol.env_id} {values} --seed S for each of them"
+    print(f"Report it on seeds {reported}, which the search did not see: {how}")
     return snippet
 
 
@@ -682,13 +694,18 @@ class OneLineParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="sb3-pwcq tune", description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="OmniRobotKickoff-v0", help="a registered env id with a preset")
-    parser.add_argument("--algo", default="pwcqlb", help="q, qhat, qlb, pwcq or pwcqlb")
+    parser.add_argument("--algo", default="pwcqlb", choices=list(LEARNERS), help="a tabular or a deep learner")
     parser.add_argument("--trials", type=int, default=50, help="trials the study should hold (counting earlier ones)")
     parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS), help="seeds of each trial")
     parser.add_argument("--episodes", type=int, default=150, help="learning episodes per run")
-    parser.add_argument("--demo-episodes", type=int, default=60, help="demonstration episodes (0: none)")
+    parser.add_argument(
+        "--demo-episodes", type=int, help="demonstration episodes (0: none; default 60 where the learner takes them)"
+    )
     parser.add_argument("--exploit-every", type=int, default=5, help="learning episodes between exploitation trials")
     parser.add_argument("--last", type=int, default=10, help="exploitation trials averaged in the objective")
+    parser.add_argument(
+        "--budget", type=int, help="env steps a run may take, recording and trials included (the fair fight's)"
+    )
     parser.add_argument("--space", type=Path, help="a TOML file with a [tune.space] table (default: the preset's)")
     parser.add_argument("--out", type=Path, default=Path("results/tune"), help="recordings, study, best preset")
     parser.add_argument("--storage", help="database URL, *.db (SQLite) or *.log (journal); default OUT/study.db")
@@ -708,9 +725,10 @@ def check_counts(args: argparse.Namespace) -> None:
         "last": 1,
         "workers": 1,
         "startup_trials": 0,
+        "budget": 1,
     }
     for name, low in minimum.items():
-        if getattr(args, name) < low:
+        if getattr(args, name) is not None and getattr(args, name) < low:
             raise UsageError(
                 f"--{name.replace('_', '-')} {getattr(args, name)} is out of range: use an integer ≥ {low}."
             )
@@ -733,16 +751,16 @@ def check_env(env_id: str, algo: str, demo_episodes: int) -> None:
     import gymnasium as gym
 
     import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
-    from sb3_pwcq.experiment import ALGORITHMS
+    from sb3_pwcq.builder import controllers_env_id
     from sb3_pwcq.presets import load_preset
 
-    if algo not in ALGORITHMS:
-        raise UsageError(f"--algo {algo}: choose one of {', '.join(ALGORITHMS)}.")
     try:
         gym.spec(env_id)
     except gym.error.Error as error:
         raise UsageError(f"--env {env_id} is not a registered gymnasium id ({error}).") from None
-    if demo_episodes and load_preset(env_id).demonstration_controller is None:
+    if demo_episodes and not LEARNERS[algo].demonstrations:
+        raise UsageError(f"--demo-episodes {demo_episodes}: {algo} learns without a recording; use 0.")
+    if demo_episodes and load_preset(controllers_env_id(env_id)).demonstration_controller is None:
         raise UsageError(
             f"--demo-episodes {demo_episodes}: {env_id}'s preset has no demonstrator; use --demo-episodes 0."
         )
@@ -750,9 +768,11 @@ def check_env(env_id: str, algo: str, demo_episodes: int) -> None:
 
 def plan(args: argparse.Namespace) -> TuneSpec:
     """Check what was typed (raising :class:`UsageError`) and make the workers' spec, before any work."""
+    if args.demo_episodes is None:
+        args.demo_episodes = DEFAULT_DEMO_EPISODES if LEARNERS[args.algo].demonstrations else 0
     check_counts(args)
     check_env(args.env, args.algo, args.demo_episodes)
-    space, where = read_space(args.env, args.space)
+    space, where = read_space(args.env, args.space, args.algo)
     check_space(space, where, args.env, args.algo)
     storage = resolve_storage(args.storage, args.out)
     try:
@@ -760,7 +780,14 @@ def plan(args: argparse.Namespace) -> TuneSpec:
     except OSError as error:
         raise UsageError(f"--out {args.out} cannot be created ({error.strerror or error}).") from None
     protocol = Protocol(
-        args.env, args.algo, tuple(args.seeds), args.episodes, args.demo_episodes, args.exploit_every, args.last
+        args.env,
+        args.algo,
+        tuple(args.seeds),
+        args.episodes,
+        args.demo_episodes,
+        args.exploit_every,
+        args.last,
+        args.budget,
     )
     return TuneSpec(
         protocol=protocol,

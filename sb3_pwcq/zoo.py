@@ -60,11 +60,13 @@ import gymnasium as gym
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot ids before rl-zoo3 looks them up)
+from sb3_pwcq.builder import make_controller
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
-from sb3_pwcq.experiment import ALGORITHMS, make_controller
 from sb3_pwcq.extras import require_extra_at_import
+from sb3_pwcq.learners import LEARNERS, TABULAR
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.tabular import TabularAlgorithm
+from sb3_pwcq.tuned import hyperparams_file
 
 # before rl-zoo3's import: without the extra, one line naming it (exit status 2 as a command), not a traceback
 require_extra_at_import("zoo", __name__, "sb3_pwcq.zoo")
@@ -73,7 +75,6 @@ from rl_zoo3 import exp_manager as _exp_manager  # noqa: E402
 from rl_zoo3 import hyperparams_opt as _hyperparams_opt  # noqa: E402
 from rl_zoo3 import utils as _zoo_utils  # noqa: E402
 
-HYPERPARAMS_DIR = Path(__file__).parent / "zoo_hyperparams"
 #: hyperparameter keys that sb3_pwcq.zoo consumes itself (the supervised phase); the rest go to the constructor
 DEMO_KEYS = ("demo_episodes", "demo_controller", "demo_reset_options", "demo_seed")
 #: the commands: rl-zoo3's scripts (``record_video`` is a module without a function: it runs as ``__main__``)
@@ -92,11 +93,6 @@ GENERIC_SPACE: dict[str, dict[str, Any]] = {
 NO_STEP_SIZE = frozenset({"learning_rate", "visit_decay"})
 
 _recordings: dict[str, Demonstrations] = {}
-
-
-def hyperparams_file(algo: str) -> Path:
-    """Our rl-zoo3 YAML of one algorithm (``q``, ``qhat``, ``qlb``, ``pwcq``, ``pwcqlb``)."""
-    return HYPERPARAMS_DIR / f"{algo}.yml"
 
 
 # ----------------------------------------------------------------------------- the learning rate
@@ -268,7 +264,7 @@ def search_space(env_id: str | None, path: str | Path | None = None) -> list[Any
 def register_samplers(env_id: str | None = None, space: str | Path | None = None) -> None:
     """Put a :class:`Sampler` (and its converter) for each of our algorithms into rl-zoo3's tables."""
     dimensions = search_space(env_id, space)
-    for algo in ALGORITHMS:
+    for algo in TABULAR:
         sampler = Sampler(algo, dimensions)
         _hyperparams_opt.HYPERPARAMS_SAMPLER[algo] = sampler
         _hyperparams_opt.HYPERPARAMS_CONVERTER[algo] = sampler.convert
@@ -283,7 +279,7 @@ class ZooExperimentManager(_exp_manager.ExperimentManager):
     space: str | None = None
 
     def __init__(self, args: argparse.Namespace, algo: str, env_id: str, *rest: Any, **kwargs: Any) -> None:
-        if algo in ALGORITHMS:
+        if algo in TABULAR:
             if not kwargs.get("config"):
                 kwargs["config"] = str(hyperparams_file(algo))
             if getattr(args, "optimize_hyperparameters", False) or getattr(args, "trial_id", None) is not None:
@@ -300,14 +296,18 @@ def register(env_id: str | None = None, space: str | Path | None = None) -> None
     :param space: a TOML file with a ``[tune.space]`` table, the search space of ``-optimize``
     """
     train_module = importlib.import_module("rl_zoo3.train")
-    for algo, algorithm_class in ALGORITHMS.items():
-        _zoo_utils.ALGOS[algo] = ZooAlgorithm(algorithm_class)  # the same dict rl-zoo3's modules imported
+    for name, learner in LEARNERS.items():  # the same dict rl-zoo3's modules imported
+        if learner.tabular:
+            _zoo_utils.ALGOS[name] = ZooAlgorithm(learner.algorithm_class())
+        elif learner.class_path.startswith("sb3_pwcq."):  # ours; rl-zoo3 has SB3's own under their names
+            _zoo_utils.ALGOS[name] = learner.algorithm_class()
     register_samplers(env_id, space)
     ZooExperimentManager.space = None if space is None else str(space)
     train_module.ExperimentManager = ZooExperimentManager
-    from sb3_pwcq.deep import register_zoo  # PWC-DQN (and PWC-QR-DQN): rl-zoo3 runs them with its own YAML
+    with contextlib.suppress(ImportError):  # PWC-QR-DQN, with sb3-contrib (rl-zoo3's dependency)
+        from sb3_pwcq.deep import PWCQRDQN
 
-    register_zoo()
+        _zoo_utils.ALGOS["pwc_qrdqn"] = PWCQRDQN
 
 
 # ----------------------------------------------------------------------------- the commands

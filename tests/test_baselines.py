@@ -22,10 +22,10 @@ import torch as th
 import yaml
 from optuna.trial import TrialState
 
-from sb3_pwcq import baselines as B
-from sb3_pwcq import stats
+from sb3_pwcq import builder, fair_fight, learners, stats, tuned
 from sb3_pwcq.deep import DemoReplayBuffer, DemoSAC, DemoTD3, LayerNormContinuousCritic
 from sb3_pwcq.demonstrations import Demonstrations
+from sb3_pwcq.protocol import trial_x
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "data"
@@ -33,7 +33,7 @@ MARK = 1000.0  # the reward of every recorded transition here: no on-line step e
 SMALL = {"net_arch": [32, 32], "batch_size": 64}
 
 
-def harness(name: str = "baselines") -> Any:
+def harness(name: str = "headline.baselines") -> Any:
     """A script of ``benchmarks/`` (its folder on ``sys.path``, as the spawned workers need it)."""
     if str(ROOT / "benchmarks") not in sys.path:
         sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -144,18 +144,18 @@ def test_a_recording_sac_saves_and_loads_with_its_two_buffers(tmp_path: Path) ->
 def test_the_budget_is_the_reported_pwcqlb_runs_mean_env_steps() -> None:
     """From the committed grid: each run's ``total_env_steps`` is its recording + learning + trials (the trials
     file says the same), and 1× is their mean over seeds 0-19 of PWC-Q_LB on the kick-off id."""
-    with (DATA / B.GRID_DATA / "runs.csv").open(newline="") as handle:
-        rows = [r for r in csv.DictReader(handle) if r["name"] == "pwcqlb" and r["env"] == B.KICKOFF]
+    with (DATA / fair_fight.GRID_DATA / "runs.csv").open(newline="") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["name"] == "pwcqlb" and r["env"] == learners.KICKOFF]
     assert sorted(int(r["seed"]) for r in rows) == list(range(20))
-    with (DATA / B.GRID_DATA / "trials.csv").open(newline="") as handle:
-        trials = [t for t in csv.DictReader(handle) if t["name"] == "pwcqlb" and t["env"] == B.KICKOFF]
+    with (DATA / fair_fight.GRID_DATA / "trials.csv").open(newline="") as handle:
+        trials = [t for t in csv.DictReader(handle) if t["name"] == "pwcqlb" and t["env"] == learners.KICKOFF]
     for row in rows:
         mine = [t for t in trials if t["seed"] == row["seed"]]
         counted = int(row["demo_steps"]) + int(mine[-1]["learning_timesteps"]) + sum(int(t["steps"]) for t in mine)
         assert counted == int(row["total_env_steps"])
     mean = statistics.mean(int(r["total_env_steps"]) for r in rows)
-    assert B.budget_steps(DATA) == round(mean) == 27_860
-    assert B.budget_steps(DATA, "10x") == round(10 * mean)
+    assert fair_fight.budget_steps(DATA) == round(mean) == 27_860
+    assert fair_fight.budget_steps(DATA, "10x") == round(10 * mean)
 
 
 def test_the_recording_and_the_references_are_the_grids() -> None:
@@ -163,19 +163,21 @@ def test_the_recording_and_the_references_are_the_grids() -> None:
     from ``reference_steps`` of the kick-off id (the grid's ``references.json``)."""
     from sb3_pwcq.experiment import reference_steps
 
-    grid = {(r["seed"]): r["demo_steps"] for r in B.pwcqlb_runs(DATA)}
-    assert len(B.recording(3)) == grid[3]
-    assert reference_steps(B.KICKOFF) == B.grid_references(DATA)
+    grid = {(r["seed"]): r["demo_steps"] for r in fair_fight.pwcqlb_runs(DATA)}
+    assert len(fair_fight.recording(3)) == grid[3]
+    assert reference_steps(learners.KICKOFF) == fair_fight.grid_references(DATA)
 
 
 def test_the_recording_enters_sac_demos_as_it_sees_the_robot() -> None:
     """Observations through PolarFeatures, each discrete action as its box command, rewards and ends kept."""
     from sb3_pwcq_envs.actions import action_to_box
 
-    method = B.METHODS["sac_demos"]
-    env = B.make_env(method)
-    demos = B.recording(0, 2)
-    model = B.build_model(method, env, 0, B.model_kwargs(method, SMALL, 100), B.as_box_commands(demos, env))
+    method = learners.LEARNERS["sac_demos"]
+    env = builder.make_env(method)
+    demos = fair_fight.recording(0, 2)
+    model = builder.build_model(
+        method, env, 0, builder.model_kwargs(method, SMALL, 100), builder.as_box_commands(demos, env)
+    )
     buffer, n = model.replay_buffer.demos, len(demos)
     assert buffer.size() == n
     polar = env.get_wrapper_attr("observation")
@@ -207,7 +209,7 @@ TINY = {
 def test_a_tiny_run_of_each_method_writes_its_runs_csv_row_and_trials(tmp_path: Path) -> None:
     baselines = harness()
     # 1,600 steps: at least one trial (after 5 learning episodes of at most 200), a 2-episode recording included
-    specs = [B.RunSpec(m, 0, "1x", 1600, hp, "tiny", demo_episodes=2) for m, hp in TINY.items()]
+    specs = [fair_fight.RunSpec(m, 0, "1x", 1600, hp, "tiny", demo_episodes=2) for m, hp in TINY.items()]
     results = baselines.run_all(specs, run_args(tmp_path, workers=2, checkpoint_every=0))
     assert not [r for r in results if not isinstance(r, dict)]
     rows = {r["algorithm"]: r for r in baselines.read_runs(tmp_path / "data")}
@@ -216,14 +218,14 @@ def test_a_tiny_run_of_each_method_writes_its_runs_csv_row_and_trials(tmp_path: 
     required += ["steps_to_beat_demonstrator", "steps_to_expert_level", "wall_seconds"]
     for method, row in rows.items():
         assert all(key in row for key in required)
-        assert (row["env_id"], row["budget"], row["seed"]) == (B.METHODS[method].env_id, "1x", "0")
+        assert (row["env_id"], row["budget"], row["seed"]) == (learners.LEARNERS[method].env_id, "1x", "0")
         trials = baselines.read_run_trials(tmp_path / "data", row)
         assert len(trials) == int(row["trials"]) >= 1
         assert 1600 <= int(row["env_steps"]) < 1600 + 200  # the budget, and at most the trial under way
         assert float(row["last10_mean"]) == pytest.approx(np.mean([t["steps"] for t in trials][-10:]))
         demo = int(row["demo_steps"])
         assert (demo > 0) == (method == "sac_demos")
-        assert [t["env_steps"] for t in trials] == B.trial_x(trials, demo)
+        assert [t["env_steps"] for t in trials] == trial_x(trials, demo)
         assert trials[0]["env_steps"] == demo + trials[0]["learning_timesteps"]
     # finished runs are read back, not rerun
     again = baselines.run_all(specs[:1], run_args(tmp_path, workers=1, checkpoint_every=0))
@@ -237,12 +239,12 @@ def test_an_interrupted_run_resumes_from_its_checkpoint_bit_identical(tmp_path: 
     from sb3_pwcq.checkpoints import RUN_FILE, latest_name
     from sb3_pwcq.stopping import OperatorStop
 
-    spec = B.RunSpec("sac", 5, "1x", 1100, {**SMALL, "net_arch": [16, 16]}, "tiny")
-    uninterrupted = B.run(spec)
+    spec = fair_fight.RunSpec("sac", 5, "1x", 1100, {**SMALL, "net_arch": [16, 16]}, "tiny")
+    uninterrupted = fair_fight.run(spec)
     work = tmp_path / "out" / "work" / spec.key
     stop = OperatorStop(e_stop=lambda: (latest_name(work) or "episode-00000") > "episode-00000")
-    with pytest.raises(B.Interrupted):
-        B.run(spec, work, checkpoint_every=400, stop=stop)
+    with pytest.raises(fair_fight.Interrupted):
+        fair_fight.run(spec, work, checkpoint_every=400, stop=stop)
     assert (work / RUN_FILE).exists() and latest_name(work) > "episode-00000"
     baselines = harness()
     (result,) = baselines.run_all([spec], run_args(tmp_path, workers=1, checkpoint_every=400))
@@ -278,7 +280,7 @@ def test_check_reruns_a_committed_runs_first_trials_and_names_the_trial_where_th
 
 
 def test_a_run_without_tuned_values_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(B, "HYPERPARAMS_DIR", tmp_path)
+    monkeypatch.setattr(tuned, "HYPERPARAMS_DIR", tmp_path)
     with pytest.raises(SystemExit, match="no tuned hyperparameters"):
         harness().hyperparameters_for("sac", untuned=False)
     assert harness().hyperparameters_for("sac", untuned=True) == ({}, "untuned: SB3's defaults")
@@ -292,16 +294,18 @@ def test_tuning_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp
     common += ["--out", str(tmp_path), "--yaml-dir", str(tmp_path)]
     tune.main([*common, "--trials", "2"])
     data = yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())
-    record = data["tuning"][B.KICKOFF]
+    record = data["tuning"][learners.KICKOFF]
     assert record["trials"] == 2 and record["seeds"] == [100] and record["budget"] == 1200
     assert record["study"] == "baselines-dqn" and record["complete"] + record["pruned"] == 2
-    assert set(record["hyperparameters"]) == set(B.METHODS["dqn"].space)
-    assert data[B.KICKOFF] == B.zoo_entry(B.METHODS["dqn"], record["hyperparameters"], 1200)  # what rl-zoo3 reads
+    assert set(record["hyperparameters"]) == set(learners.LEARNERS["dqn"].space)
+    assert data[learners.KICKOFF] == tuned.zoo_entry(
+        learners.LEARNERS["dqn"], record["hyperparameters"], 1200
+    )  # what rl-zoo3 reads
     assert "2 trials" in (tmp_path / "baselines_dqn.yml").read_text().split("\n")[1]
-    assert B.read_tuned("dqn", tmp_path / "baselines_dqn.yml") == record
+    assert tuned.read_tuned("dqn", tmp_path / "baselines_dqn.yml") == record
     studies = tune.main([*common, "--trials", "3"])  # the journal file keeps the study: one more trial
     assert len(studies["dqn"].trials) == 3
-    assert yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())["tuning"][B.KICKOFF]["trials"] == 3
+    assert yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())["tuning"][learners.KICKOFF]["trials"] == 3
     with pytest.raises(SystemExit, match="was run with"):
         tune.main([*common[:-4], "--budget-steps", "1300", "--out", str(tmp_path), "--trials", "3"])
     with pytest.raises(SystemExit, match="100 and up"):
@@ -375,12 +379,14 @@ def test_rl_zoo3_trains_from_a_tuned_yaml(tmp_path: Path) -> None:
     import subprocess
 
     record = {"hyperparameters": {**SMALL, "gradient_steps": 2, "learning_starts": 50}, "budget": 300, "study": "s"}
-    path = B.write_tuned("sac_demos", {**record, "trials": 1}, "a test", tmp_path / "baselines_sac_demos.yml")
-    command = [sys.executable, "-m", "sb3_pwcq.zoo", "train", "--algo", "sac_demos", "--env", B.CONTINUOUS]
+    path = tuned.write_tuned("sac_demos", {**record, "trials": 1}, "a test", tmp_path / "baselines_sac_demos.yml")
+    command = [sys.executable, "-m", "sb3_pwcq.zoo", "train", "--algo", "sac_demos", "--env", learners.CONTINUOUS]
     command += ["-conf", str(path), "-f", "logs", "--seed", "0", "--eval-freq", "-1"]
     done = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    model = DemoSAC.load(next(tmp_path.glob(f"logs/sac_demos/{B.CONTINUOUS}_1/{B.CONTINUOUS}.zip")), device="cpu")
+    model = DemoSAC.load(
+        next(tmp_path.glob(f"logs/sac_demos/{learners.CONTINUOUS}_1/{learners.CONTINUOUS}.zip")), device="cpu"
+    )
     assert model.num_timesteps == 300 and model.gradient_steps == 2
     assert model.observation_space.shape == (3,) and isinstance(model.critic, LayerNormContinuousCritic)
 
@@ -388,8 +394,8 @@ def test_rl_zoo3_trains_from_a_tuned_yaml(tmp_path: Path) -> None:
 def test_every_search_space_has_the_network_sizes_and_names_constructor_arguments() -> None:
     import inspect
 
-    for name, method in B.METHODS.items():
-        assert method.space["net_arch"]["choices"] == B.NET_ARCHS
+    for name, method in ((n, learners.LEARNERS[n]) for n in learners.DEEP):
+        assert method.space["net_arch"]["choices"] == learners.NET_ARCHS
         accepted = {"net_arch", "log_std_init", "action_noise_sigma"}  # policy_kwargs and the action noise
         for cls in method.algorithm_class().__mro__:
             if "__init__" in vars(cls):
@@ -402,7 +408,7 @@ def fake_data(tmp_path: Path) -> Path:
     """The committed grid's folder, and a runs.csv of two SAC runs at 1× and one PPO run at 10×."""
     data = tmp_path / "data"
     (data / "baselines" / "trials").mkdir(parents=True)
-    (data / B.GRID_DATA).symlink_to(DATA / B.GRID_DATA)
+    (data / fair_fight.GRID_DATA).symlink_to(DATA / fair_fight.GRID_DATA)
     baselines = harness()
     curves = {("sac", 0): [200] * 20 + [130] * 10, ("sac", 1): [200] * 30, ("ppo", 0): [200] * 5 + [55] * 25}
     results = []
@@ -421,7 +427,7 @@ def fake_data(tmp_path: Path) -> Path:
         ]
         summary = {
             "method": method,
-            "env_id": B.METHODS[method].env_id,
+            "env_id": learners.LEARNERS[method].env_id,
             "seed": seed,
             "budget_name": budget,
             "budget": 27_860,

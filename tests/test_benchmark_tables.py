@@ -1,5 +1,6 @@
-"""The generated tables of ``benchmarks/controllers.py``, ``pretraining.py`` and ``diagnose_level.py``: each
-renderer formats its data file alone (no env, no run), here on small hand-made data."""
+"""The generated tables of ``benchmarks/calibration/controllers.py``, ``benchmarks/options/pretraining.py`` and
+``benchmarks/diagnosis/diagnose_level.py``: each renderer formats its data file alone (no env, no run), here on
+small hand-made data."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def script(name: str) -> ModuleType:
 
 
 def test_controllers_tables_from_their_csv(tmp_path: Path) -> None:
-    controllers = script("controllers")
+    controllers = script("calibration.controllers")
     rows = [
         {
             "controller": name,
@@ -56,7 +57,7 @@ def test_controllers_tables_from_their_csv(tmp_path: Path) -> None:
 
 
 def test_pretraining_table_from_its_csv(tmp_path: Path) -> None:
-    pretraining = script("pretraining")
+    pretraining = script("options.pretraining")
     with (tmp_path / pretraining.DATA_FILE).open("w", newline="", encoding="utf-8") as file:
         writer = csv.DictWriter(file, fieldnames=pretraining.COLUMNS)
         writer.writeheader()
@@ -74,7 +75,7 @@ def test_pretraining_table_from_its_csv(tmp_path: Path) -> None:
 
 
 def test_diagnose_level_table_one_column_per_setting(tmp_path: Path) -> None:
-    diagnose_level = script("diagnose_level")
+    diagnose_level = script("diagnosis.diagnose_level")
 
     def report(setting: str, seed: int, alpha: float) -> dict:
         return {
@@ -141,7 +142,7 @@ def calibration_data() -> dict:
 
 def test_kickoff_rules_1_and_2_pick_the_scale_per_bearing_then_the_bearing() -> None:
     """Pins rule 1 (std nearest 10, the smaller k on a tie) and rule 2 (expert nearest 48 at each bearing's own k)."""
-    kickoff_start = script("kickoff_start")
+    kickoff_start = script("calibration.kickoff_start")
     data = calibration_data()
     cells = kickoff_start.calibration_cells(data)
     assert [kickoff_start.chosen_scale(cells, b) for b in (0, 15, 30)] == [1.0, 1.5, 0.5]
@@ -150,7 +151,7 @@ def test_kickoff_rules_1_and_2_pick_the_scale_per_bearing_then_the_bearing() -> 
 
 def test_kickoff_rule_2_tie_goes_to_the_smaller_bearing() -> None:
     """Pins rule 2's tie: experts at 46 (0°) and 50 (15°) are both 2 from 48, and 0° wins in either cell order."""
-    kickoff_start = script("kickoff_start")
+    kickoff_start = script("calibration.kickoff_start")
     data = calibration_data()
     for cell in data["cells"]:
         if (cell["bearing"], cell["scale"], cell["controller"]) == (0, 1.0, "expert"):
@@ -179,7 +180,7 @@ def fault_data() -> dict:
 
 def test_kickoff_rule_3_is_the_lowest_grip_with_every_trial_a_success() -> None:
     """Pins rule 3: 0.7 (not 0.6 or 0.65, which failed; not 0.8, higher), and a ValueError when no grip qualifies."""
-    kickoff_start = script("kickoff_start")
+    kickoff_start = script("calibration.kickoff_start")
     data = fault_data()
     assert kickoff_start.chosen_grip(data) == 0.7
     for g in data["grips"]:
@@ -190,7 +191,7 @@ def test_kickoff_rule_3_is_the_lowest_grip_with_every_trial_a_success() -> None:
 
 def test_kickoff_calibration_table_from_its_json(tmp_path: Path) -> None:
     """Pins the calibration table's rows: each bearing's k, mean ± population std at it, the stds per k, the mark."""
-    kickoff_start = script("kickoff_start")
+    kickoff_start = script("calibration.kickoff_start")
     (tmp_path / kickoff_start.CALIBRATION).write_text(json.dumps(calibration_data()), encoding="utf-8")
     lines = kickoff_start.calibration_table(tmp_path).splitlines()
     assert lines[0].startswith("2 consecutive trials per controller and cell (seed 20000); mean ± std steps.")
@@ -205,7 +206,7 @@ def test_kickoff_calibration_table_from_its_json(tmp_path: Path) -> None:
 
 def test_kickoff_fault_table_from_its_json(tmp_path: Path) -> None:
     """Pins the fault table's rows, in the data's order: drift, mean (population std) after the fault, failures."""
-    kickoff_start = script("kickoff_start")
+    kickoff_start = script("calibration.kickoff_start")
     (tmp_path / kickoff_start.FAULT).write_text(json.dumps(fault_data()), encoding="utf-8")
     rows = [line for line in kickoff_start.fault_table(tmp_path).splitlines() if line.startswith("| 0.")]
     assert rows == [
@@ -219,7 +220,7 @@ def test_kickoff_fault_table_from_its_json(tmp_path: Path) -> None:
 # ----------------------------------------------------------------------------- diagnose_qlearning.py
 def test_diagnosis_table_one_row_per_setting_with_runs(tmp_path: Path) -> None:
     """Pins the diagnosis rows: SETTINGS' order, the mean last-10, the summed late timeouts, the mean shares."""
-    diagnose_qlearning = script("diagnose_qlearning")
+    diagnose_qlearning = script("diagnosis.diagnose_qlearning")
     preset, pwcqlb = "Q-learning, the preset", "PWC-Q_LB, the preset"
 
     def run(name: str, seed: int, last10: float, timeouts: int, tied: float, floor: float, shown: float) -> dict:
@@ -250,7 +251,7 @@ def test_diagnosis_table_one_row_per_setting_with_runs(tmp_path: Path) -> None:
 
 # ----------------------------------------------------------------------------- first_contact.py
 def test_first_contact_is_the_first_cycle_of_learning_episodes_shorter_than_their_limit() -> None:
-    first_contact = script("first_contact")
+    first_contact = script("diagnosis.first_contact")
     cycle = first_contact.CYCLE  # 5 learning episodes of 200 steps
     trials = [
         {"learning_episodes": 5, "learning_timesteps": cycle},

@@ -17,14 +17,12 @@ import numpy as np
 import pytest
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
-from sb3_pwcq import baselines as B
-from sb3_pwcq import cli
+from sb3_pwcq import builder, cli, fair_fight, learners, tuned
+from sb3_pwcq.builder import build_learner
 from sb3_pwcq.checkpoints import BUFFER_FILE, latest_name
 from sb3_pwcq.deploy import load
 from sb3_pwcq.experiment import (
-    ALGORITHMS,
     TwoPhaseConfig,
-    build_learner,
     resume_two_phase,
     run_two_phase,
     write_outputs,
@@ -32,7 +30,7 @@ from sb3_pwcq.experiment import (
 from sb3_pwcq.network_policy import NetworkPolicy, export_network
 from sb3_pwcq.stopping import OperatorStop
 
-ROBOT, CONTINUOUS = B.KICKOFF, B.CONTINUOUS
+ROBOT, CONTINUOUS = learners.KICKOFF, learners.CONTINUOUS
 NO_REFERENCES = {"sub_optimal": 137.9, "expert": 50.5}  # measured after learning: not the point here
 SMALL = {"net_arch": [16, 16], "batch_size": 32, "learning_starts": 50}
 #: each learner tiny; PPO's rollout (64 steps) is shorter than an episode, so its checkpoints fall mid-rollout
@@ -48,14 +46,22 @@ TINY: dict[str, dict[str, Any]] = {
 
 
 def config_of(method: str, episodes: int = 6, **changes: Any) -> TwoPhaseConfig:
-    env_id = CONTINUOUS if B.METHODS[method].actions == "box" else ROBOT
-    demos = 2 if B.METHODS[method].demonstrations else 0
+    env_id = CONTINUOUS if learners.LEARNERS[method].actions == "box" else ROBOT
+    demos = 2 if learners.LEARNERS[method].demonstrations else 0
     options = {"episodes": episodes, "exploit_every": 2, "hyperparameters": TINY[method], "tuned": False}
     return TwoPhaseConfig(algo=method, env_id=env_id, seed=3, demo_episodes=demos, **{**options, **changes})
 
 
-def test_the_cli_names_every_learner() -> None:
-    assert tuple(ALGORITHMS) == cli.TABULAR and sorted(B.METHODS) == sorted(cli.DEEP)
+def test_the_cli_and_the_tuner_name_every_learner_of_the_list() -> None:
+    from sb3_pwcq import tune
+
+    assert len(learners.LEARNERS) == 12 and (*learners.TABULAR, *learners.DEEP) == tuple(learners.LEARNERS)
+    assert set(learners.DEEP) == set(TINY)
+    train = next(
+        a for a in cli.build_parser()._subparsers._group_actions[0].choices["train"]._actions if a.dest == "algo"
+    )
+    tuner = next(a for a in tune.build_parser()._actions if a.dest == "algo")
+    assert list(train.choices) == list(tuner.choices) == list(learners.LEARNERS)
 
 
 # ----------------------------------------------------------------------------------------------- resuming
@@ -78,7 +84,7 @@ def test_a_deep_run_stopped_mid_run_resumes_bit_identical(method: str, tmp_path:
     assert [t.as_row() for t in resumed.trials] == [t.as_row() for t in whole.trials]
     assert [r.as_row() for r in resumed.exposure] == [r.as_row() for r in whole.exposure]
     assert resumed.learning_steps == whole.learning_steps
-    assert B.parameters_sha256(resumed.model) == B.parameters_sha256(whole.model)
+    assert fair_fight.parameters_sha256(resumed.model) == fair_fight.parameters_sha256(whole.model)
     for result in (whole, stopped, resumed):
         result.model.get_env().close()
 
@@ -129,7 +135,7 @@ def test_the_exported_policy_is_the_models_deterministic_one_on_raw_observations
     raw = np.stack([rng.uniform(0, 600, 10_000), rng.uniform(-180, 180, 10_000)], axis=1).astype(np.float32)
     wrapped = np.stack([env.get_wrapper_attr("observation")(o) for o in raw])
     expected, _ = model.predict(wrapped, deterministic=True)
-    if B.METHODS[method].flatten:
+    if learners.LEARNERS[method].flatten:
         expected = np.stack([env.get_wrapper_attr("action")(a) for a in expected])
     actions, state = policy.predict(raw, state="kept")
     assert state == "kept" and actions.shape == expected.shape
@@ -185,14 +191,14 @@ def test_train_refuses_a_deep_learner_s_mistakes_in_one_line(
 
 
 def test_the_tuned_values_are_taken_on_their_id_and_sb3_s_defaults_elsewhere() -> None:
-    tuned, source = B.tuned_hyperparameters("sac_demos", CONTINUOUS)
-    assert tuned == B.read_tuned("sac_demos")["hyperparameters"] and "baselines_sac_demos.yml" in source
-    assert B.tuned_hyperparameters("sac_demos", "OmniRobotGoToBallContinuous-v0")[0] == {}
+    values, source = tuned.tuned_hyperparameters("sac_demos", CONTINUOUS)
+    assert values == tuned.read_tuned("sac_demos")["hyperparameters"] and "baselines_sac_demos.yml" in source
+    assert tuned.tuned_hyperparameters("sac_demos", "OmniRobotGoToBallContinuous-v0")[0] == {}
     config = TwoPhaseConfig(algo="sac_demos", env_id=CONTINUOUS, hyperparameters={"gamma": 0.9})
-    from sb3_pwcq.experiment import deep_hyperparameters
+    from sb3_pwcq.builder import deep_hyperparameters
 
     merged, said = deep_hyperparameters(config)
-    assert merged == {**tuned, "gamma": 0.9} and said.endswith("with gamma=0.9")
+    assert merged == {**values, "gamma": 0.9} and said.endswith("with gamma=0.9")
 
 
 # ----------------------------------------------------------------------------------------------- comparing
@@ -223,8 +229,10 @@ def test_compare_refuses_a_folder_without_a_run(tmp_path: Path, capsys: pytest.C
 
 
 def test_the_continuous_id_s_recording_and_references_are_its_discrete_twin_s() -> None:
-    assert B.controllers_env_id(CONTINUOUS) == ROBOT and B.controllers_env_id(ROBOT) == ROBOT
-    assert B.action_twin(ROBOT) == CONTINUOUS and B.action_twin("CartPole-v1") is None
+    assert builder.controllers_env_id(CONTINUOUS) == ROBOT and builder.controllers_env_id(ROBOT) == ROBOT
+    assert builder.action_twin(ROBOT) == CONTINUOUS and builder.action_twin("CartPole-v1") is None
     env = gym.make(CONTINUOUS)
-    assert B.fits_polar(env.observation_space) and not B.fits_polar(gym.make("CartPole-v1").observation_space)
+    assert builder.fits_polar(env.observation_space) and not builder.fits_polar(
+        gym.make("CartPole-v1").observation_space
+    )
     env.close()

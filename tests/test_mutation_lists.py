@@ -1,5 +1,5 @@
-"""The lists of benchmarks/mutation.py cannot rot silently: each named bug still applies to the sources as they
-are, each equivalent mutant names a function that exists, and the score table counts what it should."""
+"""The lists of benchmarks/test_strength/mutation.py cannot rot silently: each named bug still applies to the sources
+as they are, each equivalent mutant names a function that exists, and the score table counts what it should."""
 
 from __future__ import annotations
 
@@ -14,7 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _mutation_script():
-    spec = importlib.util.spec_from_file_location("_mutation_script", ROOT / "benchmarks" / "mutation.py")
+    spec = importlib.util.spec_from_file_location(
+        "_mutation_script", ROOT / "benchmarks" / "test_strength" / "mutation.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -2,7 +2,7 @@
 of training, the defaults, the preset as the constructor and the CLI load it, the table's shared buffer,
 ``pretrain(n_epochs=...)``, a held action dropped by ``load``, and the logged statistics on tiny envs.
 
-Each test names the mutant of ``benchmarks/mutation.py`` (or the promise) it pins."""
+Each test names the mutant of ``benchmarks/test_strength/mutation.py`` (or the promise) it pins."""
 
 from __future__ import annotations
 
@@ -266,17 +266,19 @@ class Stop(Exception):
 
 
 def test_the_cli_loads_the_preset_file(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from dataclasses import replace
+
     from sb3_pwcq.cli import main
-    from sb3_pwcq.experiment import ALGORITHMS
+    from sb3_pwcq.learners import LEARNERS
 
     built: list[TabularAlgorithm] = []
 
-    class Captured(ALGORITHMS["pwcqlb"]):
+    class Captured(LEARNERS["pwcqlb"].algorithm_class()):
         def learn(self, *args, **kwargs):  # the run's model, before any step
             built.append(self)
             raise Stop("learn() reached")
 
-    monkeypatch.setitem(ALGORITHMS, "pwcqlb", Captured)
+    monkeypatch.setitem(LEARNERS, "pwcqlb", replace(LEARNERS["pwcqlb"], class_path=Captured))
     argv = [
         "train",
         "--algo",

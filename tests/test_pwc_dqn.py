@@ -465,10 +465,9 @@ def test_rl_zoo3_trains_and_enjoys_pwc_dqn_and_pwc_qrdqn(tmp_path: Path) -> None
         """
         import torch
         from sb3_pwcq import zoo
-        from sb3_pwcq.deep import register_zoo
 
         torch.set_num_threads(1)
-        register_zoo()  # what sb3_pwcq.zoo.register() needs to call for these two
+        zoo.register()  # puts these two into rl-zoo3's table
         for algo in ("pwc_dqn", "pwc_qrdqn"):
             zoo.main(["train", "--algo", algo, "--env", "MountainCar-v0", "-conf", f"{algo}.yml", "-f", "logs",
                       "--seed", "0", "--eval-freq", "-1", "-tb", "tb"])

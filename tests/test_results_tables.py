@@ -26,13 +26,13 @@ INCLUDE = re.compile(r"```\{include\}\s+(\S+)|\.\. include:: (\S+)")
 @pytest.fixture(autouse=True)
 def algorithms_left_as_found():
     """Rendering imports the benchmark scripts; ``learning_variants.py`` registers its variants in
-    :data:`sb3_pwcq.experiment.ALGORITHMS` (its workers need them), which no other test may see."""
-    from sb3_pwcq.experiment import ALGORITHMS
+    :data:`sb3_pwcq.learners.LEARNERS` (its workers need them), which no other test may see."""
+    from sb3_pwcq.learners import LEARNERS
 
-    before = dict(ALGORITHMS)
+    before = dict(LEARNERS)
     yield
-    ALGORITHMS.clear()
-    ALGORITHMS.update(before)
+    LEARNERS.clear()
+    LEARNERS.update(before)
 
 
 def test_every_table_is_what_its_data_give() -> None:

@@ -190,7 +190,8 @@ def test_the_snippet_is_toml_of_the_algorithms_hyperparameters(tmp_path, fake, c
 @pytest.mark.parametrize(
     ("arguments", "space", "expected"),
     [
-        (["--algo", "dqn"], None, "--algo dqn: choose one of"),
+        (["--algo", "nope"], None, "argument --algo: invalid choice: 'nope' (choose from 'q', 'qhat'"),
+        (["--algo", "sac", "--demo-episodes", "3"], None, "--demo-episodes 3: sac learns without a recording"),
         (["--env", "NoSuchEnv-v0"], None, "--env NoSuchEnv-v0 is not a registered"),
         (["--last", "20"], None, "--last 20: a run has only 10 exploitation trials"),
         (["--seeds", "1", "1"], None, "distinct"),
@@ -213,6 +214,28 @@ def test_bad_input_is_one_line_before_any_work(tmp_path, capsys, fake, arguments
     error = capsys.readouterr().err.strip().splitlines()
     assert exit_info.value.code == 2 and len(error) == 1 and error[0].startswith("sb3-pwcq tune: error: ")
     assert expected in error[0] and not fake and not (tmp_path / "out").exists()
+
+
+def test_a_deep_learner_is_tuned_over_the_list_s_space(tmp_path, fake) -> None:
+    from sb3_pwcq.learners import CONTINUOUS, LEARNERS
+
+    result = main(["--algo", "sac", "--env", CONTINUOUS, *FAKE, "--trials", "2", "--out", str(tmp_path)])
+    trials = result["study"].get_trials(states=(TrialState.COMPLETE,))
+    assert len(trials) == 2 and all(set(t.user_attrs["hyperparameters"]) == set(LEARNERS["sac"].space) for t in trials)
+    assert len(fake) == 2 * 3 and "train --algo sac with --set" in result["preset"]
+
+
+def test_train_and_tune_name_the_same_twelve_learners(capsys) -> None:
+    from sb3_pwcq import cli
+    from sb3_pwcq.learners import LEARNERS
+
+    named = []
+    for command in (lambda: cli.main(["train", "--algo", "nope"]), lambda: main(["--algo", "nope"])):
+        with pytest.raises(SystemExit, match=r"^2$"):
+            command()
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        named.append(line.partition("(choose from ")[2].rstrip(")").replace("'", "").split(", "))
+    assert named[0] == named[1] == list(LEARNERS) and len(LEARNERS) == 12
 
 
 def test_an_env_whose_preset_has_no_search_space_names_the_fix(capsys, tmp_path) -> None:

@@ -358,7 +358,7 @@ def test_an_env_table_names_only_the_files_ids(tmp_path, monkeypatch) -> None:
 
 
 def test_the_robot_preset_is_the_recommended_configuration_with_its_departures_named() -> None:
-    from sb3_pwcq.experiment import ALGORITHMS
+    from sb3_pwcq.learners import TABULAR, learner_class
     from sb3_pwcq.presets import load_preset
 
     preset = load_preset("OmniRobotGoToBall-v0")  # the any-bearing task's
@@ -367,14 +367,14 @@ def test_the_robot_preset_is_the_recommended_configuration_with_its_departures_n
     assert pwcqlb["policy_kwargs"] == {"tie_break": "most_visited"}
     assert "demo_replay_order" not in pwcqlb and "demo_epochs" not in pwcqlb  # the paper's: chronological, once
     for kickoff_id in sb3_pwcq_envs.KICKOFF_IDS:  # the paper's task: the same values but its reverse replay
-        for algo in ALGORITHMS:
+        for algo in TABULAR:
             theirs = load_preset(kickoff_id).hyperparameters_for(algo)
             assert theirs == {**preset.hyperparameters_for(algo), "demo_replay_order": "reverse", "demo_epochs": 10}
     assert (pwcqlb["learning_rate"], pwcqlb["visit_decay"], pwcqlb["exploration_delta"]) == (0.05, 0.0, [2, 1, 2])
     eps = (pwcqlb["exploration_initial_eps"], pwcqlb["exploration_final_eps"], pwcqlb["exploration_fraction"])
     assert eps == (0.45, 0.3, 0.9)
     assert preset.hyperparameters_for("qhat")["q_init"] == 1000.0
-    model = ALGORITHMS["pwcqlb"](gym.make(ROBOT), **pwcqlb)  # the bins still come from the env's hook
+    model = learner_class("pwcqlb")(gym.make(ROBOT), **pwcqlb)  # the bins still come from the env's hook
     assert model.policy.tie_break == "most_visited" and model.policy.grid.n_states == 120
 
 

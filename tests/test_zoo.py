@@ -26,7 +26,7 @@ import pytest
 
 import sb3_pwcq
 from sb3_pwcq import load_model
-from sb3_pwcq.experiment import ALGORITHMS
+from sb3_pwcq.learners import TABULAR
 from sb3_pwcq.presets import load_preset
 from sb3_pwcq.tune import read_space
 
@@ -209,7 +209,7 @@ space = {{d.name for d in zoo.search_space("{ROBOTS[0]}")}}
 assert {{"learning_rate", "exploration_delta"}} <= space and "demo_episodes" not in space
 open("space.toml", "w").write("[tune.space]\\ngamma = {{ choices = [0.9, 0.99] }}\\n")
 assert [d.name for d in zoo.search_space("{ROBOTS[0]}", "space.toml")] == ["gamma"]
-for algo in zoo.ALGORITHMS:
+for algo in zoo.TABULAR:
     for env_id, hp in yaml.safe_load(zoo.hyperparams_file(algo).read_text()).items():
         if env_id == "default" or env_id not in gym.registry:
             continue
@@ -218,7 +218,8 @@ for algo in zoo.ALGORITHMS:
         kwargs["demo_episodes"] = 0
         kwargs["learning_rate"] = ConstantSchedule(kwargs["learning_rate"]) if "learning_rate" in kwargs else 0.5
         model = rl_zoo3.utils.ALGOS[algo](env=wrap(gym.make(env_id)), seed=0, **kwargs)
-        assert type(model) is zoo.ALGORITHMS[algo] and isinstance(model.learning_rate, float), (algo, env_id)
+        assert type(model) is zoo.LEARNERS[algo].algorithm_class(), (algo, env_id)
+        assert isinstance(model.learning_rate, float), (algo, env_id)
         model.learn(50 if "Omni" in env_id else 300)
 print("ok")
 """
@@ -236,7 +237,7 @@ def test_a_bad_search_space_is_one_line(tmp_path: Path) -> None:
 
 
 def test_yaml_covers_every_algorithm_and_env() -> None:
-    for algo in ALGORITHMS:
+    for algo in TABULAR:
         entries = read_yaml(algo)
         assert set(ROBOTS) | set(CLASSIC) <= set(entries), algo
         for env_id, hp in entries.items():
@@ -246,7 +247,7 @@ def test_yaml_covers_every_algorithm_and_env() -> None:
             assert entries[env_id]["demo_episodes"] == 60  # the paper's supervised phase
 
 
-@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+@pytest.mark.parametrize("algo", sorted(TABULAR))
 def test_robot_yaml_leaves_the_hyperparameters_to_the_preset(algo: str) -> None:
     """The robot's YAML sets no hyperparameter: the constructor fills them from the preset, the one source the
     CLI and the Python constructor read too (and QHat's own q_init)."""

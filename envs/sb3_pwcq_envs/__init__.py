@@ -25,7 +25,7 @@ The reference controllers act in the discrete set; :func:`~sb3_pwcq_envs.actions
 actions into the box commands that drive a continuous id the same way.
 
 How the kick-off start's bearing, error and fault were chosen (from the reference controllers alone):
-``benchmarks/kickoff_start.py``.
+``benchmarks/calibration/kickoff_start.py``.
 
 It does not import pybullet: the env class is loaded lazily (``sb3_pwcq_envs.OmniRobotGoToBallEnv``
 or ``gym.make``), so the controllers and the action mapping are cheap to import.

@@ -103,7 +103,7 @@ grip makes the robot drift). Far stronger than the paper's "turn slightly right"
 id's recorded results stay reproducible."""
 KICKOFF_FAULT_GRIP = 0.8
 """1. Grip of the faulty wheel in ``OmniRobotKickoffNonStationary-v0``, sized to the paper's words by rule 3
-of ``benchmarks/kickoff_start.py`` from the demonstrator alone: the lowest grip (0.05 grid) at which it
+of ``benchmarks/calibration/kickoff_start.py`` from the demonstrator alone: the lowest grip (0.05 grid) at which it
 still reaches the ball in every trial after the fault."""
 FAULT_WHEEL = 2
 """Index of the wheel that loses grip by default: the front-right one (at 330 deg). Driving ahead,
@@ -127,12 +127,12 @@ ids at one bearing, with the reset's inaccuracy (below)."""
 KICKOFF_BALL_BEARING_DEG = 120.0
 """deg. The kick-off ids' ball: 250 cm from the kick-off spot at this bearing from the kick-off heading
 (counter-clockwise, to the robot's left). The paper does not give it; chosen by rule 2 of
-``benchmarks/kickoff_start.py`` from the controllers alone: the bearing (15 deg grid, 0-180) at which the
+``benchmarks/calibration/kickoff_start.py`` from the controllers alone: the bearing (15 deg grid, 0-180) at which the
 expert controller takes nearest the paper's best hand-coded 48 steps."""
 KICKOFF_START_ERROR_CM = 15.0
 """cm. Std, per axis, of the robot's start position about the kick-off spot: the paper's resetting
 procedure's "low accuracy". With ``KICKOFF_START_ERROR_DEG``, chosen by rule 1 of
-``benchmarks/kickoff_start.py``: the error (10k cm, 10k deg) at which the sub-optimal controller's steps
+``benchmarks/calibration/kickoff_start.py``: the error (10k cm, 10k deg) at which the sub-optimal controller's steps
 spread by the paper's "about +-10"."""
 KICKOFF_START_ERROR_DEG = 15.0
 """deg. Std of the robot's start heading about the kick-off heading (see ``KICKOFF_START_ERROR_CM``)."""
@@ -161,7 +161,8 @@ RENDER_HEIGHT = 240
 """px. Default rgb_array height."""
 
 # --- exposure: what makes a touch hard and the robot lost, chosen from the reference controllers alone
-# (benchmarks/exposure_references.py: 200 episodes of each on both kick-off ids, before any learner ran with them)
+# (benchmarks/calibration/exposure_references.py: 200 episodes of each on both kick-off ids, before any learner ran
+# with them)
 #: a touch of the ball closing faster than this is hard: above every touch of the controllers (0.36 m/s),
 #: rounded up to 0.1 m/s, and at least 0.5 m/s
 HARD_TOUCH_M_S = 0.5

@@ -3,7 +3,7 @@
 # best: trial 4, value 188.2 = mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860) (lower is better).
 # benchmarks/baselines.py reads `tuning:` below; rl-zoo3 reads the env id's entry:
 #   python -m sb3_pwcq.zoo train --algo dqn --env OmniRobotKickoff-v0 -conf sb3_pwcq/zoo_hyperparams/baselines_dqn.yml
-# The search space is sb3_pwcq.baselines.METHODS[...].space (docs/results/baselines-search.md).
+# The search space is sb3_pwcq.learners.LEARNERS[...].space (docs/results/baselines-search.md).
 OmniRobotKickoff-v0:
   policy: MlpPolicy
   n_timesteps: 27860

@@ -3,7 +3,7 @@
 # best: trial 4, value 195.2 = mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860) (lower is better).
 # benchmarks/baselines.py reads `tuning:` below; rl-zoo3 reads the env id's entry:
 #   python -m sb3_pwcq.zoo train --algo ppo --env OmniRobotKickoffContinuous-v0 -conf sb3_pwcq/zoo_hyperparams/baselines_ppo.yml
-# The search space is sb3_pwcq.baselines.METHODS[...].space (docs/results/baselines-search.md).
+# The search space is sb3_pwcq.learners.LEARNERS[...].space (docs/results/baselines-search.md).
 OmniRobotKickoffContinuous-v0: {policy: MlpPolicy, n_timesteps: 27860, env_wrapper: sb3_pwcq.wrappers.PolarFeatures,
   learning_rate: 0.0003941711058289452, n_steps: 2048, batch_size: 64, n_epochs: 20, gamma: 0.98, gae_lambda: 0.98,
   clip_range: 0.2, ent_coef: 7.750618804013821e-07, policy_kwargs: 'dict(net_arch=[128, 128], log_std_init=-0.6841022048484249)'}

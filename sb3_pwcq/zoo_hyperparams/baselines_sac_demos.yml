@@ -3,7 +3,7 @@
 # best: trial 17, value 39.9 = mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860) (lower is better).
 # benchmarks/baselines.py reads `tuning:` below; rl-zoo3 reads the env id's entry:
 #   python -m sb3_pwcq.zoo train --algo sac_demos --env OmniRobotKickoffContinuous-v0 -conf sb3_pwcq/zoo_hyperparams/baselines_sac_demos.yml
-# The search space is sb3_pwcq.baselines.METHODS[...].space (docs/results/baselines-search.md).
+# The search space is sb3_pwcq.learners.LEARNERS[...].space (docs/results/baselines-search.md).
 OmniRobotKickoffContinuous-v0: {policy: MlpPolicy, n_timesteps: 27860, env_wrapper: sb3_pwcq.wrappers.PolarFeatures,
   demo_fraction: 0.5, learning_rate: 0.001725131449772024, batch_size: 128, learning_starts: 0, gamma: 0.995,
   tau: 0.05, gradient_steps: 2, policy_kwargs: 'dict(net_arch=[32, 32])'}

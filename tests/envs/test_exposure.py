@@ -166,7 +166,9 @@ def test_the_thresholds_are_what_the_rule_gives_on_the_committed_reference_runs(
     import sys
 
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    spec = importlib.util.spec_from_file_location("exposure_references", ROOT / "benchmarks/exposure_references.py")
+    spec = importlib.util.spec_from_file_location(
+        "exposure_references", ROOT / "benchmarks/calibration/exposure_references.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     data = json.loads((ROOT / "docs/results/data/exposure-references.json").read_text(encoding="utf-8"))

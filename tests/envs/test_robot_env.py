@@ -356,9 +356,10 @@ def test_reset_error_needs_the_kickoff_start_and_is_a_std() -> None:
 
 
 def test_kickoff_constants_are_what_the_rules_choose_from_the_committed_data() -> None:
-    """benchmarks/kickoff_start.py's rules, applied to its committed measurements, give the registered ids."""
+    """benchmarks/calibration/kickoff_start.py's rules, applied to its committed measurements, give the registered
+    ids."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    kickoff_start = importlib.import_module("kickoff_start")
+    kickoff_start = importlib.import_module("calibration.kickoff_start")
     data = ROOT / "docs" / "results" / "data"
     bearing, scale = kickoff_start.chosen_start(json.loads((data / kickoff_start.CALIBRATION).read_text()))
     assert (bearing, 10 * scale, 10 * scale) == (
