@@ -847,7 +847,7 @@ class DemoSAC(DemoMixin, SAC):
     that many gradient steps per env step); no pretraining, no behaviour-cloning or pessimism term.
     Not kept: the ensemble of 10 critics with a random pair for the target (SB3's two critics and their
     minimum instead: ten cost five times the critic's gradient step on this CPU) and RLPD's UTD of 20 (what
-    this machine affords is searched instead, see ``benchmarks/tune_baselines.py``); SB3's entropy-regularised
+    this machine affords is searched instead, see ``sb3-pwcq tune --budget``); SB3's entropy-regularised
     target and its automatic temperature are unchanged.
 
     Takes SAC's arguments plus ``demonstrations`` and ``demo_fraction`` (see :class:`DemoMixin`).

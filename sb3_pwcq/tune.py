@@ -56,7 +56,7 @@ import statistics
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
 from typing import Any, NoReturn
@@ -87,6 +87,11 @@ SQLITE_SUFFIXES = (".db", ".sqlite", ".sqlite3")
 #: constructor parameters that are not hyperparameters (what the protocol or the machine sets)
 RANGE_KEYS = frozenset({"low", "high", "log", "int", "step"})
 STUDY_ATTR = "sb3_pwcq_tune"  #: the study's user attribute holding its protocol
+#: the fair fight's studies of before this tuner took the deep learners (``baselines-<name>``) keep it there
+FAIR_FIGHT_ATTR = "sb3_pwcq_baselines"
+SEED_STEP = 100_000  #: a budgeted run's report step: seed index × this + tenths of the budget spent × TENTH_STEP
+TENTH_STEP = 1_000  #: above any greedy trial's index (the fair fight's first rule reported at it)
+WARMUP_TENTHS = 5  #: no budgeted trial is pruned before its first seed has spent half its budget
 TOP = 5  #: best trials in the printed table
 #: trial states counted towards ``--trials`` (a failed trial is not: its place is taken by another)
 COUNTED = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
@@ -303,10 +308,13 @@ def load_recording(path: str) -> Any:
     return Demonstrations.load(path)
 
 
-def run_seed(protocol: Protocol, hyperparameters: dict[str, Any], seed: int, demos: str) -> list[int]:
+def run_seed(
+    protocol: Protocol, hyperparameters: dict[str, Any], seed: int, demos: str, on_trial: Any = None
+) -> list[int]:
     """One run of the two-phase experiment; its exploitation trials' steps, in order.
 
     :param demos: the seed's recording (``""``: no supervised phase)
+    :param on_trial: called with the protocol after each greedy trial of a budgeted run (the pruner's reports)
     """
     from sb3_pwcq.experiment import TwoPhaseConfig, run_two_phase
 
@@ -322,20 +330,21 @@ def run_seed(protocol: Protocol, hyperparameters: dict[str, Any], seed: int, dem
         tuned=False,  # a deep learner: the sampled values over SB3's defaults (a tabular one: over the preset)
     )
     # references={}: the reference controllers' measurement is not part of the objective
-    result = run_two_phase(config, load_recording(demos) if demos else None, references={})
+    result = run_two_phase(config, load_recording(demos) if demos else None, references={}, on_trial=on_trial)
     return [trial.steps for trial in result.trials]
 
 
 class Objective:
-    """A trial: the sampled configuration on top of the preset, seed after seed, pruned when the running mean
-    is bad. User attributes: ``worker`` (host and pid), ``hyperparameters`` (decoded), and at the end (or
-    when pruned) ``seed_last_means`` and ``timeouts_after_trial_10`` (per seed run), ``wall_seconds``."""
+    """A trial: the sampled configuration on top of the preset (a deep learner: SB3's defaults), seed after seed,
+    pruned when the running mean is bad: after each seed, or in a budgeted run (the fair fight's) at the first
+    greedy trial after each further tenth of its budget, so that runs compare at equal robot experience, not at
+    equal trial counts. User attributes: ``worker`` (host and pid), ``hyperparameters`` (decoded), and at the
+    end (or when pruned) ``seed_last_means``, ``timeouts_after_trial_10`` and ``late_timeouts`` (``[at the
+    limit, late trials]``) per seed run, ``wall_seconds``."""
 
     def __init__(self, spec: TuneSpec) -> None:
         self.spec = spec
-        from sb3_pwcq.builder import time_limit
-
-        self.time_limit = time_limit(spec.protocol.env_id)
+        self.time_limit = time_limit_of(spec.protocol.env_id)
 
     def __call__(self, trial: Trial) -> float:
         start = time.perf_counter()
@@ -344,25 +353,52 @@ class Objective:
         hyperparameters = {dimension.name: dimension.suggest(trial) for dimension in self.spec.space}
         trial.set_user_attr("hyperparameters", hyperparameters)
         protocol, means, timeouts = self.spec.protocol, {}, {}
-        for step, seed in enumerate(protocol.seeds):
-            steps = run_seed(protocol, hyperparameters, seed, self.spec.demos[seed])
-            means[str(seed)] = statistics.mean(steps[-protocol.last :])
-            timeouts[str(seed)] = sum(s >= self.time_limit for s in steps[EARLY_TRIALS:])
-            value = statistics.mean(means.values())
-            trial.report(value, step)
-            # after the last seed the value is complete: keep it rather than prune it
-            if step < len(protocol.seeds) - 1 and trial.should_prune():
-                self.record(trial, means, timeouts, start)
-                raise optuna.TrialPruned(f"running mean {value:.1f} after {step + 1} seed(s)")
-        self.record(trial, means, timeouts, start)
+        try:
+            for step, seed in enumerate(protocol.seeds):
+                if protocol.budget is None:
+                    steps = run_seed(protocol, hyperparameters, seed, self.spec.demos[seed])
+                else:
+                    report = self.reporter(trial, step, means)
+                    steps = run_seed(protocol, hyperparameters, seed, self.spec.demos[seed], on_trial=report)
+                means[str(seed)] = self.last_mean(steps)
+                late = steps[EARLY_TRIALS:]
+                timeouts[str(seed)] = [sum(s >= self.time_limit for s in late), len(late)]
+                value = statistics.mean(means.values())
+                if protocol.budget is not None:
+                    continue  # reported within the run
+                trial.report(value, step)
+                # after the last seed the value is complete: keep it rather than prune it
+                if step < len(protocol.seeds) - 1 and trial.should_prune():
+                    raise optuna.TrialPruned(f"running mean {value:.1f} after {step + 1} seed(s)")
+        finally:  # pruned or not, what was measured is kept; once per trial: each write is a database commit
+            trial.set_user_attr("seed_last_means", means)
+            trial.set_user_attr("timeouts_after_trial_10", {seed: k for seed, (k, _) in timeouts.items()})
+            trial.set_user_attr("late_timeouts", timeouts)
+            trial.set_user_attr("wall_seconds", time.perf_counter() - start)
         return value
 
-    @staticmethod
-    def record(trial: Trial, means: dict[str, float], timeouts: dict[str, int], start: float) -> None:
-        # once per trial, not per seed: each write is a database commit
-        trial.set_user_attr("seed_last_means", means)
-        trial.set_user_attr("timeouts_after_trial_10", timeouts)
-        trial.set_user_attr("wall_seconds", time.perf_counter() - start)
+    def last_mean(self, steps: Sequence[int]) -> float:
+        """The mean steps of a run's last ``--last`` greedy trials (the time limit if it held none)."""
+        return statistics.mean(steps[-self.spec.protocol.last :]) if steps else float(self.time_limit)
+
+    def reporter(self, trial: Trial, index: int, done: dict[str, float]) -> Callable[[Any], None]:
+        """``on_trial`` for seed number ``index`` of a budgeted run: at the first greedy trial after each further
+        tenth of the budget (1 to 9: the run's end is its value, never pruned), report the running value (the
+        seeds done and this one's last trials so far) and prune a bad one; a rerun of a trial pruned under the
+        fair fight's first rule (``rerun_of``) runs in full."""
+        reported = [0]  # the last tenth reported
+
+        def report(protocol: Any) -> None:
+            tenth = 10 * protocol.env_steps // protocol.budget
+            if tenth <= reported[0] or tenth >= 10:
+                return
+            reported[0] = tenth
+            value = statistics.mean([*done.values(), self.last_mean([t.steps for t in protocol.trials])])
+            trial.report(value, index * SEED_STEP + tenth * TENTH_STEP)
+            if "rerun_of" not in trial.user_attrs and trial.should_prune():
+                raise optuna.TrialPruned(f"running value {value:.1f} at seed {index + 1}, {tenth}/10 of its budget")
+
+        return report
 
 
 # ----------------------------------------------------------------------------- the study on disk
@@ -436,12 +472,38 @@ def open_study(spec: TuneSpec, worker: int = 0) -> optuna.Study:
     study = optuna.load_study(study_name=spec.study_name, storage=open_storage(spec.storage))
     seed = worker_seed(spec.sampler_seed, len(study.get_trials(deepcopy=False)), worker)
     study.sampler = optuna.samplers.TPESampler(seed=seed)
-    study.pruner = optuna.pruners.MedianPruner(n_startup_trials=spec.startup_trials, n_warmup_steps=0)
+    startup = spec.startup_trials
+    if spec.protocol.budget is None:
+        study.pruner = optuna.pruners.MedianPruner(n_startup_trials=startup, n_warmup_steps=0)
+    else:  # against as many earlier trials reported at the same point: the fair fight's first rule's do not count
+        warmup = WARMUP_TENTHS * TENTH_STEP
+        pruner = optuna.pruners.MedianPruner(n_startup_trials=startup, n_warmup_steps=warmup, n_min_trials=startup)
+        study.pruner = pruner
     return study
 
 
-def counted(study: optuna.Study) -> int:
-    return len(study.get_trials(deepcopy=False, states=COUNTED))
+def counted(study: optuna.Study, budgeted: bool = False) -> int:
+    """The trials a study holds: finished, pruned or running; in a budgeted one, less those pruned under the fair
+    fight's first rule, which run again in full (:func:`pruned_at_trial_index`)."""
+    superseded = len(pruned_at_trial_index(study)) if budgeted else 0
+    return len(study.get_trials(deepcopy=False, states=COUNTED)) - superseded
+
+
+def pruned_at_trial_index(study: optuna.Study) -> list[FrozenTrial]:
+    """The trials of a budgeted study pruned under the fair fight's first rule, whose report step was a greedy
+    trial's index (every step below :data:`TENTH_STEP`): it set a run against only the runs that had held as many
+    greedy trials."""
+    pruned = study.get_trials(deepcopy=False, states=(TrialState.PRUNED,))
+    return [t for t in pruned if t.intermediate_values and max(t.intermediate_values) % SEED_STEP < TENTH_STEP]
+
+
+def rerun_pruned_at_trial_index(study: optuna.Study) -> list[int]:
+    """Queue each such trial's configuration once, to run in full; their numbers."""
+    queued = {t.user_attrs.get("rerun_of") for t in study.get_trials(deepcopy=False)}
+    todo = [t for t in pruned_at_trial_index(study) if t.number not in queued]
+    for old in todo:
+        study.enqueue_trial(dict(old.params), user_attrs={"rerun_of": old.number})
+    return [t.number for t in todo]
 
 
 def work(job: dict[str, Any]) -> int:
@@ -453,8 +515,12 @@ def work(job: dict[str, Any]) -> int:
     spec, worker = job["spec"], job["worker"]
     study, objective = open_study(spec, worker), Objective(spec)
     ran = 0
-    while counted(study) < spec.trials and ran < spec.trials:  # ran: a bound should another worker fail ours
-        study.optimize(objective, n_trials=1)  # an error stops this worker: its trial is marked failed
+    budgeted = spec.protocol.budget is not None
+    # a tabular error stops this worker (its trial is marked failed); a deep configuration that raises (a diverging
+    # net) fails alone and the study goes on
+    catch = () if LEARNERS[spec.protocol.algo].tabular else (Exception,)
+    while counted(study, budgeted) < spec.trials and ran < spec.trials:  # ran: a bound should another worker fail
+        study.optimize(objective, n_trials=1, catch=catch)
         ran += 1
     return ran
 
@@ -490,6 +556,23 @@ def as_option(key: str, value: Any) -> str:
     return " ".join([flag, *map(str, value)]) if isinstance(value, list) else f"{flag} {value}"
 
 
+def fair_fight_protocol(protocol: Protocol) -> dict[str, Any] | None:
+    """How the fair fight's studies recorded ``protocol``: a deep learner on its own id, its recording's 60
+    episodes (or none), a trial every 5 episodes, the last 10 trials' mean at a budget; None for any other."""
+    learner = LEARNERS[protocol.algo]
+    fair = (learner.env_id, DEFAULT_DEMO_EPISODES if learner.demonstrations else 0, 5, 10, protocol.budget)
+    if (protocol.env_id, protocol.demo_episodes, protocol.exploit_every, protocol.last, protocol.episodes) != fair:
+        return None
+    return {
+        "method": protocol.algo,
+        "env_id": protocol.env_id,
+        "budget": protocol.budget,
+        "seeds": list(protocol.seeds),
+        "objective": "mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget "
+        f"({protocol.budget})",
+    }
+
+
 def create_or_resume(spec: TuneSpec) -> optuna.Study:
     """The study, created if new; refuse one made with another protocol (its values would not compare)."""
     try:
@@ -501,6 +584,14 @@ def create_or_resume(spec: TuneSpec) -> optuna.Study:
     if study.directions != [optuna.study.StudyDirection.MINIMIZE]:
         raise UsageError(f"study {spec.study_name!r} in {spec.storage} maximizes; give another --study-name.")
     mine, theirs = spec.protocol.as_json(), study.user_attrs.get(STUDY_ATTR)
+    fair_fight = study.user_attrs.get(FAIR_FIGHT_ATTR)
+    if theirs is None and fair_fight is not None:  # the fair fight's study: the same runs if it was this protocol
+        if fair_fight != fair_fight_protocol(spec.protocol):
+            raise UsageError(
+                f"study {spec.study_name!r} in {spec.storage} is the fair fight's, run with {json.dumps(fair_fight)}; "
+                "rerun with its protocol (--budget, its seeds, --episodes as the budget), or give another --study-name."
+            )
+        theirs = mine
     if theirs is None:
         study.set_user_attr(STUDY_ATTR, mine)
     elif theirs != mine:
@@ -644,6 +735,61 @@ def interval_rows(trials: list[Trial]) -> dict[str, list[str]]:
     }
 
 
+def write_winner(study: optuna.Study, spec: TuneSpec, folder: Path) -> Path:
+    """A deep learner's best trial as rl-zoo3 YAML (:func:`sb3_pwcq.tuned.write_tuned`), with the search's
+    record in its ``tuning`` block: what ``train`` and the fair fight start from on the learner's id."""
+    from sb3_pwcq import tuned
+
+    protocol, learner, best = spec.protocol, LEARNERS[spec.protocol.algo], study.best_trial
+    states = {state: len(study.get_trials(deepcopy=False, states=(state,))) for state in TrialState}
+    superseded = len(pruned_at_trial_index(study)) if protocol.budget is not None else 0
+    pruned = states[TrialState.PRUNED] - superseded
+    budget = protocol.budget or protocol.episodes * time_limit_of(protocol.env_id)
+    objective = fair_fight_protocol(protocol) or {}
+    record = {
+        "hyperparameters": hyperparameters_of(best, spec.space),
+        "budget": budget,
+        "study": spec.study_name,
+        "storage": os.path.relpath(spec.storage) if Path(spec.storage).is_absolute() else spec.storage,
+        "trials": states[TrialState.COMPLETE] + pruned,
+        "complete": states[TrialState.COMPLETE],
+        "pruned": pruned,
+        "failed": states[TrialState.FAIL],
+        "rerun_in_full": superseded,
+        "seeds": list(protocol.seeds),
+        "best_trial": best.number,
+        "best_value": round(float(best.value), 3),
+        "best_seed_last_means": best.user_attrs.get("seed_last_means", {}),
+        "best_late_timeouts": {seed: f"{k} / {n}" for seed, (k, n) in best.user_attrs.get("late_timeouts", {}).items()},
+        "sampler": "TPESampler",
+        "pruner": f"MedianPruner(n_startup_trials={spec.startup_trials}, n_min_trials={spec.startup_trials}) at each "
+        f"tenth of a run's budget, from the {WARMUP_TENTHS}th on"
+        if protocol.budget is not None
+        else f"MedianPruner(n_startup_trials={spec.startup_trials}) after each seed",
+        "objective": objective.get(
+            "objective", f"mean over seeds of the mean steps of the last {protocol.last} trials"
+        ),
+    }
+    name = tuned.hyperparams_file(protocol.algo).name
+    header = (
+        f"rl-zoo3 hyperparameters of {learner.label} on {protocol.env_id}, tuned by sb3-pwcq tune: Optuna study\n"
+        f"{record['study']!r}, {record['trials']} trials ({record['complete']} complete, {record['pruned']} pruned), "
+        f"seeds {' '.join(map(str, record['seeds']))};\nbest: trial {record['best_trial']}, value "
+        f"{record['best_value']} = {record['objective']} (lower is better).\n"
+        "sb3-pwcq train and the fair fight read `tuning:` below; rl-zoo3 reads the env id's entry:\n"
+        f"  python -m sb3_pwcq.zoo train --algo {protocol.algo} --env {protocol.env_id} -conf sb3_pwcq/zoo_hyperparams/"
+        f"{name}\nThe search space is sb3_pwcq.learners.LEARNERS[...].space (docs/results/baselines-search.md)."
+    )
+    return tuned.write_tuned(protocol.algo, record, header, Path(folder) / name)
+
+
+def time_limit_of(env_id: str) -> int:
+    """The id's episode limit (imported here: the builder imports torch, which parsing needs not)."""
+    from sb3_pwcq.builder import time_limit
+
+    return time_limit(env_id)
+
+
 def state_counts(study: optuna.Study) -> dict[str, int]:
     counts: dict[str, int] = {}
     for trial in study.get_trials(deepcopy=False):
@@ -697,7 +843,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--algo", default="pwcqlb", choices=list(LEARNERS), help="a tabular or a deep learner")
     parser.add_argument("--trials", type=int, default=50, help="trials the study should hold (counting earlier ones)")
     parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS), help="seeds of each trial")
-    parser.add_argument("--episodes", type=int, default=150, help="learning episodes per run")
+    parser.add_argument("--episodes", type=int, help="learning episodes per run (default 150; --budget's: the budget)")
     parser.add_argument(
         "--demo-episodes", type=int, help="demonstration episodes (0: none; default 60 where the learner takes them)"
     )
@@ -705,6 +851,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--last", type=int, default=10, help="exploitation trials averaged in the objective")
     parser.add_argument(
         "--budget", type=int, help="env steps a run may take, recording and trials included (the fair fight's)"
+    )
+    parser.add_argument(
+        "--write-yaml",
+        type=Path,
+        nargs="?",
+        const=Path(__file__).parent / "zoo_hyperparams",
+        help="a deep learner's winner as rl-zoo3 YAML into this folder (default sb3_pwcq/zoo_hyperparams/)",
     )
     parser.add_argument("--space", type=Path, help="a TOML file with a [tune.space] table (default: the preset's)")
     parser.add_argument("--out", type=Path, default=Path("results/tune"), help="recordings, study, best preset")
@@ -770,6 +923,10 @@ def plan(args: argparse.Namespace) -> TuneSpec:
     """Check what was typed (raising :class:`UsageError`) and make the workers' spec, before any work."""
     if args.demo_episodes is None:
         args.demo_episodes = DEFAULT_DEMO_EPISODES if LEARNERS[args.algo].demonstrations else 0
+    if args.episodes is None:  # with a budget, the budget stops a run: an episode takes a step at least
+        args.episodes = args.budget or 150
+    if args.write_yaml is not None and LEARNERS[args.algo].tabular:
+        raise UsageError(f"--write-yaml: {args.algo}'s winner goes into a preset (OUT/best_preset.toml), not YAML.")
     check_counts(args)
     check_env(args.env, args.algo, args.demo_episodes)
     space, where = read_space(args.env, args.space, args.algo)
@@ -839,6 +996,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     failed_dead = fail_dead_trials(study)
     if failed_dead:
         print(f"trials {failed_dead} were left running by a killed process: failed, their configurations queued again")
+    rerun = rerun_pruned_at_trial_index(study) if spec.protocol.budget is not None else []
+    if rerun:
+        print(f"trials {rerun} were pruned at a greedy trial's index: queued to run in full")
     try:
         ran = run_workers(spec, args.out, args.workers)
     except KeyboardInterrupt:
@@ -851,6 +1011,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     print(f"this invocation ran {ran} trials in {wall:.0f} s ({args.workers} worker(s))")
     study = optuna.load_study(study_name=spec.study_name, storage=open_storage(spec.storage))
     snippet = report(study, spec, args.out)
+    if args.write_yaml is not None and snippet is not None:
+        print(f"wrote {write_winner(study, spec, args.write_yaml)}")
     return {"study": study, "preset": snippet, "ran": ran, "failed_dead": failed_dead, "wall_seconds": wall}
 
 

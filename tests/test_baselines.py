@@ -11,16 +11,12 @@ import re
 import statistics
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import optuna
 import pytest
 import torch as th
-import yaml
-from optuna.trial import TrialState
 
 from sb3_pwcq import builder, fair_fight, learners, stats, tuned
 from sb3_pwcq.deep import DemoReplayBuffer, DemoSAC, DemoTD3, LayerNormContinuousCritic
@@ -284,93 +280,6 @@ def test_a_run_without_tuned_values_is_refused(tmp_path: Path, monkeypatch: pyte
     with pytest.raises(SystemExit, match="no tuned hyperparameters"):
         harness().hyperparameters_for("sac", untuned=False)
     assert harness().hyperparameters_for("sac", untuned=True) == ({}, "untuned: SB3's defaults")
-
-
-# ----------------------------------------------------------------------------------------------- tuning
-def test_tuning_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp_path: Path) -> None:
-    tune = harness("tune_baselines")
-    common = ["--methods", "dqn", "--seeds", "100", "--workers", "1", "--budget-steps", "1200"]
-    common += ["--storage", str(tmp_path / "studies.jsonl")]  # not the committed studies
-    common += ["--out", str(tmp_path), "--yaml-dir", str(tmp_path)]
-    tune.main([*common, "--trials", "2"])
-    data = yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())
-    record = data["tuning"][learners.KICKOFF]
-    assert record["trials"] == 2 and record["seeds"] == [100] and record["budget"] == 1200
-    assert record["study"] == "baselines-dqn" and record["complete"] + record["pruned"] == 2
-    assert set(record["hyperparameters"]) == set(learners.LEARNERS["dqn"].space)
-    assert data[learners.KICKOFF] == tuned.zoo_entry(
-        learners.LEARNERS["dqn"], record["hyperparameters"], 1200
-    )  # what rl-zoo3 reads
-    assert "2 trials" in (tmp_path / "baselines_dqn.yml").read_text().split("\n")[1]
-    assert tuned.read_tuned("dqn", tmp_path / "baselines_dqn.yml") == record
-    studies = tune.main([*common, "--trials", "3"])  # the journal file keeps the study: one more trial
-    assert len(studies["dqn"].trials) == 3
-    assert yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())["tuning"][learners.KICKOFF]["trials"] == 3
-    with pytest.raises(SystemExit, match="was run with"):
-        tune.main([*common[:-4], "--budget-steps", "1300", "--out", str(tmp_path), "--trials", "3"])
-    with pytest.raises(SystemExit, match="100 and up"):
-        tune.main(["--seeds", "3", "--storage", str(tmp_path / "studies.jsonl")])
-
-
-class FakeReportTrial:
-    """What the reporter calls of an Optuna trial: ``report`` (recorded) and ``should_prune`` (scripted)."""
-
-    def __init__(self, prune_at: int | None = None, **user_attrs: Any) -> None:
-        self.reports: list[tuple[float, int]] = []
-        self.prune_at, self.user_attrs = prune_at, user_attrs
-
-    def report(self, value: float, step: int) -> None:
-        self.reports.append((value, step))
-
-    def should_prune(self) -> bool:
-        return self.reports[-1][1] == self.prune_at
-
-
-def test_the_pruner_compares_runs_at_each_tenth_of_the_budget_not_at_a_trial_index() -> None:
-    tune = harness("tune_baselines")
-    objective = tune.Objective("dqn", 1000, [100, 101])
-    trial = FakeReportTrial()
-    report = objective.reporter(trial, 1, {"100": 150.0})  # the second seed; the first one's value done
-    protocol = SimpleNamespace(budget=1000, env_steps=0, trials=[])
-    for env_steps, steps in [(90, 200), (150, 200), (180, 100), (450, 50), (990, 30), (1000, 20)]:
-        protocol.env_steps, protocol.trials = env_steps, [*protocol.trials, SimpleNamespace(steps=steps)]
-        report(protocol)
-    # a report at the first trial past tenths 1, 4 and 9 (10/10 is the run's end: its value, never pruned)
-    assert [step for _, step in trial.reports] == [101_000, 104_000, 109_000]
-    assert trial.reports[0][0] == (150.0 + (200 + 200) / 2) / 2  # at 150 env steps: 2 trials
-    pruning = objective.reporter(FakeReportTrial(prune_at=4_000), 0, {})
-    protocol.env_steps = 120
-    pruning(protocol)
-    protocol.env_steps = 400
-    with pytest.raises(optuna.TrialPruned, match="4/10 of its budget"):
-        pruning(protocol)
-    rerun = objective.reporter(FakeReportTrial(prune_at=4_000, rerun_of=3), 0, {})
-    protocol.env_steps = 400
-    rerun(protocol)  # reported, not pruned: a rerun runs in full
-
-
-def test_trials_pruned_at_a_greedy_trials_index_are_rerun_in_full_once(tmp_path: Path) -> None:
-    tune = harness("tune_baselines")
-    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", study_name="s")
-    distribution = optuna.distributions.FloatDistribution(0.0, 1.0)
-    old, new, complete = (0.1, [5, 16], "PRUNED"), (0.2, [3000], "PRUNED"), (0.3, [23], "COMPLETE")
-    for x, steps, state in [old, new, complete, (0.4, [23, 100_016], "PRUNED"), (0.5, [102_000], "PRUNED")]:
-        values = {step: 200.0 for step in steps}
-        study.add_trial(
-            optuna.trial.create_trial(
-                params={"x": x},
-                distributions={"x": distribution},
-                intermediate_values=values,
-                state=TrialState[state],
-                value=200.0 if state == "COMPLETE" else None,
-            )
-        )
-    assert [t.number for t in tune.pruned_at_trial_index(study)] == [0, 3]  # on the first seed or a later one
-    assert tune.holds(study) == 3  # trials 0 and 3 no longer count
-    assert tune.rerun_pruned_at_trial_index(study) == [0, 3]
-    assert tune.rerun_pruned_at_trial_index(study) == []  # queued once
-    waiting, _ = study.get_trials(states=(TrialState.WAITING,))
-    assert waiting.system_attrs["fixed_params"] == {"x": 0.1} and waiting.user_attrs == {"rerun_of": 0}
 
 
 def test_rl_zoo3_trains_from_a_tuned_yaml(tmp_path: Path) -> None:

@@ -266,3 +266,118 @@ def test_dimensions_check_their_ranges() -> None:
     ]:
         with pytest.raises(ValueError, match=message):
             parse_dimension("x", entry)
+
+
+# ----------------------------------------------------------------------------- the fair fight's budgeted studies
+def test_a_budgeted_study_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp_path: Path) -> None:
+    """The fair fight's protocol (a deep learner at an equal env-step budget) through ``sb3-pwcq tune``."""
+    import yaml
+
+    from sb3_pwcq import tuned
+    from sb3_pwcq.learners import KICKOFF, LEARNERS
+
+    common = ["--algo", "dqn", "--env", KICKOFF, "--seeds", "100", "--budget", "1200", "--study-name", "baselines-dqn"]
+    common += ["--storage", str(tmp_path / "studies.jsonl"), "--out", str(tmp_path), "--write-yaml", str(tmp_path)]
+    main([*common, "--trials", "2"])
+    data = yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())
+    record = data["tuning"][KICKOFF]
+    assert record["trials"] == 2 and record["seeds"] == [100] and record["budget"] == 1200
+    assert record["study"] == "baselines-dqn" and record["complete"] + record["pruned"] == 2
+    assert set(record["hyperparameters"]) == set(LEARNERS["dqn"].space)
+    assert data[KICKOFF] == tuned.zoo_entry(LEARNERS["dqn"], record["hyperparameters"], 1200)  # what rl-zoo3 reads
+    assert "2 trials" in (tmp_path / "baselines_dqn.yml").read_text().split("\n")[1]
+    assert tuned.read_tuned("dqn", tmp_path / "baselines_dqn.yml") == record
+    again = main([*common, "--trials", "3"])  # the journal file keeps the study: one more trial
+    assert len(again["study"].trials) == 3
+    assert yaml.safe_load((tmp_path / "baselines_dqn.yml").read_text())["tuning"][KICKOFF]["trials"] == 3
+
+
+def test_the_fair_fight_s_committed_studies_continue_with_their_protocol(tmp_path: Path, capsys) -> None:
+    """``docs/results/data/baselines/tune-studies.jsonl`` (made before this tuner took the deep learners): the same
+    command finds its 20 trials and rewrites the committed YAML's record as it is; another budget is refused."""
+    import shutil
+
+    import yaml
+
+    from sb3_pwcq.learners import CONTINUOUS
+
+    committed = Path(__file__).parents[1] / "docs" / "results" / "data" / "baselines" / "tune-studies.jsonl"
+    storage = tmp_path / "tune-studies.jsonl"
+    shutil.copy(committed, storage)
+    common = ["--algo", "sac", "--env", CONTINUOUS, "--seeds", "100", "--trials", "20", "--storage", str(storage)]
+    common += ["--study-name", "baselines-sac", "--out", str(tmp_path)]
+    result = main([*common, "--budget", "27860", "--write-yaml", str(tmp_path)])
+    assert result["ran"] == 0
+    ours = yaml.safe_load((tmp_path / "baselines_sac.yml").read_text())
+    shipped = yaml.safe_load((Path(__file__).parents[1] / "sb3_pwcq/zoo_hyperparams/baselines_sac.yml").read_text())
+    del ours["tuning"][CONTINUOUS]["storage"], shipped["tuning"][CONTINUOUS]["storage"]
+    assert ours == shipped
+    with pytest.raises(SystemExit, match=r"^2$"):
+        main([*common, "--budget", "27000"])
+    assert "is the fair fight's, run with" in capsys.readouterr().err
+
+
+class FakeReportTrial:
+    """What the reporter calls of an Optuna trial: ``report`` (recorded) and ``should_prune`` (scripted)."""
+
+    def __init__(self, prune_at: int | None = None, **user_attrs: Any) -> None:
+        self.reports: list[tuple[float, int]] = []
+        self.prune_at, self.user_attrs = prune_at, user_attrs
+
+    def report(self, value: float, step: int) -> None:
+        self.reports.append((value, step))
+
+    def should_prune(self) -> bool:
+        return self.reports[-1][1] == self.prune_at
+
+
+def test_a_budgeted_run_is_compared_at_each_tenth_of_its_budget_not_at_a_trial_index() -> None:
+    from types import SimpleNamespace
+
+    from sb3_pwcq.tune import Objective, TuneSpec
+
+    protocol = Protocol(ROBOT, "dqn", (100, 101), 1000, 0, 5, 10, budget=1000)
+    objective = Objective(TuneSpec(protocol, (), "", "s", 1, 0, 0, {}))
+    trial = FakeReportTrial()
+    report = objective.reporter(trial, 1, {"100": 150.0})  # the second seed; the first one's value done
+    run = SimpleNamespace(budget=1000, env_steps=0, trials=[])
+    for env_steps, steps in [(90, 200), (150, 200), (180, 100), (450, 50), (990, 30), (1000, 20)]:
+        run.env_steps, run.trials = env_steps, [*run.trials, SimpleNamespace(steps=steps)]
+        report(run)
+    # a report at the first trial past tenths 1, 4 and 9 (10/10 is the run's end: its value, never pruned)
+    assert [step for _, step in trial.reports] == [101_000, 104_000, 109_000]
+    assert trial.reports[0][0] == (150.0 + (200 + 200) / 2) / 2  # at 150 env steps: 2 trials
+    pruning = objective.reporter(FakeReportTrial(prune_at=4_000), 0, {})
+    run.env_steps = 120
+    pruning(run)
+    run.env_steps = 400
+    with pytest.raises(optuna.TrialPruned, match="4/10 of its budget"):
+        pruning(run)
+    rerun = objective.reporter(FakeReportTrial(prune_at=4_000, rerun_of=3), 0, {})
+    run.env_steps = 400
+    rerun(run)  # reported, not pruned: a rerun runs in full
+
+
+def test_trials_pruned_at_a_greedy_trials_index_are_rerun_in_full_once(tmp_path: Path) -> None:
+    from sb3_pwcq.tune import counted, pruned_at_trial_index, rerun_pruned_at_trial_index
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", study_name="s")
+    distribution = optuna.distributions.FloatDistribution(0.0, 1.0)
+    old, new, complete = (0.1, [5, 16], "PRUNED"), (0.2, [3000], "PRUNED"), (0.3, [23], "COMPLETE")
+    for x, steps, state in [old, new, complete, (0.4, [23, 100_016], "PRUNED"), (0.5, [102_000], "PRUNED")]:
+        values = {step: 200.0 for step in steps}
+        study.add_trial(
+            optuna.trial.create_trial(
+                params={"x": x},
+                distributions={"x": distribution},
+                intermediate_values=values,
+                state=TrialState[state],
+                value=200.0 if state == "COMPLETE" else None,
+            )
+        )
+    assert [t.number for t in pruned_at_trial_index(study)] == [0, 3]  # on the first seed or a later one
+    assert counted(study, budgeted=True) == 3 and counted(study) == 5  # trials 0 and 3 no longer count
+    assert rerun_pruned_at_trial_index(study) == [0, 3]
+    assert rerun_pruned_at_trial_index(study) == []  # queued once
+    waiting, _ = study.get_trials(states=(TrialState.WAITING,))
+    assert waiting.system_attrs["fixed_params"] == {"x": 0.1} and waiting.user_attrs == {"rerun_of": 0}

@@ -8,7 +8,7 @@ The methods are those of :mod:`sb3_pwcq.baselines` (``ppo``, ``sac``, ``td3``, `
 one env (one robot) per run, a greedy trial every 5 learning episodes, every env step counted in the budget
 (recording, learning, trials). The budget is computed from the Figure 2 kick-off grid's committed data
 (:func:`sb3_pwcq.baselines.budget_steps`); the hyperparameters are each method's tuned YAML
-(``sb3_pwcq/zoo_hyperparams/baselines_<method>.yml``, written by ``benchmarks/tune_baselines.py``). A run
+(``sb3_pwcq/zoo_hyperparams/baselines_<method>.yml``, written by ``sb3-pwcq tune --write-yaml``). A run
 without one is refused, unless ``--untuned`` (SB3's defaults; its data then go to ``OUT/data``, not the docs).
 
     python benchmarks/headline/baselines.py run --plan --workers 2              # the bars' runs (PLAN), longest first
@@ -81,7 +81,8 @@ def hyperparameters_for(method: str, untuned: bool) -> tuple[dict[str, Any], str
     if record is None:
         raise SystemExit(
             f"{method} has no tuned hyperparameters ({tuned.hyperparams_file(method)}): run "
-            f"benchmarks/tune_baselines.py --methods {method} first, or pass --untuned (SB3's defaults, not published)."
+            f"sb3-pwcq tune --algo {method} --budget ... --write-yaml first (docs/deep.md), or pass --untuned (SB3's "
+            "defaults, not published)."
         )
     source = f"{tuned.hyperparams_file(method).name}: study {record['study']}, best of {record['trials']} trials"
     return dict(record["hyperparameters"]), source
