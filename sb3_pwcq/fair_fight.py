@@ -2,7 +2,7 @@
 steps. Its plan (methods × budgets × seeds, :data:`PLAN`), the budget, one run of it (resumable mid-run) and its
 ``runs.csv`` rows. It sits above the runner; nothing below it imports it.
 
-``benchmarks/baselines.py`` runs the grid and reports it, through :func:`run`.
+``benchmarks/headline/baselines.py`` runs the grid and reports it, through :func:`run`.
 
 **The methods** (the deep learners of :data:`sb3_pwcq.learners.LEARNERS`), each on one env (one robot), with an
 exploitation trial every 5 learning episodes (:class:`BudgetedTrials`, the tabular runs'

@@ -1,4 +1,4 @@
-"""Reproduce the paper's Figure 2 on the simulated robot: ``sb3-pwcq reproduce`` (= ``benchmarks/figure2.py``).
+"""Reproduce the paper's Figure 2 on the simulated robot: ``sb3-pwcq reproduce`` (= ``benchmarks/headline/figure2.py``).
 
 Reads top to bottom: the grid; one demonstration recording per env and seed (60 sub-optimal trials,
 reused by every algorithm, as the paper did); every run (150 learning trials, an exploitation trial every

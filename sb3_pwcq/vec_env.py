@@ -3,7 +3,7 @@
 SB3's :class:`~stable_baselines3.common.vec_env.DummyVecEnv` hands out its observation buffer through
 ``copy.deepcopy`` of an ``OrderedDict`` of arrays, and its infos through ``copy.deepcopy`` of the list of
 info dicts, on every step: for a tabular learner, a visible share of a step (``python
-benchmarks/throughput.py`` shows both VecEnvs under the same bare loop; on the robot the infos' deepcopy was
+benchmarks/cost/throughput.py`` shows both VecEnvs under the same bare loop; on the robot the infos' deepcopy was
 the largest single item of the learner's overhead). :class:`ArrayCopyDummyVecEnv` makes the same copies,
 done directly:
 

@@ -154,6 +154,7 @@ def test_the_budget_is_the_reported_pwcqlb_runs_mean_env_steps() -> None:
     assert fair_fight.budget_steps(DATA, "10x") == round(10 * mean)
 
 
+@pytest.mark.slow  # the reference controllers' 40 episodes on the robot
 def test_the_recording_and_the_references_are_the_grids() -> None:
     """``sac_demos`` learns from the tabular run's recording of its seed (the grid's demo steps), the bars come
     from ``reference_steps`` of the kick-off id (the grid's ``references.json``)."""
@@ -202,6 +203,7 @@ TINY = {
 }
 
 
+@pytest.mark.slow  # a learning run of each deep learner, in worker processes
 def test_a_tiny_run_of_each_method_writes_its_runs_csv_row_and_trials(tmp_path: Path) -> None:
     baselines = harness()
     # 1,600 steps: at least one trial (after 5 learning episodes of at most 200), a 2-episode recording included
@@ -229,6 +231,7 @@ def test_a_tiny_run_of_each_method_writes_its_runs_csv_row_and_trials(tmp_path: 
     assert again[0]["summary"]["wall_seconds"] == first["summary"]["wall_seconds"]
 
 
+@pytest.mark.slow  # three SAC learning runs
 def test_an_interrupted_run_resumes_from_its_checkpoint_bit_identical(tmp_path: Path) -> None:
     """Stopped right after its first checkpoint past the start (what a kill leaves on disk), rerun: the same
     trials and the same final network as a run that was never stopped, and the harness says it resumed."""
@@ -252,6 +255,7 @@ def test_an_interrupted_run_resumes_from_its_checkpoint_bit_identical(tmp_path: 
     assert row["resumed"] == "1"
 
 
+@pytest.mark.slow  # a DQN learning run, rerun twice by check
 def test_check_reruns_a_committed_runs_first_trials_and_names_the_trial_where_they_part(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -282,6 +286,7 @@ def test_a_run_without_tuned_values_is_refused(tmp_path: Path, monkeypatch: pyte
     assert harness().hyperparameters_for("sac", untuned=True) == ({}, "untuned: SB3's defaults")
 
 
+@pytest.mark.slow  # an rl-zoo3 SAC training run in a subprocess
 def test_rl_zoo3_trains_from_a_tuned_yaml(tmp_path: Path) -> None:
     """The YAML's env-id entry is rl-zoo3's format: SAC + recording (registered as ``sac_demos``) from it, with the
     PolarFeatures wrapper and the ``policy_kwargs`` string, through ``python -m sb3_pwcq.zoo``."""
@@ -351,6 +356,7 @@ def fake_data(tmp_path: Path) -> Path:
     return data
 
 
+@pytest.mark.slow  # bootstrap intervals over the committed grid's runs
 def test_the_table_renders_partial_data_with_its_intervals(tmp_path: Path) -> None:
     baselines = harness()
     data = fake_data(tmp_path)
@@ -382,6 +388,7 @@ def test_a_run_counts_in_the_curve_until_its_end_not_its_last_trial() -> None:
     np.testing.assert_array_equal(values[1], [np.nan, 60.0, 60.0, np.nan])
 
 
+@pytest.mark.slow  # bootstrap bands over the committed grid's runs
 def test_the_sample_efficiency_figure_draws_from_the_data(tmp_path: Path) -> None:
     baselines = harness()
     path = baselines.plot_sample_efficiency(fake_data(tmp_path), tmp_path / "figure.png")

@@ -240,6 +240,7 @@ def test_a_missing_model_is_named_without_zip_zip(capfd, no_work, command: str) 
     expect_usage_error(capfd, [command, "missing"], "model missing does not exist")
 
 
+@pytest.mark.slow  # lake: a 100-episode CLI training run
 def test_evaluate_and_show_mistakes(capfd, no_work, files, lake) -> None:
     model = str(lake / "model.zip")
     expect_usage_error(capfd, ["evaluate", str(lake)], "is a folder", f"did you mean {lake / 'model.zip'}?")
@@ -307,6 +308,7 @@ def test_a_bug_still_shows_its_traceback(monkeypatch, tmp_path) -> None:
         )
 
 
+@pytest.mark.slow  # two fresh `python -m sb3_pwcq` processes
 def test_the_installed_command_prints_one_line_and_no_traceback(tmp_path) -> None:
     for options, named in ((["--env", "NoSuchEnv-v0"], "NoSuchEnv-v0"), (["--set", "gamma=1"], "gamma=1")):
         argv = [sys.executable, "-m", "sb3_pwcq", *train(*options, out=str(tmp_path / "out"))]
@@ -354,6 +356,7 @@ def test_a_failed_write_after_training_keeps_the_model(capfd, monkeypatch, tmp_p
 
 
 # ----------------------------------------------------------------------------- success is what the env says
+@pytest.mark.slow  # lake: a 100-episode CLI training run
 def test_frozen_lake_reports_no_success_where_the_return_is_zero(capsys, lake) -> None:
     trials = read_trials_csv(lake / "exploit.csv")
     assert len(trials) == 20 and all(t.success is (t.episode_return > 0) for t in trials)
@@ -608,6 +611,7 @@ def argv_strategy(files: SimpleNamespace, lake: Path) -> st.SearchStrategy[list[
     )
 
 
+@pytest.mark.slow  # lake, and 200 hypothesis examples
 def test_fuzz_the_command_line_finds_no_traceback(capfd, no_work, files, lake) -> None:
     @settings(max_examples=200, deadline=None, database=None, suppress_health_check=list(HealthCheck))
     @given(argv=argv_strategy(files, lake))

@@ -66,6 +66,7 @@ def test_the_cli_and_the_tuner_name_every_learner_of_the_list() -> None:
 
 # ----------------------------------------------------------------------------------------------- resuming
 @pytest.mark.parametrize("method", ["sac_demos", "td3", "ppo", "dqn", "pwc_dqn"])
+@pytest.mark.slow  # SAC/TD3/PPO/DQN two-phase runs, three per learner
 def test_a_deep_run_stopped_mid_run_resumes_bit_identical(method: str, tmp_path: Path) -> None:
     """Stopped by the e-stop in learning episode 4 at the latest, resumed from its newest checkpoint: the same trials,
     exposure rows, steps and final network as the run never stopped (PPO's from the middle of a rollout)."""
@@ -89,6 +90,7 @@ def test_a_deep_run_stopped_mid_run_resumes_bit_identical(method: str, tmp_path:
         result.model.get_env().close()
 
 
+@pytest.mark.slow  # three subprocess CLI SAC training runs
 def test_train_sac_demos_stopped_by_sigint_then_resumed_writes_the_same_bytes(tmp_path: Path) -> None:
     """The issue's bar at a small size: exit 130 at SIGINT, then ``--resume``: model.zip, exploit.csv and
     exposure.csv byte-identical to the run never stopped, in the same folder."""
@@ -202,6 +204,7 @@ def test_the_tuned_values_are_taken_on_their_id_and_sb3_s_defaults_elsewhere() -
 
 
 # ----------------------------------------------------------------------------------------------- comparing
+@pytest.mark.slow  # a tabular and a SAC two-phase run
 def test_compare_prints_a_tabular_and_a_deep_run_side_by_side(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     tabular = TwoPhaseConfig(algo="pwcqlb", env_id=ROBOT, seed=0, demo_episodes=2, episodes=4, exploit_every=2)
     outs = []

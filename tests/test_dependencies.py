@@ -19,6 +19,7 @@ def base_requirements(distribution: str) -> dict[str, Requirement]:
     return {r.name: r for r in requirements if r.marker is None or r.marker.evaluate({"extra": ""})}
 
 
+@pytest.mark.slow  # a fresh interpreter importing rliable, arch and the grid
 def test_rliable_imports_beside_the_installed_pandas_and_arch() -> None:
     """A fresh interpreter: rliable pulls arch.bootstrap in, which fails under a pandas it predates."""
     code = "import rliable.library, rliable.metrics, sb3_pwcq.stats, sb3_pwcq.reproduce"
@@ -101,7 +102,8 @@ def test_reproduce_on_ray_without_ray_is_one_line(without, tmp_path, capsys) -> 
     assert capsys.readouterr().err.strip().endswith("pip install 'sb3-pwcq[ray]' (or use --backend local).")
 
 
-@pytest.mark.parametrize("module", ["sb3_pwcq.zoo", "sb3_pwcq.tune"])
+# the zoo one: a fresh interpreter importing SB3 and the package before it refuses
+@pytest.mark.parametrize("module", [pytest.param("sb3_pwcq.zoo", marks=pytest.mark.slow), "sb3_pwcq.tune"])
 def test_a_module_entry_point_without_its_extra_is_one_line_and_no_traceback(module: str) -> None:
     """``python -m sb3_pwcq.zoo`` / ``.tune`` in a fresh interpreter where its packages look uninstalled."""
     hidden = ("rl_zoo3", "optuna")

@@ -139,6 +139,7 @@ def test_the_csv_round_trips_and_the_summary_says_it_in_one_line(tmp_path: Path)
     assert "9 hard touches of 9" in line
 
 
+@pytest.mark.slow  # the main job at its full size
 def test_the_main_job_s_counts_agree_with_the_pybullet_world(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The README's main job at its size (60 demonstrations, 150 episodes, a trial every 5): 150 learning rows and
     30 trial rows, each equal to a count made from the pybullet world after every substep of the learning env."""

@@ -455,6 +455,7 @@ def test_import_sb3_pwcq_imports_neither_sb3_contrib_nor_pybullet(tmp_path: Path
 @pytest.mark.skipif(
     any(importlib.util.find_spec(m) is None for m in ("rl_zoo3", "sb3_contrib")), reason="needs the zoo extra"
 )
+@pytest.mark.slow  # rl-zoo3 trains and enjoys in a subprocess
 def test_rl_zoo3_trains_and_enjoys_pwc_dqn_and_pwc_qrdqn(tmp_path: Path) -> None:
     for algo, extra in (("pwc_dqn", ""), ("pwc_qrdqn", ", n_quantiles=5")):
         (tmp_path / f"{algo}.yml").write_text(

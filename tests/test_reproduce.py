@@ -45,6 +45,7 @@ def square(job: dict) -> int:
     return job["x"] ** 2
 
 
+@pytest.mark.slow  # a local process pool: spawned workers import the package
 def test_run_grid_keeps_job_order_on_every_backend() -> None:
     jobs = [{"x": x} for x in range(7)]
     assert run_grid(square, jobs, backend="serial", show_progress=False) == [x * x for x in range(7)]
@@ -57,6 +58,7 @@ def worker_pid(job: dict) -> int:
     return os.getpid()
 
 
+@pytest.mark.slow  # a local process pool: spawned workers import the package
 def test_a_grid_keeps_its_workers_for_every_stage() -> None:
     with Grid("local", workers=1, show_progress=False) as grid:
         first = grid.map(worker_pid, [{}], "first")
@@ -73,6 +75,7 @@ def test_a_grid_must_be_entered_and_a_failed_start_leaves_no_live_display() -> N
     assert not grid._progress.live.is_started
 
 
+@pytest.mark.slow  # a Figure 2 grid with its ablations, on local and ray workers
 def test_local_and_ray_backends_give_identical_runs(tmp_path) -> None:
     pytest.importorskip("ray")
     main([*TINY, "--backend", "local", "--out", str(tmp_path / "local")])
@@ -99,6 +102,7 @@ OUTPUTS = (
 )
 
 
+@pytest.mark.slow  # a Figure 2 grid (2 algorithms x 2 seeds) and its intervals
 def test_the_tables_carry_intervals_from_the_runs(tmp_path) -> None:
     """table.md's IQM and CI columns and aggregate.csv's bounds are the stats module's numbers for these runs."""
     out = tmp_path / "grid"
@@ -165,6 +169,7 @@ def test_a_store_skips_jobs_finished_with_the_same_config(tmp_path) -> None:
         assert store.map(grid, square_seen, jobs) == [0, 1, 4, 9] and seen == [1, 2] and store.skipped == 2
 
 
+@pytest.mark.slow  # a local process pool: spawned workers import the package
 def test_a_failing_job_is_reported_and_does_not_cancel_the_others(tmp_path, capsys) -> None:
     store = ResultStore(tmp_path, key=x_key)
     with Grid("local", workers=2, show_progress=False) as grid:  # in worker processes, as a grid runs
@@ -221,6 +226,7 @@ def mtimes(out: Path) -> dict[str, int]:
     return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.parent != out}
 
 
+@pytest.mark.slow  # a Figure 2 grid, run four times
 def test_an_interrupted_grid_resumes_to_the_same_csvs(tmp_path, monkeypatch) -> None:
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     main([*IN_PROCESS, "--out", str(whole)])
@@ -256,6 +262,7 @@ def test_an_interrupted_grid_resumes_to_the_same_csvs(tmp_path, monkeypatch) -> 
     }
 
 
+@pytest.mark.slow  # a Figure 2 grid, run three times
 def test_a_run_whose_config_changed_runs_again(tmp_path, monkeypatch) -> None:
     out = tmp_path / "out"
     one = [*IN_PROCESS, "--algos", "q", "--seeds", "0", "--out", str(out)]  # later options win in argparse

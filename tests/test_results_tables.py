@@ -35,6 +35,7 @@ def algorithms_left_as_found():
     LEARNERS.update(before)
 
 
+@pytest.mark.slow  # renders every results table from its data, intervals included
 def test_every_table_is_what_its_data_give() -> None:
     assert tables.tables(), "no generated table in docs/results/"
     assert tables.stale() == [], "python benchmarks/tables.py rewrites them from their data"
@@ -57,6 +58,7 @@ def test_a_stale_table_and_a_stale_readme_block_are_named(tmp_path: Path) -> Non
     assert tables.stale(results, readme) == ["main-job.md", "README.md"]
 
 
+@pytest.mark.slow  # rliable's bootstrap intervals computed afresh
 def test_the_remembered_intervals_are_rliables() -> None:
     """The memo the tables read holds what rliable computes from the same inputs: one setting of a committed
     sweep, its summary and a probability of improvement, computed afresh (no memo) and looked up."""

@@ -43,6 +43,7 @@ class Recorder(KVWriter):
         self.dumps.append(dict(key_values))
 
 
+@pytest.mark.slow  # a 50,000-step learning run
 def test_issue_snippet(tmp_path) -> None:
     env = gym.make("FrozenLake-v1", map_name="8x8")
     model = PWCQLB(env, verbose=1, tensorboard_log=str(tmp_path / "runs"), seed=0)

@@ -74,6 +74,7 @@ def fingerprint(model: PWCQLB) -> dict:
     }
 
 
+@pytest.mark.slow  # the 150-episode two-phase run, twice (half in a subprocess)
 def test_150_episodes_equal_70_then_a_new_process_then_80(tmp_path: Path) -> None:
     whole = run_two_phase(LONG, references=NO_REFERENCES)
     # the first 70 episodes in another process, stopped there by the e-stop; the 80 others here
@@ -269,6 +270,7 @@ def stopped_train(out: Path, number: int) -> str:
     return stderr
 
 
+@pytest.mark.slow  # three subprocess CLI training runs
 def test_train_stopped_by_sigint_then_resumed_writes_the_same_bytes(tmp_path: Path) -> None:
     out = tmp_path / "run"  # both runs write into the same folder (the model keeps its tensorboard path)
     subprocess.run(cli(*TRAIN, "--out", str(out)), check=True, capture_output=True)
@@ -280,11 +282,13 @@ def test_train_stopped_by_sigint_then_resumed_writes_the_same_bytes(tmp_path: Pa
     assert not (out / "checkpoint").exists()  # the outputs supersede it
 
 
+@pytest.mark.slow  # a subprocess CLI training run
 def test_sigterm_stops_train_as_sigint_does(tmp_path: Path) -> None:
     stopped_train(tmp_path, signal.SIGTERM)
     assert latest_name(tmp_path / "checkpoint") >= "episode-00006"
 
 
+@pytest.mark.slow  # five fresh `python -m sb3_pwcq` processes
 def test_resume_refuses_what_it_cannot_continue(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     def refused(*arguments: str) -> str:
         finished = subprocess.run(cli(*arguments), capture_output=True, text=True)
@@ -333,6 +337,7 @@ load_model(sys.argv[1]).save(sys.argv[2])
 """
 
 
+@pytest.mark.slow  # two fresh interpreters that learn and save
 def test_a_model_saves_to_the_same_bytes_in_any_process(tmp_path: Path) -> None:
     for run in ("a", "b"):
         paths = [str(tmp_path / f"{run}.zip"), str(tmp_path / f"{run}-again.zip")]

@@ -66,6 +66,7 @@ def as_record(trial: optuna.trial.FrozenTrial) -> tuple:
 
 
 # ----------------------------------------------------------------------------- the robot, end to end
+@pytest.mark.slow  # a study of two-phase runs on the robot
 def test_a_tiny_study_on_the_robot_resumes_from_its_storage_and_prints_a_preset(tmp_path, capsys) -> None:
     first = main(["--trials", "2", *TINY_ROBOT, "--out", str(tmp_path)])
     assert first["ran"] == 2 and (tmp_path / "demos" / f"{ROBOT}-s100.npz").is_file()
@@ -88,6 +89,7 @@ def test_a_tiny_study_on_the_robot_resumes_from_its_storage_and_prints_a_preset(
     assert isinstance(hyperparameters["exploration_delta"], list)  # decoded, not Optuna's JSON text
 
 
+@pytest.mark.slow  # a study of two-phase runs in two spawned workers
 def test_two_workers_share_one_study(tmp_path) -> None:
     result = main(["--trials", "3", *TINY_ROBOT, "--workers", "2", "--out", str(tmp_path)])
     trials = load(tmp_path).trials
@@ -97,6 +99,7 @@ def test_two_workers_share_one_study(tmp_path) -> None:
 
 
 # ----------------------------------------------------------------------------- with the fake run
+@pytest.mark.slow  # studies whose reports bootstrap intervals
 def test_the_same_command_continues_rather_than_adds_and_is_deterministic(tmp_path, fake) -> None:
     main(["--trials", "2", *FAKE, "--out", str(tmp_path / "a")])
     assert main(["--trials", "2", *FAKE, "--out", str(tmp_path / "a")])["ran"] == 0
@@ -108,6 +111,7 @@ def test_the_same_command_continues_rather_than_adds_and_is_deterministic(tmp_pa
     assert trial.user_attrs["timeouts_after_trial_10"] == {"100": 0, "101": 0, "102": 0}
 
 
+@pytest.mark.slow  # studies whose reports bootstrap intervals
 def test_a_journal_file_storage_resumes_too(tmp_path, fake) -> None:
     journal = tmp_path / "study.log"
     main(["--trials", "2", *FAKE, "--out", str(tmp_path), "--storage", str(journal)])
@@ -115,6 +119,7 @@ def test_a_journal_file_storage_resumes_too(tmp_path, fake) -> None:
     assert len(load(tmp_path, str(journal)).trials) == 3 and not (tmp_path / "study.db").exists()
 
 
+@pytest.mark.slow  # a study whose report bootstraps intervals
 def test_list_valued_choices_round_trip(tmp_path, fake) -> None:
     dimension = parse_dimension("exploration_delta", {"choices": [[1, 1, 1], [2, 1, 2], "[1, 1, 1]"]})
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
@@ -130,6 +135,7 @@ def test_list_valued_choices_round_trip(tmp_path, fake) -> None:
     assert written["exploration_delta"] == best.user_attrs["hyperparameters"]["exploration_delta"]
 
 
+@pytest.mark.slow  # a study whose report bootstraps intervals
 def test_a_clearly_bad_configuration_is_pruned_after_its_first_seed(tmp_path, fake) -> None:
     space = tmp_path / "space.toml"
     space.write_text("[tune.space]\nlearning_rate = { choices = [0.1, 1.5] }\n")  # 0.1: 30 steps, 1.5: 170
@@ -144,6 +150,7 @@ def test_a_clearly_bad_configuration_is_pruned_after_its_first_seed(tmp_path, fa
     assert trials[1].user_attrs["seed_last_means"] == {"100": 171}  # what it ran is recorded
 
 
+@pytest.mark.slow  # a study in a subprocess, then one here
 def test_a_trial_left_running_by_a_killed_process_is_failed_and_run_again(tmp_path, fake) -> None:
     arguments = ["--trials", "2", *FAKE, "--out", str(tmp_path)]
     tune.open_storage(f"sqlite:///{tmp_path / 'study.db'}")  # its tables now, not while the other process makes them
@@ -177,6 +184,7 @@ def running_trials(out: Path) -> list[optuna.trial.FrozenTrial]:
     return [t for t in trials if "worker" in t.user_attrs and "hyperparameters" in t.user_attrs]
 
 
+@pytest.mark.slow  # a study whose report bootstraps intervals
 def test_the_snippet_is_toml_of_the_algorithms_hyperparameters(tmp_path, fake, capsys) -> None:
     result = main(["--trials", "3", *FAKE, "--algo", "qlb", "--out", str(tmp_path)])
     printed = snippet_of(capsys.readouterr().out)
@@ -216,6 +224,7 @@ def test_bad_input_is_one_line_before_any_work(tmp_path, capsys, fake, arguments
     assert expected in error[0] and not fake and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # a study whose report bootstraps intervals
 def test_a_deep_learner_is_tuned_over_the_list_s_space(tmp_path, fake) -> None:
     from sb3_pwcq.learners import CONTINUOUS, LEARNERS
 
@@ -269,6 +278,7 @@ def test_dimensions_check_their_ranges() -> None:
 
 
 # ----------------------------------------------------------------------------- the fair fight's budgeted studies
+@pytest.mark.slow  # studies of DQN learning runs
 def test_a_budgeted_study_writes_the_winner_as_zoo_yaml_and_resumes_to_the_trial_count(tmp_path: Path) -> None:
     """The fair fight's protocol (a deep learner at an equal env-step budget) through ``sb3-pwcq tune``."""
     import yaml

@@ -55,6 +55,7 @@ def test_import_does_not_load_pybullet() -> None:
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+@pytest.mark.slow  # robot_demos: a 60-episode robot recording
 def test_record_save_load_round_trip(robot_demos: Demonstrations, tmp_path) -> None:
     assert robot_demos.n_episodes == 60 and robot_demos.env_id == ROBOT
     path = robot_demos.save(tmp_path / "demos.npz")
@@ -145,6 +146,7 @@ def test_not_an_npz_and_pickled_content(tmp_path) -> None:
         Demonstrations.load(corrupt(tmp_path, actions=np.array([{}, {}, {}], dtype=object)))
 
 
+@pytest.mark.slow  # robot_demos: a 60-episode robot recording
 def test_pretrain_refuses_other_spaces_before_touching_the_table(robot_demos: Demonstrations) -> None:
     model = QLearning(Chain())
     before = model.q_table.copy()
@@ -255,6 +257,7 @@ def test_bad_learning_options_are_refused_at_construction(options: dict, match: 
 
 
 @pytest.mark.parametrize("algo_class", [QLearning, PWCQLB])
+@pytest.mark.slow  # robot_demos: a 60-episode robot recording
 def test_pretraining_alone_reaches_the_ball(algo_class: type, robot_demos: Demonstrations) -> None:
     # No hyperparameter argument: the robot's preset. The floor of 12/20 leaves room for the sensor noise
     # of other seeds while still failing a policy that does not follow the demonstrator.
@@ -297,6 +300,7 @@ def test_protocol_needs_one_env() -> None:
 TINY = ["--env", ROBOT, "--demo-episodes", "2", "--episodes", "4", "--exploit-every", "2", "--no-progress"]
 
 
+@pytest.mark.slow  # two CLI training runs, then evaluate and show
 def test_cli_train_writes_every_file_and_is_deterministic(tmp_path) -> None:
     for name in ("a", "b"):
         main(["train", "--algo", "pwcqlb", "--seed", "3", "--out", str(tmp_path / name), *TINY])
@@ -315,6 +319,7 @@ def test_cli_train_writes_every_file_and_is_deterministic(tmp_path) -> None:
     assert (out / "policy_map.png").exists()
 
 
+@pytest.mark.slow  # a CLI training run; robot_demos
 def test_cli_overrides_and_reused_demos(tmp_path, robot_demos: Demonstrations) -> None:
     robot_demos.save(tmp_path / "demos.npz")
     args = ["train", "--algo", "qhat", "--demos", str(tmp_path / "demos.npz"), "--out", str(tmp_path / "run")]
@@ -332,6 +337,7 @@ def test_module_entry_point() -> None:
     assert "train" in result.stdout and "evaluate" in result.stdout
 
 
+@pytest.mark.slow  # robot_demos: a 60-episode robot recording
 def test_minari_round_trip(robot_demos: Demonstrations, tmp_path, monkeypatch) -> None:
     pytest.importorskip("minari")
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
@@ -378,6 +384,7 @@ def test_the_robot_preset_is_the_recommended_configuration_with_its_departures_n
     assert model.policy.tie_break == "most_visited" and model.policy.grid.n_states == 120
 
 
+@pytest.mark.slow  # two two-phase runs: the README's and the CLI's
 def test_the_readme_two_phase_snippet_is_the_cli_main_job(tmp_path, monkeypatch) -> None:
     """The README's Python snippet and ``sb3-pwcq train`` (both with the preset) give the same trials and
     table bit for bit; run here with 3 demonstrations and 10 learning episodes instead of 60 and 150."""

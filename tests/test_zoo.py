@@ -82,6 +82,7 @@ def robot(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 # ----------------------------------------------------------------------------- train
 @needs_zoo
+@pytest.mark.slow  # the module's rl-zoo3 training run (a subprocess)
 def test_train_writes_what_rl_zoo3_writes(frozenlake: Path) -> None:
     run = frozenlake / "logs" / "q" / "FrozenLake-v1_1"
     for name in ("FrozenLake-v1.zip", "best_model.zip", "rl_model_1000_steps.zip", "rl_model_2000_steps.zip"):
@@ -99,6 +100,7 @@ def test_train_writes_what_rl_zoo3_writes(frozenlake: Path) -> None:
 
 
 @needs_zoo
+@pytest.mark.slow  # the module's rl-zoo3 training run (a subprocess)
 def test_saved_model_is_an_ordinary_sb3_pwcq_model(frozenlake: Path) -> None:
     """rl-zoo3 handed the constructor ConstantSchedule(0.5): the model holds the float, and loads without
     rl-zoo3 (this process never imported it)."""
@@ -111,6 +113,7 @@ def test_saved_model_is_an_ordinary_sb3_pwcq_model(frozenlake: Path) -> None:
 
 
 @needs_zoo
+@pytest.mark.slow  # the module's rl-zoo3 training run (a subprocess)
 def test_robot_run_uses_the_yaml_and_the_supervised_phase(robot: Path) -> None:
     out = (robot / "train.out").read_text()
     assert "zoo_hyperparams/pwcqlb.yml" in out
@@ -127,12 +130,14 @@ def test_robot_run_uses_the_yaml_and_the_supervised_phase(robot: Path) -> None:
 
 # ----------------------------------------------------------------------------- enjoy and record_video
 @needs_zoo
+@pytest.mark.slow  # rl-zoo3 train and enjoy in subprocesses
 def test_enjoy_frozenlake(frozenlake: Path) -> None:
     out = zoo("enjoy --algo q --env FrozenLake-v1 -f logs -n 300 --no-render", frozenlake)
     assert "Mean reward:" in out
 
 
 @needs_zoo
+@pytest.mark.slow  # rl-zoo3 train and enjoy in subprocesses
 def test_enjoy_robot_adds_no_render(robot: Path) -> None:
     out = zoo(f"enjoy --algo pwcqlb --env {ROBOTS[0]} -f logs -n 250", robot)
     assert "adding --no-render" in out
@@ -140,6 +145,7 @@ def test_enjoy_robot_adds_no_render(robot: Path) -> None:
 
 
 @needs_zoo
+@pytest.mark.slow  # rl-zoo3 train and record_video in subprocesses
 def test_record_video_robot(robot: Path) -> None:
     zoo(f"record_video --algo pwcqlb --env {ROBOTS[0]} -f logs -n 20 -o videos", robot)
     videos = list((robot / "videos").glob("*.mp4"))
@@ -148,6 +154,7 @@ def test_record_video_robot(robot: Path) -> None:
 
 # ----------------------------------------------------------------------------- -optimize
 @needs_zoo
+@pytest.mark.slow  # rl-zoo3's optimizer in a subprocess
 def test_optimize_two_trials_with_our_sampler(tmp_path: Path) -> None:
     """The robot's search space is its preset's [tune.space]; list choices round-trip through the study, and
     ``--trial-id`` trains with a trial's hyperparameters (rl-zoo3 ignores trial 0: it tests ``if trial_id``)."""
@@ -174,6 +181,7 @@ def test_optimize_two_trials_with_our_sampler(tmp_path: Path) -> None:
 
 # ----------------------------------------------------------------------------- plots
 @needs_zoo
+@pytest.mark.slow  # rl-zoo3 train and plots in subprocesses
 def test_rl_zoo3_plots_on_our_logs(frozenlake: Path) -> None:
     zoo("plot_train -a q -e FrozenLake-v1 -f logs -w 10 --figures-dir figures", frozenlake)
     zoo("all_plots -a q -e FrozenLake-v1 -f logs --no-million --no-display --figures-dir figures", frozenlake)
@@ -184,6 +192,7 @@ def test_rl_zoo3_plots_on_our_logs(frozenlake: Path) -> None:
 
 # ----------------------------------------------------------------------------- the adapter, the YAML
 @needs_zoo
+@pytest.mark.slow  # learns in a fresh interpreter that imports rl-zoo3
 def test_adapter_in_a_fresh_process(tmp_path: Path) -> None:
     """Registration, the learning-rate conversions, the samplers' round trip, and every YAML entry builds a
     model that learns a few steps (in a subprocess: rl-zoo3 patches gymnasium on import)."""
@@ -228,6 +237,7 @@ print("ok")
 
 
 @needs_zoo
+@pytest.mark.slow  # rl-zoo3 in a subprocess
 def test_a_bad_search_space_is_one_line(tmp_path: Path) -> None:
     (tmp_path / "space.toml").write_text("[tune.space]\nlearning_rat = { low = 0.1, high = 0.5 }\n")
     argv = [sys.executable, "-m", "sb3_pwcq.zoo", *shlex.split("train --algo q --env FrozenLake-v1 --space space.toml")]

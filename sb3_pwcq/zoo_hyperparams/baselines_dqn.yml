@@ -1,7 +1,7 @@
-# rl-zoo3 hyperparameters of DQN on the robot's kick-off task (OmniRobotKickoff-v0), tuned by
-# benchmarks/tune_baselines.py: Optuna study 'baselines-dqn', 20 trials (20 complete, 0 pruned), seeds 100;
+# rl-zoo3 hyperparameters of DQN on OmniRobotKickoff-v0, tuned by sb3-pwcq tune: Optuna study
+# 'baselines-dqn', 20 trials (20 complete, 0 pruned), seeds 100;
 # best: trial 4, value 188.2 = mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860) (lower is better).
-# benchmarks/baselines.py reads `tuning:` below; rl-zoo3 reads the env id's entry:
+# sb3-pwcq train and the fair fight read `tuning:` below; rl-zoo3 reads the env id's entry:
 #   python -m sb3_pwcq.zoo train --algo dqn --env OmniRobotKickoff-v0 -conf sb3_pwcq/zoo_hyperparams/baselines_dqn.yml
 # The search space is sb3_pwcq.learners.LEARNERS[...].space (docs/results/baselines-search.md).
 OmniRobotKickoff-v0:

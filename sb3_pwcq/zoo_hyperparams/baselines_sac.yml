@@ -1,7 +1,7 @@
-# rl-zoo3 hyperparameters of SAC on the robot's kick-off task (OmniRobotKickoffContinuous-v0), tuned by
-# benchmarks/tune_baselines.py: Optuna study 'baselines-sac', 20 trials (17 complete, 3 pruned), seeds 100;
+# rl-zoo3 hyperparameters of SAC on OmniRobotKickoffContinuous-v0, tuned by sb3-pwcq tune: Optuna study
+# 'baselines-sac', 20 trials (17 complete, 3 pruned), seeds 100;
 # best: trial 17, value 43.3 = mean over seeds of the mean steps of the last 10 greedy trials at the 1x budget (27860) (lower is better).
-# benchmarks/baselines.py reads `tuning:` below; rl-zoo3 reads the env id's entry:
+# sb3-pwcq train and the fair fight read `tuning:` below; rl-zoo3 reads the env id's entry:
 #   python -m sb3_pwcq.zoo train --algo sac --env OmniRobotKickoffContinuous-v0 -conf sb3_pwcq/zoo_hyperparams/baselines_sac.yml
 # The search space is sb3_pwcq.learners.LEARNERS[...].space (docs/results/baselines-search.md).
 OmniRobotKickoffContinuous-v0: {policy: MlpPolicy, n_timesteps: 27860, env_wrapper: sb3_pwcq.wrappers.PolarFeatures,

@@ -14,6 +14,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 NOISE = ("pybullet build time", "argv[0]=")
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -143,6 +145,7 @@ def make_reset_step() -> str:
     return "stepped"
 
 
+@pytest.mark.slow  # a subprocess CLI training run
 def test_cli_train_is_quiet(tmp_path: Path) -> None:
     out = tmp_path / "run"
     arguments = ["train", "--algo", "pwcqlb", "--env", "OmniRobotGoToBall-v0", "--episodes", "1"]

@@ -472,6 +472,7 @@ def _make_env() -> gym.Env:
     return gym.make("OmniRobotGoToBall-v0")
 
 
+@pytest.mark.slow
 def test_subproc_vec_env() -> None:
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -501,6 +502,7 @@ def _rss_mb() -> float:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.slow
 def test_thousand_resets_without_memory_growth() -> None:
     env = gym.make("OmniRobotGoToBall-v0")
     for _ in range(100):  # warm up allocator pools
