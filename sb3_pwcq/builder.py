@@ -77,8 +77,11 @@ def fits_polar(space: spaces.Space) -> bool:
 
 
 def check_spaces(method: Learner, env: gym.Env) -> None:
-    """:raises UnfitSpaces: if ``env``'s action space is not one ``method`` learns in; the message names the
-    env's twin of the other action type where there is one."""
+    """Refuse an env whose spaces ``method`` cannot learn in.
+
+    :raises UnfitSpaces: if ``env``'s action space is not one ``method`` learns in; the message names the env's twin
+        of the other action type where there is one
+    """
     action_space = env.action_space
     discrete = (spaces.Discrete, spaces.MultiDiscrete)
     wanted = {"box": (spaces.Box,), "discrete": discrete, "any": (spaces.Box, *discrete)}[method.actions]

@@ -166,7 +166,7 @@ def test_show_with_algo_out_dir_and_video(robot_model: PWCQLB, tmp_path: Path, m
 def test_show_loads_with_the_saving_class(lake_model: QLearning, tmp_path: Path) -> None:
     lake_model.save(tmp_path / "lake.zip")
     assert show(str(tmp_path / "lake.zip")) == [tmp_path / "q_values.png"]
-    with pytest.raises(ValueError, match="not saved by an sb3-pwcq algorithm"):
+    with pytest.raises(ValueError, match="was not saved by sb3-pwcq"):
         from stable_baselines3 import PPO
 
         PPO("MlpPolicy", "CartPole-v1", n_steps=64, device="cpu").save(tmp_path / "ppo.zip")
