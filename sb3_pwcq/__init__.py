@@ -24,6 +24,7 @@ _HOMES = {
     "ExploitationTrials": "sb3_pwcq.protocol",
     "QHat": "sb3_pwcq.algorithms",
     "QLearning": "sb3_pwcq.algorithms",
+    "Recorder": "sb3_pwcq.demonstrations",
     "TabularAlgorithm": "sb3_pwcq.tabular",
     "TabularPolicy": "sb3_pwcq.policies",
     "collect_demonstrations": "sb3_pwcq.demonstrations",

@@ -11,6 +11,7 @@ recording and reference controllers are its discrete twin's (:func:`controllers_
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import typing
 from collections.abc import Callable, Mapping
@@ -34,9 +35,18 @@ if TYPE_CHECKING:
 DEFAULT_TIME_LIMIT = 1000  #: env steps, for envs registered without one
 
 
+def registered_id(env_id: str) -> str:
+    """The id as gymnasium's registry holds it: for ``module:Id``, ``Id``, once ``module`` is imported (it
+    registers the id), as ``gym.make`` does."""
+    module, _, name = env_id.rpartition(":")
+    if module:
+        importlib.import_module(module)
+    return name
+
+
 def time_limit(env_id: str) -> int:
     """The id's episode limit in env steps (:data:`DEFAULT_TIME_LIMIT` for an id registered without one)."""
-    return gym.spec(env_id).max_episode_steps or DEFAULT_TIME_LIMIT
+    return gym.spec(registered_id(env_id)).max_episode_steps or DEFAULT_TIME_LIMIT
 
 
 # ----------------------------------------------------------------------------------------------- the env
@@ -108,7 +118,7 @@ def action_twin(env_id: str) -> str | None:
         return None
     twin = name.removesuffix("Continuous") if name.endswith("Continuous") else f"{name}Continuous"
     candidate = f"{twin}-v{version}"
-    return candidate if candidate in gym.registry else None
+    return candidate if registered_id(candidate) in gym.registry else None
 
 
 def controllers_env_id(env_id: str) -> str:
@@ -241,10 +251,19 @@ def demonstrations_for(env: gym.Env, demonstrations: Demonstrations | None) -> D
 
 def as_box_commands(demonstrations: Demonstrations, env: gym.Env) -> Demonstrations:
     """A recording of the discrete id as the continuous id's raw spaces show it: each recorded action the box
-    command that drives the robot the same way; observations, rewards and ends unchanged (the same physics)."""
-    from sb3_pwcq_envs.actions import action_to_box
+    command that drives the robot the same way (the env's own ``action_to_box``, as the simulated robot's);
+    observations, rewards and ends unchanged (the same physics).
 
+    :raises ValueError: if the env has no ``action_to_box``
+    """
     raw = env.unwrapped
+    try:
+        action_to_box = env.get_wrapper_attr("action_to_box")
+    except AttributeError:
+        raise ValueError(
+            f"{raw.spec.id if raw.spec else type(raw).__name__} has no action_to_box(actions) to turn the discrete "
+            "twin's recording into box commands; give the env one, or record with box commands."
+        ) from None
     return Demonstrations(
         observation_space=raw.observation_space,
         action_space=raw.action_space,
@@ -260,11 +279,17 @@ def as_box_commands(demonstrations: Demonstrations, env: gym.Env) -> Demonstrati
 
 
 def make_controller(name: str, env: gym.Env) -> Any:
-    """A reference controller of :mod:`sb3_pwcq_envs` by class name."""
+    """A controller on ``env``: a class of :mod:`sb3_pwcq_envs` by name, or ``module:Class`` (a robot's own
+    teacher, its module imported as ``python -m`` would import it), called with the env."""
+    module_name, _, class_name = name.rpartition(":")
     try:
-        return getattr(sb3_pwcq_envs, name)(env)
+        module = importlib.import_module(module_name) if module_name else sb3_pwcq_envs
+        return getattr(module, class_name)(env)
+    except ImportError as error:
+        raise ValueError(f"controller {name!r}: cannot import {module_name!r} ({error}).") from None
     except AttributeError:
-        raise ValueError(f"No controller named {name!r} in sb3_pwcq_envs.") from None
+        where = module_name or "sb3_pwcq_envs"
+        raise ValueError(f"controller {name!r}: no {class_name!r} in {where} (give module:Class).") from None
 
 
 # ----------------------------------------------------------------------------------------------- the model
@@ -308,7 +333,12 @@ def build_learner(
 def deep_hyperparameters(config: TwoPhaseConfig) -> tuple[dict[str, Any], str]:
     """A deep run's flat hyperparameters: the tuned ones (``config.tuned``) with ``config.hyperparameters``
     over them, and where they come from."""
-    base, source = tuned_hyperparameters(config.algo, config.env_id) if config.tuned else ({}, "")
+    from sb3_pwcq.presets import load_preset
+
+    tuned_from = load_preset(config.env_id).tuned_from  # a robot of your own, with a shipped id's spaces
+    base, source = tuned_hyperparameters(config.algo, tuned_from or config.env_id) if config.tuned else ({}, "")
+    if tuned_from and base:
+        source += f" (the preset's tuned_from = {tuned_from!r})"
     if not config.tuned:
         source = "given in full" if config.hyperparameters else "untuned: SB3's defaults"
     elif config.hyperparameters:
@@ -340,26 +370,32 @@ def load_for_run(config: TwoPhaseConfig) -> Callable[..., BaseAlgorithm]:
     return lambda path, **kwargs: learner.load(path, device="cpu", **kwargs)
 
 
-def check_config(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> None:
+def check_config(
+    config: TwoPhaseConfig, demonstrations: Demonstrations | None = None
+) -> tuple[float, float] | None:
     """Build the run's model as :func:`run_two_phase` would, on a fresh env, then close it: the env's and the
     constructor's own validation of the spaces and hyperparameters, in milliseconds, before any recording.
 
     :param config: the run
     :param demonstrations: a recording to be reused: its spaces must be the env's
+    :return: for a table and a recording, the table's start value and the recording's best discounted return
+        (a start above it makes the greedy policy ignore the recording); else None
     :raises ValueError, TypeError: what ``gym.make`` or the constructor raise (and a recording of other spaces)
     """
     if config.deep:
         model, _, _ = build_learner(config, demonstrations)
         model.get_env().close()
-        return
+        return None
     env = gym.make(config.env_id, **config.env_kwargs)
     try:
-        learner_class(config.algo)(env, seed=config.seed, **config.hyperparameters)  # the preset fills the rest
-        if demonstrations is not None:
-            for kind in ("observation_space", "action_space"):
-                theirs, ours = getattr(demonstrations, kind), getattr(env, kind)
-                if theirs != ours:
-                    raise ValueError(f"the recording's {kind} {theirs} is not {config.env_id}'s {ours}.")
+        model = learner_class(config.algo)(env, seed=config.seed, **config.hyperparameters)  # the preset fills the rest
+        if demonstrations is None:
+            return None
+        for kind in ("observation_space", "action_space"):
+            theirs, ours = getattr(demonstrations, kind), getattr(env, kind)
+            if theirs != ours:
+                raise ValueError(f"the recording's {kind} {theirs} is not {config.env_id}'s {ours}.")
+        return model.initial_q_value(), demonstrations.best_return(model.gamma)
     finally:
         env.close()
 

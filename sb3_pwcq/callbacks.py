@@ -121,6 +121,7 @@ class ExposureMonitor(BaseCallback):
         self.rows: list[EpisodeExposure] = []
         self.env_steps = 0  #: on-line env steps counted, learning and trials
         self._counter: EpisodeCounter | None = None
+        self._kind = "learning"  # the kind of the episode being counted
         self._episode_steps = 0
         self._counted_step = -1  # the learner's num_timesteps of the last learning step counted
         self._reported = True  # whether the env's infos have exposure (a notice once if not)
@@ -136,6 +137,7 @@ class ExposureMonitor(BaseCallback):
             )
         if self.thresholds is None:
             self.thresholds = self._env_thresholds()
+        self._counted_step = self.model.num_timesteps  # a resumed run's steps so far are counted
 
     def _on_step(self) -> bool:
         self._count_learning_step()
@@ -147,6 +149,11 @@ class ExposureMonitor(BaseCallback):
 
     def trial_step(self, info: Mapping[str, Any], done: bool) -> None:
         self._count(info, done, "trial")
+
+    def keep_stopped_episode(self) -> None:
+        """An operator stopped the episode in progress on a robot: keep its row so far, ``stopped`` True."""
+        if self._counter is not None and self._counter.steps:
+            self._finish({}, self._kind, stopped=True)
 
     # ------------------------------------------------------------------ checkpoints
     def state(self) -> dict[str, Any]:
@@ -179,7 +186,7 @@ class ExposureMonitor(BaseCallback):
     def _count(self, info: Mapping[str, Any], done: bool, kind: str) -> None:
         if self._counter is None:
             assert self.thresholds is not None  # set when training started
-            self._counter = EpisodeCounter(self.thresholds)
+            self._counter, self._kind = EpisodeCounter(self.thresholds), kind
         missing = missing_keys(info)
         if not missing:
             self._counter.add(info["exposure"])
@@ -193,14 +200,14 @@ class ExposureMonitor(BaseCallback):
         if done:
             self._finish(info, kind)
 
-    def _finish(self, info: Mapping[str, Any], kind: str) -> None:
+    def _finish(self, info: Mapping[str, Any], kind: str, stopped: bool = False) -> None:
         assert self._counter is not None
         at_limit = bool(info.get("TimeLimit.truncated", False))
         final = info.get("terminal_observation")  # what an env's own goal test reads (FrozenLake's map)
         success = None
         if info.get("is_success") is not None or final is not None:
             success = episode_success(info, lambda name: self.training_env.get_attr(name, indices=[0])[0], final)
-        row = self._counter.finish(len(self.rows) + 1, kind, at_limit, success, self.env_steps)
+        row = self._counter.finish(len(self.rows) + 1, kind, at_limit, success, self.env_steps, stopped)
         self.rows.append(row)
         self._counter = None
         self._record(kind, row)

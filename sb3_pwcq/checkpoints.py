@@ -182,6 +182,7 @@ class Checkpointer(BaseCallback):
             return
         if isinstance(self.model, TabularAlgorithm):
             self.model.truncate_open_segments()  # a real robot: keep what the interrupted episode taught
+        self.protocol.keep_stopped_episode()  # its exposure row; a stopped trial runs again on resume
         self._write("-stopped")
 
     def _write(

@@ -33,7 +33,6 @@ import importlib.util
 import json
 import math
 import os
-import re
 import signal
 import statistics
 import sys
@@ -52,6 +51,7 @@ from rich.table import Table
 from sb3_pwcq.exposure import summary_line as exposure_summary_line
 from sb3_pwcq.extras import missing_extra_message, require_extra
 from sb3_pwcq.learners import DEEP, LEARNERS, learner_class  # the list imports no torch: parsing needs none
+from sb3_pwcq.usage import OneLineParser, UsageError, one_line
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
@@ -75,28 +75,15 @@ RUN_OPTIONS = (
     "demos",
     "episodes",
     "exploit_every",
+    "preset",
 )
+#: the shipped preset a new robot's own starts as a copy of
+SHIPPED_PRESET = "sb3_pwcq/presets/omni_robot.toml"
 MAX_SEED = 2**32 - 1  #: SB3 seeds numpy's legacy generator, which takes seeds in [0, 2**32)
 #: constructor parameters that ``--set`` does not take, and what sets them instead (None: nothing)
 #: what making an env or a model raises on the user's choices (gymnasium checks some with ``assert``, and an
 #: env may look a bad keyword value up in a table); gymnasium's own ``Error`` is added when imported
 ENV_CHECK_ERRORS: tuple[type[Exception], ...] = (ValueError, TypeError, LookupError, AssertionError)
-
-
-class UsageError(Exception):
-    """A mistake in what the user typed: :func:`main` prints it as one ``<prog>: error: ...`` line, exit 2."""
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line on stderr (no usage block), with exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
-
-
-def one_line(text: object) -> str:
-    """``text`` with its line breaks (and the blanks around them) turned into single spaces."""
-    return re.sub(r"\s*\n\s*", " ", str(text)).strip()
 
 
 def shown(value: Any) -> str:
@@ -191,6 +178,12 @@ def build_parser() -> argparse.ArgumentParser:
         "learning_rate=0.2; repeatable",
     )
     train.add_argument("--env-kwargs", type=parse_json_object, default={}, help="JSON, e.g. '{\"is_slippery\": false}'")
+    train.add_argument(
+        "--preset",
+        type=Path,
+        metavar="FILE",
+        help=f"the env's preset (TOML, the tables of {SHIPPED_PRESET}) instead of the shipped one: a robot of your own",
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     evaluate = commands.add_parser("evaluate", help="greedy episodes of a saved model")
@@ -386,8 +379,9 @@ def native_output_silenced() -> Iterator[None]:
             os.close(copy)
 
 
-def check_run(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> None:
-    """The env's and the constructor's own validation of a run (:func:`sb3_pwcq.builder.check_config`).
+def check_run(config: TwoPhaseConfig, demonstrations: Demonstrations | None = None) -> tuple[float, float] | None:
+    """The env's and the constructor's own validation of a run (:func:`sb3_pwcq.builder.check_config`, whose
+    answer it returns).
 
     :raises UsageError: what making the env or the model raised on the user's choices
     """
@@ -395,7 +389,7 @@ def check_run(config: TwoPhaseConfig, demonstrations: Demonstrations | None = No
 
     try:
         with native_output_silenced():
-            check_config(config, demonstrations)
+            return check_config(config, demonstrations)
     except env_check_errors() as error:
         name = learner_class(config.algo).__name__
         text = error_text(error).removeprefix(f"{name}: ")  # the constructor's messages may start so
@@ -529,8 +523,10 @@ def check_demonstrator(env_id: str, demo_episodes: int) -> None:
 
     if demo_episodes and load_preset(controllers_env_id(env_id)).demonstration_controller is None:
         raise UsageError(
-            f"--demo-episodes {demo_episodes}: {env_id} has no demonstrator in its preset; use --demo-episodes 0 "
-            f"(no supervised phase) or an env that has one: {', '.join(envs_with_demonstrator())}."
+            f"--demo-episodes {demo_episodes}: {env_id} has no demonstrator in its preset; give --preset FILE.toml "
+            f"naming yours (copy {SHIPPED_PRESET}; [demonstrations] controller = \"module:Class\"), --demos FILE.npz, "
+            f"or --demo-episodes 0 (no supervised phase), or use an env that has one: "
+            f"{', '.join(envs_with_demonstrator())}."
         )
 
 
@@ -585,6 +581,7 @@ def check_train(args: argparse.Namespace) -> TrainPlan:
             f"--out {args.out} holds a stopped run; continue it with --resume {args.out}, or choose another --out."
         )
     env_id = check_env_id(args.env, "--env")
+    preset = read_checked_preset(args.preset, env_id)
     check_exploit_every(args.exploit_every, args.episodes)
     overrides = dict(args.overrides)
     check_overrides(args.algo, overrides)
@@ -603,10 +600,67 @@ def check_train(args: argparse.Namespace) -> TrainPlan:
         hyperparameters=overrides,
         env_kwargs=args.env_kwargs,
         tensorboard_log=str(args.out / "tensorboard"),
+        preset=preset,
+        preset_file=str(args.preset) if args.preset is not None else None,
     )
-    check_run(config, demonstrations)
+    start_and_best = check_run(config, demonstrations)
+    if args.demos is not None:
+        check_learnable_recording(config, start_and_best, args.demos)
     check_out_dir(args.out)
     return TrainPlan(config, demonstrations, args.out)
+
+
+def read_checked_preset(path: Path | None, env_id: str) -> dict[str, Any] | None:
+    """``--preset FILE``: its tables, made ``env_id``'s preset in this process (None without the option)."""
+    from sb3_pwcq.presets import use_preset_file
+
+    try:
+        data = use_preset_file(path, env_id) if path is not None else None
+    except ValueError as error:
+        raise UsageError(f"--preset {error}") from None
+    if data is not None and data.get("tuned_from"):
+        check_tuned_from(str(data["tuned_from"]), env_id)
+    return data
+
+
+def check_tuned_from(tuned_from: str, env_id: str) -> None:
+    """A preset's ``tuned_from``: a registered id whose spaces are ``env_id``'s (its tuned values fit them)."""
+    import gymnasium as gym
+
+    check_env_id(tuned_from, "--preset's tuned_from")
+    with native_output_silenced():
+        theirs, ours = gym.make(tuned_from), gym.make(env_id)
+    try:
+        for kind in ("observation_space", "action_space"):
+            if getattr(theirs, kind) != getattr(ours, kind):
+                raise UsageError(
+                    f"--preset: tuned_from = {tuned_from!r} has the {kind} {getattr(theirs, kind)}, {env_id} "
+                    f"{getattr(ours, kind)}; its tuned values do not fit (drop tuned_from, or --set the values)."
+                )
+    finally:
+        theirs.close()
+        ours.close()
+
+
+def check_learnable_recording(config: TwoPhaseConfig, start_and_best: tuple[float, float] | None, path: Path) -> None:
+    """A table on an id without a preset starts at the algorithm's default; above every return ``--demos``
+    reached, the greedy policy would ignore the recording (a new robot then stands still): refuse that.
+
+    :param start_and_best: the table's start value and the recording's best discounted return (:func:`check_run`)
+    """
+    from sb3_pwcq.builder import controllers_env_id
+    from sb3_pwcq.presets import load_preset
+
+    if start_and_best is None or load_preset(controllers_env_id(config.env_id)).source is not None:
+        return
+    start, best = start_and_best
+    if start > best:
+        raise UsageError(
+            f"--demos {path}: {config.env_id} has no preset, and the table would start at {start:g}, above every "
+            f"return the recording reached (best {best:.1f}): the greedy policy would ignore it; give --preset "
+            f"FILE.toml with the hyperparameters (copy {SHIPPED_PRESET}), or --set q_init=VALUE below {best:.1f}."
+        )
+
 
 
 def check_recording_options(args: argparse.Namespace) -> int:
@@ -661,7 +715,7 @@ def check_resume(args: argparse.Namespace) -> TrainPlan:
 def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
     from sb3_pwcq.checkpoints import remove_checkpoints
     from sb3_pwcq.experiment import run_or_resume
-    from sb3_pwcq.stopping import OperatorStop
+    from sb3_pwcq.stopping import EStopPressed, OperatorStop
 
     stop = OperatorStop()
     with (
@@ -690,7 +744,10 @@ def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
                 tensorboard_log=plan.config.tensorboard_log if plan.resume else None,
             )
         except KeyboardInterrupt as interrupt:  # outside learning: recording, a reset, measuring the references
-            exit_stopped(args.parser, plan, str(interrupt) or "SIGINT", learning=False)
+            recorded = getattr(interrupt, "demonstrations", None)  # a RecordingInterrupted keeps its episodes
+            exit_stopped(args.parser, plan, str(interrupt) or "SIGINT", learning=False, recorded=recorded)
+        except EStopPressed as error:
+            args.parser.exit(1, f"{args.parser.prog}: error: --resume {plan.out}: {error}\n")
     if result.stopped is not None:
         result.model.get_env().close()
         exit_stopped(args.parser, plan, result.stopped, learning=True)
@@ -701,12 +758,19 @@ def run_train(args: argparse.Namespace, plan: TrainPlan) -> None:
     console.print(f"wrote {', '.join(str(p) for p in paths.values())} and {plan.out / 'tensorboard'}")
 
 
-def exit_stopped(parser: argparse.ArgumentParser, plan: TrainPlan, reason: str, learning: bool) -> NoReturn:
+def exit_stopped(
+    parser: argparse.ArgumentParser,
+    plan: TrainPlan,
+    reason: str,
+    learning: bool,
+    recorded: Demonstrations | None = None,
+) -> NoReturn:
     """The one line an operator's stop ends ``train`` with (exit status 128 + the signal's number, as a shell
     reports a process a signal ended; 130 for an e-stop): what was kept, and the command that continues.
 
     :param reason: ``"SIGINT"``, ``"SIGTERM"`` or ``"e-stop"``
     :param learning: whether the stop came while learning (the robot was then commanded to stand still)
+    :param recorded: what a stop while recording kept (:class:`~sb3_pwcq.demonstrations.RecordingInterrupted`)
     """
     from sb3_pwcq.checkpoints import RUN_FILE, latest_name
 
@@ -717,6 +781,12 @@ def exit_stopped(parser: argparse.ArgumentParser, plan: TrainPlan, reason: str, 
         kept = f"after {episodes} learning episodes, saved in {plan.checkpoints}; {resume}"
     elif (plan.checkpoints / RUN_FILE).exists():
         kept = f"before the first learning episode; the recording is saved in {plan.checkpoints}; {resume}"
+    elif recorded is not None and recorded.n_episodes:
+        path = recorded.save(plan.out / "demonstrations-interrupted.npz")
+        kept = (
+            f"while recording: its {recorded.n_episodes} complete episodes are saved in {path} (the robot was sent "
+            "its zero command); reuse them with --demos, or run the same command again"
+        )
     else:
         kept = "before learning began: nothing was recorded or learned yet; run the same command again"
     if learning:
@@ -814,7 +884,57 @@ def summary_table(result: TwoPhaseResult) -> Table:
     if any(t.success is None for t in trials):
         table.caption += f" · success unknown: {result.config.env_id} gives no info['is_success']"
     table.caption += f"\n{exposure_summary_line(result.exposure)}"
+    table.caption += f"\n{value_sources_line(result)}"
+    overruns = control_period_line(result.model)
+    if overruns:
+        table.caption += f"\n{overruns}"
     return table
+
+
+def value_sources_line(result: TwoPhaseResult) -> str:
+    """Where the run's hyperparameters came from: the preset (its file), ``--set``, the env's
+    ``pwcq_defaults``, the tuned YAML, the constructor's defaults."""
+    from sb3_pwcq.presets import PRESET_DIR, load_preset
+
+    config = result.config
+    given = ", ".join(config.hyperparameters)
+    if config.deep:
+        return f"values: {result.source or 'untuned, SB3 defaults'}"
+    preset = load_preset(config.env_id)
+    from_preset = [key for key in preset.hyperparameters_for(config.algo) if key not in config.hyperparameters]
+    parts = []
+    if from_preset:
+        source = preset.source
+        shipped = source is not None and not preset.given and source.parent == PRESET_DIR
+        name = f"sb3_pwcq/presets/{source.name}" if shipped and source is not None else str(source)
+        parts.append(f"the preset {name}: {', '.join(from_preset)}")
+    if given:
+        parts.append(f"--set: {given}")
+    try:
+        hook = result.model.get_env().get_attr("pwcq_defaults", indices=[0])[0] or {}
+    except AttributeError:
+        hook = {}
+    hooked = [key for key in hook if key != "bins" or "bins" not in preset.hyperparameters.get("policy_kwargs", {})]
+    if hooked:
+        parts.append(f"the env's pwcq_defaults: {', '.join(hooked)}")
+    parts.append(f"the rest: {type(result.model).__name__}'s defaults")
+    return "values from " + "; ".join(parts)
+
+
+def control_period_line(model: Any) -> str | None:
+    """The control period's overruns in this process, where the env keeps one
+    (:class:`~sb3_pwcq.wrappers.ControlPeriod`)."""
+    from sb3_pwcq.wrappers import ControlPeriod
+
+    venv = model.get_env()
+    if venv is None or not any(venv.env_is_wrapped(ControlPeriod)):
+        return None
+    overruns, period = venv.get_attr("overruns", indices=[0])[0], venv.get_attr("period_s", indices=[0])[0]
+    durations = venv.get_attr("durations", indices=[0])[0]
+    return (
+        f"control period {period * 1000:.0f} ms: {overruns} overruns in {durations.count} steps, "
+        f"mean period {durations.mean * 1000:.1f} ms (this process)"
+    )
 
 
 # ----------------------------------------------------------------------------- evaluate
@@ -841,6 +961,8 @@ def model_env_id(model: TabularAlgorithm, env_id: str | None, path: Path) -> str
         return check_env_id(env_id, "--env")
     wrappers = getattr(model, "sb3_pwcq_wrappers", None)
     known = wrappers["env_id"] if wrappers is not None else getattr(model, "env_id", None)
+    with contextlib.suppress(OSError, ValueError, KeyError, TypeError):  # train's run.json names it with its module
+        known = json.loads((path.parent / "run.json").read_text())["config"]["env_id"]
     if known is None:
         raise UsageError(f"model {path} does not know its env; pass --env ID.")
     return check_env_id(known, "the model's env")
@@ -1017,6 +1139,8 @@ def check_reproduce(args: argparse.Namespace) -> None:
     :raises UsageError: on the first mistake
     """
     envs = check_grid_values(args)
+    for env_id in envs if args.preset is not None else ():
+        read_checked_preset(args.preset, env_id)
     check_backend(args)
     check_grid_runs(args, envs)
     check_out_dir(args.out)
@@ -1098,6 +1222,8 @@ def tune(arguments: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> None:
     """``sb3-pwcq``: check what was typed (one line on stderr and exit status 2 if wrong), then work."""
     arguments = list(sys.argv[1:] if argv is None else argv)
+    if "" not in sys.path and os.getcwd() not in sys.path:  # as `python -m` does: a module:Id in this folder imports
+        sys.path.insert(0, os.getcwd())
     delegated = {"reproduce": reproduce, "tune": tune}  # their options belong to their modules' own parsers
     if arguments[:1] and arguments[0] in delegated:
         delegated[arguments[0]](arguments[1:])

@@ -63,6 +63,7 @@ class TrainedRun:
 def read_trained_run(folder: Path) -> TrainedRun:
     """:raises NotARun: if ``folder`` lacks ``run.json`` or ``exploit.csv`` of a finished ``train``"""
     from sb3_pwcq.experiment import RUN_FORMAT, read_trials_csv
+    from sb3_pwcq.presets import register_preset
 
     try:
         record = json.loads((folder / "run.json").read_text())
@@ -73,6 +74,8 @@ def read_trained_run(folder: Path) -> TrainedRun:
     if not (folder / "exploit.csv").is_file():
         raise NotARun(f"{folder} has run.json but no exploit.csv: not a finished run.")
     config = record["config"]
+    if config.get("preset"):  # the run's own preset names its demonstrator
+        register_preset(config["env_id"], config["preset"], config.get("preset_file") or "the run's preset")
     references_path = folder / "references.json"
     references = json.loads(references_path.read_text()) if references_path.is_file() else {}
     exposure_path = folder / "exposure.csv"
@@ -92,11 +95,14 @@ def read_trained_run(folder: Path) -> TrainedRun:
 
 
 def demonstrator_key(env_id: str, references: dict[str, float]) -> str | None:
-    """The reference controller that is the preset's demonstrator (``sub_optimal`` on the robot)."""
+    """The reference controller that is the preset's demonstrator (``sub_optimal`` on the robot; a run that
+    measured its own teacher, ``demonstrator``)."""
     import gymnasium as gym  # noqa: F401  (the registry)
 
-    from sb3_pwcq.presets import load_preset
+    from sb3_pwcq.presets import DEMONSTRATOR, load_preset
 
+    if DEMONSTRATOR in references:
+        return DEMONSTRATOR
     preset = load_preset(builder.controllers_env_id(env_id))
     keys = [k for k, name in preset.reference_controllers.items() if name == preset.demonstration_controller]
     return next((k for k in keys if k in references), None)

@@ -12,6 +12,7 @@ dimension, and ``meta``, a JSON string: ``{"format": "sb3-pwcq-demonstrations", 
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -354,6 +355,88 @@ def _read_meta(raw: np.ndarray, path: str | Path) -> dict[str, Any]:
     return read_meta(raw, path, FORMAT_NAME, FORMAT_VERSION, "an sb3-pwcq recording", DemonstrationFormatError)
 
 
+class Recorder:
+    """Records a teacher's episodes from a loop of your own (a joystick, a script, a controller on the robot),
+    one call per step, into the :class:`Demonstrations` that ``train --demos`` takes::
+
+        recorder = Recorder(env)                      # or Recorder(observation_space, action_space, env_id)
+        observation, _ = env.reset()
+        while recorder.n_episodes < 60:
+            action = command_to_action(read_joystick())   # the action in the env's own format
+            next_observation, reward, terminated, truncated, _ = env.step(action)
+            recorder.step(observation, action, reward, next_observation, terminated, truncated)
+            observation = env.reset()[0] if terminated or truncated else next_observation
+        recorder.demonstrations().save("teacher.npz")
+
+    :param env_or_space: the env (its spaces and id are taken), or its observation space
+    :param action_space: the env's action space (with a space as the first argument)
+    :param env_id: the env's registered id, if known
+    """
+
+    def __init__(
+        self, env_or_space: gym.Env | spaces.Space, action_space: spaces.Space | None = None, env_id: str | None = None
+    ) -> None:
+        if isinstance(env_or_space, gym.Env):
+            spec = env_or_space.spec
+            env_id = env_id or (spec.id if spec is not None else None)
+            env_or_space, action_space = env_or_space.observation_space, env_or_space.action_space
+        if action_space is None:
+            raise TypeError("Recorder(observation_space, action_space): give the action space, or the env.")
+        self.observation_space, self.action_space, self.env_id = env_or_space, action_space, env_id
+        self._columns: dict[str, list] = {name: [] for name in ARRAY_FIELDS}
+        self._complete = 0  # steps of the complete episodes
+
+    @property
+    def n_episodes(self) -> int:
+        """Complete episodes recorded."""
+        return int(sum(self._columns["terminated"][i] or self._columns["truncated"][i] for i in range(self._complete)))
+
+    def step(
+        self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool, truncated: bool
+    ) -> None:
+        """One step: what was observed, the action sent (in the env's format), what came of it.
+
+        :raises ValueError: if the action is not in the env's action space
+        """
+        action = gym_action(action)
+        if not self.action_space.contains(np.asarray(action, dtype=self.action_space.dtype)):
+            raise ValueError(f"Recorder: action {action!r} is not in the action space {self.action_space}.")
+        self._add(observation, action, reward, next_observation, terminated, truncated)
+
+    def _add(
+        self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool, truncated: bool
+    ) -> None:
+        values = (observation, action, float(reward), next_observation, bool(terminated), bool(truncated))
+        for name, value in zip(ARRAY_FIELDS, values, strict=True):
+            self._columns[name].append(value)
+        if terminated or truncated:
+            self._complete = len(self._columns["rewards"])
+
+    def demonstrations(self, complete_only: bool = True) -> Demonstrations:
+        """What was recorded: the complete episodes (``complete_only``), or every step."""
+        n = self._complete if complete_only else len(self._columns["rewards"])
+        empty = {"observations": self.observation_space, "next_observations": self.observation_space}
+        arrays = {}
+        for name, values in self._columns.items():
+            if values[:n]:
+                arrays[name] = np.asarray(values[:n])
+            elif name in empty:
+                arrays[name] = np.zeros((0, *empty[name].shape), dtype=empty[name].dtype)
+            else:
+                shape = self.action_space.shape if name == "actions" else ()
+                arrays[name] = np.zeros((0, *shape), dtype=self.action_space.dtype if name == "actions" else float)
+        return Demonstrations(self.observation_space, self.action_space, env_id=self.env_id, **arrays)
+
+
+class RecordingInterrupted(KeyboardInterrupt):
+    """Ctrl-C while recording: the robot was sent its zero command; :attr:`demonstrations` holds the complete
+    episodes recorded before it."""
+
+    def __init__(self, reason: str, demonstrations: Demonstrations) -> None:
+        super().__init__(reason)
+        self.demonstrations = demonstrations
+
+
 def collect_demonstrations(
     env: gym.Env,
     expert: Expert,
@@ -362,7 +445,7 @@ def collect_demonstrations(
     reset_options: dict[str, Any] | None = None,
     deterministic: bool = True,
 ) -> Demonstrations:
-    """Let ``expert`` drive ``env`` for ``n_episodes`` and record every transition.
+    """Let ``expert`` drive ``env`` for ``n_episodes`` and record every transition (:class:`Recorder`).
 
     :param env: a gymnasium env (not a VecEnv); its time limit ends episodes as usual
     :param expert: anything with SB3's ``predict()``
@@ -370,28 +453,25 @@ def collect_demonstrations(
     :param seed: seeds the first ``reset`` (later resets continue the env's random stream)
     :param reset_options: passed to every ``reset``, e.g. ``{"ball_within_cm": 400}`` for the robot
     :param deterministic: passed to ``expert.predict``
+    :raises RecordingInterrupted: on Ctrl-C, after the env's ``stop_motion()`` (if it has one), with the
+        episodes recorded so far
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes={n_episodes} must be at least 1.")
     if not isinstance(env, gym.Env):
         raise TypeError(f"collect_demonstrations needs a gymnasium env, not {type(env).__name__} (use one env).")
-    columns: dict[str, list] = {name: [] for name in ARRAY_FIELDS}
-    for episode in range(n_episodes):
-        observation, _ = env.reset(seed=seed if episode == 0 else None, options=reset_options)
-        done = False
-        while not done:
-            action, _ = expert.predict(observation, deterministic=deterministic)
-            action = gym_action(action)
-            next_observation, reward, terminated, truncated, _ = env.step(action)
-            for name, value in zip(
-                ARRAY_FIELDS, (observation, action, reward, next_observation, terminated, truncated), strict=True
-            ):
-                columns[name].append(value)
-            observation, done = next_observation, terminated or truncated
-    spec = env.spec
-    return Demonstrations(
-        observation_space=env.observation_space,
-        action_space=env.action_space,
-        env_id=spec.id if spec is not None else None,
-        **{name: np.asarray(values) for name, values in columns.items()},
-    )
+    recorder = Recorder(env)
+    try:
+        for episode in range(n_episodes):
+            observation, _ = env.reset(seed=seed if episode == 0 else None, options=reset_options)
+            done = False
+            while not done:
+                action, _ = expert.predict(observation, deterministic=deterministic)
+                next_observation, reward, terminated, truncated, _ = env.step(gym_action(action))
+                recorder._add(observation, gym_action(action), reward, next_observation, terminated, truncated)
+                observation, done = next_observation, terminated or truncated
+    except KeyboardInterrupt as interrupt:
+        with contextlib.suppress(AttributeError):
+            env.get_wrapper_attr("stop_motion")()  # the robot stands, whatever the step in progress sent
+        raise RecordingInterrupted(str(interrupt) or "SIGINT", recorder.demonstrations()) from None
+    return recorder.demonstrations()

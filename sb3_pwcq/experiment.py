@@ -27,6 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_pwcq.builder import (
     build_learner,
@@ -51,11 +52,11 @@ from sb3_pwcq.checkpoints import (
 from sb3_pwcq.demonstrations import Demonstrations, collect_demonstrations
 from sb3_pwcq.exposure import EpisodeExposure, write_exposure_csv
 from sb3_pwcq.learners import DEFAULT_DEMO_EPISODES, LEARNERS, check_name
-from sb3_pwcq.presets import load_preset
+from sb3_pwcq.presets import DEMONSTRATOR, load_preset, register_preset
 from sb3_pwcq.protocol import BudgetedTrials, ExploitationTrial, ExploitationTrials, run_episode
 from sb3_pwcq.saving import save_learner
 from sb3_pwcq.scaleout import software_stack
-from sb3_pwcq.stopping import OperatorStop
+from sb3_pwcq.stopping import EStopPressed, OperatorStop, refuse_pressed_e_stop
 from sb3_pwcq.tabular import TabularAlgorithm
 from sb3_pwcq.wrappers import ControlPeriod
 
@@ -84,6 +85,9 @@ class TwoPhaseConfig:
     :param checkpoint_every: learning env steps between two checkpoints at least (0: at every episode end)
     :param tuned: a deep learner starts from its tuned values on the id they were tuned on (False: from
         SB3's defaults; ``hyperparameters`` then hold all there is)
+    :param preset: a preset's tables for ``env_id`` (:func:`sb3_pwcq.presets.read_preset_file`, ``train
+        --preset``), used instead of the shipped one; kept in ``run.json``, so a resumed run needs no file
+    :param preset_file: where ``preset`` was read from, as given (what ``train``'s summary names)
     """
 
     algo: str = "pwcqlb"
@@ -98,8 +102,12 @@ class TwoPhaseConfig:
     budget: int | None = None
     checkpoint_every: int = 0
     tuned: bool = True
+    preset: dict[str, Any] | None = None
+    preset_file: str | None = None
 
     def __post_init__(self) -> None:
+        if self.preset is not None:  # in every process that runs the config: a worker's, a resumed run's
+            register_preset(self.env_id, self.preset, self.preset_file or "the run's preset")
         recording = check_name(self.algo).demonstrations
         if self.demo_episodes is None:
             self.demo_episodes = DEFAULT_DEMO_EPISODES if recording else 0
@@ -173,14 +181,24 @@ def record_demonstrations(config: TwoPhaseConfig) -> Demonstrations | None:
 
 def reference_steps(env_id: str, n_episodes: int = 20, seed: int = 10_000, **env_kwargs: Any) -> dict[str, float]:
     """Mean episode length of each of the preset's reference controllers from the default start (a
-    continuous-command id's: its discrete twin's, :func:`sb3_pwcq.builder.controllers_env_id`)."""
+    continuous-command id's: its discrete twin's, :func:`sb3_pwcq.builder.controllers_env_id`). The numbers a
+    preset gives (``[references]``) are taken as they are; a preset that names no reference controller has its
+    demonstrator measured (``"demonstrator"``: your own teacher is what a run must beat)."""
     env_id = controllers_env_id(env_id)
-    means = {}
-    for label, name in load_preset(env_id).reference_controllers.items():
+    preset = load_preset(env_id)
+    controllers = preset.reference_controllers
+    if not controllers and not preset.references and preset.demonstration_controller is not None:
+        controllers = {DEMONSTRATOR: preset.demonstration_controller}
+    means = dict(preset.references)
+    for label, name in controllers.items():
+        if label in means:
+            continue
         env = gym.make(env_id, **env_kwargs)
-        controller = make_controller(name, env)
-        lengths = [run_episode(controller, env, seed if episode == 0 else None)[0] for episode in range(n_episodes)]
-        env.close()
+        try:
+            controller = make_controller(name, env)
+            lengths = [run_episode(controller, env, seed if episode == 0 else None)[0] for episode in range(n_episodes)]
+        finally:
+            env.close()
         means[label] = float(np.mean(lengths))
     return means
 
@@ -263,18 +281,26 @@ def resume_two_phase(
         folder seen from another working directory
     :param on_trial: as for :func:`run_two_phase`
     :raises ~sb3_pwcq.checkpoints.CheckpointError: if the folder holds no run
+    :raises ~sb3_pwcq.stopping.EStopPressed: if the robot's e-stop is pressed (nothing is sent to it)
     """
     start = time.perf_counter()
     run, demonstrations = read_run(checkpoints)
     config = TwoPhaseConfig(**run)
     if tensorboard_log is not None:
         config = dataclasses.replace(config, tensorboard_log=tensorboard_log)
+    env = make_learning_env(config)
+    try:
+        refuse_pressed_e_stop(env)  # before any reset or command
+    except EStopPressed:
+        env.close()
+        raise
     if latest_name(checkpoints) is None:
+        env.close()
         return run_two_phase(config, demonstrations, references, on_episode, checkpoints=checkpoints, stop=stop)
     protocol = make_protocol(config, on_episode, stop, demonstrations=demonstrations, on_trial=on_trial)
     if config.deep:
         torch.set_num_threads(1)  # as build_learner: the results do not depend on the machine's cores
-    model = restore_checkpoint(checkpoints, make_learning_env(config), protocol, load_for_run(config))
+    model = restore_checkpoint(checkpoints, env, protocol, load_for_run(config))
     model.tensorboard_log = config.tensorboard_log
     spent = Spent(start, checkpoint_elapsed(checkpoints), resumed=True)
     result = learn_with_trials(config, model, protocol, demonstrations, references, checkpoints, stop, spent, True)
@@ -353,8 +379,10 @@ def learn_with_trials(
     """The on-line phase of a new or a resumed run, then the references."""
     env = model.get_env().envs[0]
     demo_steps = len(demonstrations) if demonstrations is not None else 0
-    total_timesteps = learning_steps_bound(config, env, demo_steps)
-    if protocol.learning_episodes < config.episodes:
+    horizon = learning_steps_bound(config, env, demo_steps)
+    # episodes stopped on a robot do not count: their steps come on top, the schedules' horizon stays
+    total_timesteps = horizon + (protocol.stopped_steps if config.budget is None else 0)
+    if protocol.learning_episodes < config.episodes or protocol.trial_due:
         checkpointer = (
             Checkpointer(checkpoints, protocol, stop, resumed, config.checkpoint_every, spent.now)
             if checkpoints is not None
@@ -364,7 +392,8 @@ def learn_with_trials(
         periods = ControlPeriodLogger() if any(model.get_env().env_is_wrapped(ControlPeriod)) else None
         # the monitor before the protocol, the checkpointer after both: a checkpoint holds the episode's rows
         monitor = exposure_monitor(protocol)
-        callbacks = [c for c in (stop, monitor, protocol, checkpointer, periods) if c is not None]
+        kept = ScheduleHorizon(horizon) if total_timesteps > horizon else None
+        callbacks = [c for c in (stop, monitor, protocol, checkpointer, periods, kept) if c is not None]
         spent.learn_start = time.perf_counter()
         try:
             # the ε and α schedules run over the whole run's steps: a resumed learn() gets the rest of them
@@ -395,6 +424,21 @@ def learn_with_trials(
         resumed=elapsed["resumed"],
         learn_seconds=elapsed["learn_seconds"],
     )
+
+
+class ScheduleHorizon(BaseCallback):
+    """Keeps the ε and α schedules' horizon at the run's bound when ``learn()`` is given more steps (those of
+    episodes an operator stopped on a robot, which do not count toward the run's episodes)."""
+
+    def __init__(self, horizon: int) -> None:
+        super().__init__()
+        self.horizon = horizon
+
+    def _on_training_start(self) -> None:
+        self.model._total_timesteps = self.horizon
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def write_trials_csv(trials: list[ExploitationTrial], path: Path) -> Path:

@@ -57,6 +57,7 @@ class EpisodeExposure:
     lost_steps: int  #: steps ending beyond the lines or farther than ``lost_distance_m`` from the start
     max_distance_m: float  #: the farthest from the start at a step's end
     env_steps: int  #: on-line env steps so far, learning and trials, this episode's included
+    stopped: bool = False  #: an operator stopped it (on a robot, whose episode is kept, not run again)
 
     def as_row(self) -> dict[str, Any]:
         return asdict(self)
@@ -89,7 +90,9 @@ class EpisodeCounter:
         self.lost_steps += outside or distance > self.thresholds.lost_distance_m
         self.max_distance = max(self.max_distance, distance)
 
-    def finish(self, episode: int, kind: str, at_limit: bool, success: bool | None, env_steps: int) -> EpisodeExposure:
+    def finish(
+        self, episode: int, kind: str, at_limit: bool, success: bool | None, env_steps: int, stopped: bool = False
+    ) -> EpisodeExposure:
         """The episode's row."""
         return EpisodeExposure(
             episode=episode,
@@ -105,6 +108,7 @@ class EpisodeCounter:
             lost_steps=self.lost_steps,
             max_distance_m=round(self.max_distance, 4),
             env_steps=env_steps,
+            stopped=stopped,
         )
 
 
@@ -145,6 +149,7 @@ def row_from_dict(row: Mapping[str, Any]) -> EpisodeExposure:
         lost_steps=int(row["lost_steps"]),
         max_distance_m=float(row["max_distance_m"]),
         env_steps=int(row["env_steps"]),
+        stopped=bool(flag(row.get("stopped", False))),  # files written before the column: none was
     )
 
 

@@ -14,7 +14,11 @@ from matplotlib.axes import Axes
 
 from sb3_pwcq.protocol import ExploitationTrial
 
-REFERENCE_STYLE = {"sub_optimal": ("tab:orange", "sub-optimal controller"), "expert": ("tab:green", "expert")}
+REFERENCE_STYLE = {
+    "sub_optimal": ("tab:orange", "sub-optimal controller"),
+    "expert": ("tab:green", "expert"),
+    "demonstrator": ("tab:orange", "demonstrator"),
+}
 
 
 def draw_references(ax: Axes, references: dict[str, float], time_limit: int | None) -> None:

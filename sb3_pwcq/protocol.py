@@ -89,6 +89,11 @@ class ExploitationTrials(BaseCallback):
         self.abandon = abandon
         self.abandoned = False  #: a trial was abandoned (``abandon``): training stopped there
         self.learning_episodes = 0
+        #: learning env steps of episodes an operator stopped on an env without a saved state (they do not count
+        #: toward ``max_learning_episodes``), and whether the trial a stop abandoned is still to run
+        self.stopped_steps = 0
+        self.trial_due = False
+        self._last_end = 0  # the learner's num_timesteps at the last learning episode's end
         self.trials: list[ExploitationTrial] = []
         self._trial_steps = self._counted = 0  #: :attr:`trial_steps` and how many trials it counts
         self.observers: list[TrialObserver] = []  #: told about every trial step (:class:`TrialObserver`)
@@ -100,9 +105,18 @@ class ExploitationTrials(BaseCallback):
                 "sub-envs; use n_envs=1 (one robot)."
             )
 
+    def _on_training_start(self) -> None:
+        self._last_end = self.model.num_timesteps
+        if self.trial_due:  # a resumed run on a robot: the trial a stop abandoned runs again first
+            self.trial_due = False
+            self._run_trial(self.model._last_obs)
+
     def _on_step(self) -> bool:
+        if self.max_learning_episodes is not None and self.learning_episodes >= self.max_learning_episodes:
+            return False  # resumed only for the last trial, which a stop abandoned: it ran at the start
         if not self.locals["dones"][0]:
             return True
+        self._last_end = self.model.num_timesteps
         self.learning_episodes += 1
         if self.on_episode is not None:
             self.on_episode(self.learning_episodes)
@@ -142,13 +156,31 @@ class ExploitationTrials(BaseCallback):
             self._trial_steps, self._counted = sum(trial.steps for trial in self.trials), len(self.trials)
         return self._trial_steps
 
+    def keep_stopped_episode(self) -> None:
+        """An operator stopped the run on an env without a saved state (a robot): the episode in progress is
+        kept, not run again. A stopped learning episode does not count toward ``max_learning_episodes`` (its
+        steps go to :attr:`stopped_steps`); a stopped trial runs again when learning resumes. Observers with
+        a ``keep_stopped_episode()`` (the exposure counts) keep their row of it."""
+        if self.abandoned:
+            self.trial_due = True
+        else:
+            self.stopped_steps += self.model.num_timesteps - self._last_end
+        for observer in self.observers:
+            if hasattr(observer, "keep_stopped_episode"):
+                observer.keep_stopped_episode()
+
     def state(self) -> dict[str, Any]:
         """The counters and trials, as JSON data (a checkpoint's; :meth:`restore` puts them back)."""
-        return {"learning_episodes": self.learning_episodes, "trials": [trial.as_row() for trial in self.trials]}
+        state = {"learning_episodes": self.learning_episodes, "trials": [trial.as_row() for trial in self.trials]}
+        if self.stopped_steps or self.trial_due:  # a stop on a robot; other checkpoints stay as they were
+            state.update(stopped_steps=self.stopped_steps, trial_due=self.trial_due)
+        return state
 
     def restore(self, state: Mapping[str, Any]) -> None:
         self.learning_episodes = int(state["learning_episodes"])
         self.trials = [ExploitationTrial(**row) for row in state["trials"]]
+        self.stopped_steps = int(state.get("stopped_steps", 0))
+        self.trial_due = bool(state.get("trial_due", False))
 
     def _observe_trial_step(self, info: Mapping[str, Any], done: bool) -> None:
         for observer in self.observers:

@@ -59,7 +59,7 @@ from sb3_pwcq.experiment import (
 from sb3_pwcq.exposure import COLUMNS as EXPOSURE_COLUMNS
 from sb3_pwcq.exposure import read_exposure_csv, row_from_dict, summary_columns, write_exposure_csv
 from sb3_pwcq.learners import LEARNERS, TABULAR
-from sb3_pwcq.presets import load_preset
+from sb3_pwcq.presets import load_preset, register_preset, use_preset_file
 from sb3_pwcq.protocol import ExploitationTrial, ExploitationTrials
 from sb3_pwcq.scaleout import (
     BACKENDS,
@@ -116,6 +116,8 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
 def prepare_job(job: dict[str, Any]) -> dict[str, float] | int:
     """The first stage: one env's reference controllers' mean steps, or one env × seed's recording (saved to
     ``job["path"]``; returns its steps)."""
+    if job.get("preset"):
+        register_preset(job["env"], job["preset"], job["preset_file"])
     if job["kind"] == "references":
         return reference_steps(job["env"], n_episodes=job["episodes"])
     config = TwoPhaseConfig(env_id=job["env"], seed=job["seed"], demo_episodes=job["demo_episodes"])
@@ -193,7 +195,7 @@ def build_jobs(args: argparse.Namespace, demo_paths: dict[tuple[str, int], str],
     jobs = []
     for name, algo, env, extra in runs:
         for seed in args.seeds:
-            config = {**common, "algo": algo, "env_id": env, "seed": seed, **extra}
+            config = {**common, "algo": algo, "env_id": env, "seed": seed, **extra, **given_preset(args, env)}
             demos = demo_paths[(env, seed)] if config["demo_episodes"] else ""
             jobs.append({"name": name, "config": config, "demos": demos, "references": references[env]})
     return jobs
@@ -266,6 +268,14 @@ class PrepareStore(ResultStore):
     def describe(self, job: Job) -> str:
         what = "the reference controllers" if job["kind"] == "references" else f"the recording, seed {job['seed']}"
         return f"{what} on {job['env']}"
+
+
+def given_preset(args: argparse.Namespace, env: str) -> dict[str, Any]:
+    """A job's ``preset`` and ``preset_file`` (what ``--preset`` gave for ``env``), or nothing: the committed
+    grids' jobs and records stay as they were."""
+    if not getattr(args, "preset_tables", None):
+        return {}
+    return {"preset": args.preset_tables[env], "preset_file": str(args.preset)}
 
 
 def prepare_key(job: Job) -> str:
@@ -616,6 +626,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--address", help="Ray cluster address (with --backend ray)")
     parser.add_argument("--workers", type=int, help="parallel workers (default: all cores)")
     parser.add_argument("--out", type=Path, default=Path("results/figure2"))
+    parser.add_argument(
+        "--preset", type=Path, metavar="FILE", help="a preset (TOML) for every id of --envs, instead of the shipped"
+    )
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument(
         "--bootstrap-reps", type=int, default=stats.REPS, help="bootstrap replications per confidence interval"
@@ -628,7 +641,12 @@ def prepare(grid: Grid, args: argparse.Namespace, demo_paths: dict[tuple[str, in
     (into ``demo_paths``); returns the references. A failure here stops the grid before its runs (which
     need both); what finished is kept."""
     jobs: dict[tuple, dict[str, Any]] = {
-        ("references", env): {"kind": "references", "env": env, "episodes": args.reference_episodes}
+        ("references", env): {
+            "kind": "references",
+            "env": env,
+            "episodes": args.reference_episodes,
+            **given_preset(args, env),
+        }
         for env in args.envs
     }
     if args.demo_episodes:
@@ -639,6 +657,7 @@ def prepare(grid: Grid, args: argparse.Namespace, demo_paths: dict[tuple[str, in
                 "seed": seed,
                 "demo_episodes": args.demo_episodes,
                 "path": path,
+                **given_preset(args, env),
             }
     results = PrepareStore(args.out).map(grid, prepare_job, list(jobs.values()), "references, demos")
     failures = [result for result in results if isinstance(result, JobFailure)]
@@ -833,6 +852,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """
     args = build_parser().parse_args(argv)
     start = time.perf_counter()
+    # the file's tables go with every job, so that a worker in another process or machine has them
+    args.preset_tables = {env: use_preset_file(args.preset, env) for env in args.envs} if args.preset else {}
     (args.out / "runs").mkdir(parents=True, exist_ok=True)
     (args.out / "demos").mkdir(exist_ok=True)
     grid_options = {

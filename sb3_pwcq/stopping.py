@@ -33,6 +33,7 @@ import signal
 from collections.abc import Callable, Iterator
 from types import FrameType
 
+import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -126,3 +127,20 @@ class OperatorStop(BaseCallback):
             self._stop_motion()  # the step in progress may have sent a command after the handler's zero
             return False
         return True
+
+
+class EStopPressed(RuntimeError):
+    """A run was to continue on a robot whose e-stop is pressed."""
+
+
+def refuse_pressed_e_stop(env: gym.Env) -> None:
+    """Before a resumed run sends anything (a reset, a command): refuse while the env's e-stop is pressed.
+
+    :raises EStopPressed: if ``env`` (or a wrapper) has ``e_stop_pressed()`` and it says True
+    """
+    try:
+        pressed = env.get_wrapper_attr("e_stop_pressed")
+    except AttributeError:
+        return
+    if pressed():
+        raise EStopPressed("the e-stop is pressed: nothing was sent to the robot; release it, then resume again.")

@@ -59,7 +59,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
@@ -72,6 +72,7 @@ from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
 from sb3_pwcq.learners import DEFAULT_DEMO_EPISODES, LEARNERS  # noqa: E402
 from sb3_pwcq.stats import EARLY_TRIALS, REPORTED_SEEDS  # noqa: E402
+from sb3_pwcq.usage import OneLineParser, UsageError  # noqa: E402
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -95,10 +96,6 @@ WARMUP_TENTHS = 5  #: no budgeted trial is pruned before its first seed has spen
 TOP = 5  #: best trials in the printed table
 #: trial states counted towards ``--trials`` (a failed trial is not: its place is taken by another)
 COUNTED = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
-
-
-class UsageError(Exception):
-    """A mistake in what the user typed; :func:`main` prints it as one ``sb3-pwcq tune: error:`` line."""
 
 
 # ----------------------------------------------------------------------------- the search space
@@ -200,29 +197,29 @@ def parse_space(table: Any, where: str) -> list[Dimension]:
 
 
 def read_space(env_id: str, path: Path | None, algo: str = "pwcqlb") -> tuple[list[Dimension], str]:
-    """The search space of ``--space PATH``, else a deep learner's of the list
-    (:data:`sb3_pwcq.learners.LEARNERS`) or a tabular algorithm's of the env's preset; and where it was read."""
+    """The search space of ``--space PATH``, else of a preset given for the run (``--preset``), else a deep
+    learner's of the list (:data:`sb3_pwcq.learners.LEARNERS`) or a tabular algorithm's of the env's preset;
+    and where it was read."""
     from sb3_pwcq.presets import load_preset
 
-    learner = LEARNERS[algo]
-    if path is None and not learner.tabular:
+    learner, preset = LEARNERS[algo], load_preset(env_id)
+    if path is None and not learner.tabular and not (preset.given and preset.tune_space is not None):
         where = f"sb3_pwcq.learners.LEARNERS[{algo!r}].space"
         return parse_space(dict(learner.space or {}), where), where
     if path is None:
-        path = load_preset(env_id).source
-        if path is None:
+        if preset.source is None:
             raise UsageError(
-                f"{env_id} has no preset, so no search space; pass --space FILE.toml with a "
-                "[tune.space] table (see sb3_pwcq/presets/omni_robot.toml)."
+                f"{env_id} has no preset, so no search space; pass --preset FILE.toml or --space FILE.toml with "
+                "a [tune.space] table (see sb3_pwcq/presets/omni_robot.toml)."
             )
-        option = f"{env_id}'s preset {path}"
+        option, space = f"{env_id}'s preset {preset.source}", preset.tune_space
     else:
         option = f"--space {path}"
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
-        raise UsageError(f"{option} cannot be read as TOML: {error}") from None
-    space = data.get("tune", {}).get("space") if isinstance(data.get("tune"), dict) else None
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+            raise UsageError(f"{option} cannot be read as TOML: {error}") from None
+        space = data["tune"].get("space") if isinstance(data.get("tune"), dict) else None
     if space is None:
         raise UsageError(
             f"{option} has no [tune.space] table; add one (see sb3_pwcq/presets/omni_robot.toml) "
@@ -298,6 +295,8 @@ class TuneSpec:
     sampler_seed: int
     startup_trials: int
     demos: dict[int, str]  #: seed → recording (``""``: no supervised phase)
+    preset: dict[str, Any] | None = None  #: ``--preset``'s tables (registered in every worker)
+    preset_file: str | None = None
 
 
 @cache
@@ -513,6 +512,10 @@ def work(job: dict[str, Any]) -> int:
     together; two that read it at the same instant may run one trial more than asked.
     """
     spec, worker = job["spec"], job["worker"]
+    if spec.preset is not None:  # a spawned worker starts without what the parent registered
+        from sb3_pwcq.presets import register_preset
+
+        register_preset(spec.protocol.env_id, spec.preset, spec.preset_file or "--preset")
     study, objective = open_study(spec, worker), Objective(spec)
     ran = 0
     budgeted = spec.protocol.budget is not None
@@ -830,13 +833,6 @@ def report(study: optuna.Study, spec: TuneSpec, out: Path) -> str | None:
 
 
 # ----------------------------------------------------------------------------- main
-class OneLineParser(argparse.ArgumentParser):
-    """Errors as one line on stderr, ``sb3-pwcq tune: error: ...`` (no usage block), exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="sb3-pwcq tune", description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="OmniRobotKickoff-v0", help="a registered env id with a preset")
@@ -860,6 +856,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="a deep learner's winner as rl-zoo3 YAML into this folder (default sb3_pwcq/zoo_hyperparams/)",
     )
     parser.add_argument("--space", type=Path, help="a TOML file with a [tune.space] table (default: the preset's)")
+    parser.add_argument(
+        "--preset", type=Path, metavar="FILE", help="the env's preset (TOML) instead of the shipped one, as for train"
+    )
     parser.add_argument("--out", type=Path, default=Path("results/tune"), help="recordings, study, best preset")
     parser.add_argument("--storage", help="database URL, *.db (SQLite) or *.log (journal); default OUT/study.db")
     parser.add_argument("--study-name", help="default: ALGO-ENV")
@@ -904,18 +903,19 @@ def check_env(env_id: str, algo: str, demo_episodes: int) -> None:
     import gymnasium as gym
 
     import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
-    from sb3_pwcq.builder import controllers_env_id
+    from sb3_pwcq.builder import controllers_env_id, registered_id
     from sb3_pwcq.presets import load_preset
 
     try:
-        gym.spec(env_id)
-    except gym.error.Error as error:
+        gym.spec(registered_id(env_id))
+    except (gym.error.Error, ImportError) as error:
         raise UsageError(f"--env {env_id} is not a registered gymnasium id ({error}).") from None
     if demo_episodes and not LEARNERS[algo].demonstrations:
         raise UsageError(f"--demo-episodes {demo_episodes}: {algo} learns without a recording; use 0.")
     if demo_episodes and load_preset(controllers_env_id(env_id)).demonstration_controller is None:
         raise UsageError(
-            f"--demo-episodes {demo_episodes}: {env_id}'s preset has no demonstrator; use --demo-episodes 0."
+            f"--demo-episodes {demo_episodes}: {env_id}'s preset has no demonstrator; give --preset FILE.toml "
+            "naming one, or use --demo-episodes 0."
         )
 
 
@@ -928,6 +928,7 @@ def plan(args: argparse.Namespace) -> TuneSpec:
     if args.write_yaml is not None and LEARNERS[args.algo].tabular:
         raise UsageError(f"--write-yaml: {args.algo}'s winner goes into a preset (OUT/best_preset.toml), not YAML.")
     check_counts(args)
+    preset = read_given_preset(args.preset, args.env)
     check_env(args.env, args.algo, args.demo_episodes)
     space, where = read_space(args.env, args.space, args.algo)
     check_space(space, where, args.env, args.algo)
@@ -955,7 +956,22 @@ def plan(args: argparse.Namespace) -> TuneSpec:
         sampler_seed=args.sampler_seed,
         startup_trials=args.startup_trials,
         demos={},
+        preset=preset,
+        preset_file=str(args.preset) if args.preset is not None else None,
     )
+
+
+def read_given_preset(path: Path | None, env_id: str) -> dict[str, Any] | None:
+    """``--preset FILE`` (:func:`sb3_pwcq.presets.use_preset_file`), or None without it.
+
+    :raises UsageError: if it cannot be read or is not a preset
+    """
+    from sb3_pwcq.presets import use_preset_file
+
+    try:
+        return use_preset_file(path, env_id) if path is not None else None
+    except ValueError as error:
+        raise UsageError(f"--preset {error}") from None
 
 
 def run_workers(spec: TuneSpec, out: Path, workers: int) -> int:

@@ -250,7 +250,7 @@ def test_train_and_tune_name_the_same_twelve_learners(capsys) -> None:
 def test_an_env_whose_preset_has_no_search_space_names_the_fix(capsys, tmp_path) -> None:
     with pytest.raises(SystemExit, match=r"^2$"):
         main(["--env", "CartPole-v1", "--demo-episodes", "0", "--out", str(tmp_path)])
-    assert "has no preset, so no search space; pass --space FILE.toml" in capsys.readouterr().err
+    assert "has no preset, so no search space; pass --preset FILE.toml or --space FILE.toml" in capsys.readouterr().err
 
 
 def test_resuming_with_another_protocol_is_refused(tmp_path, fake, capsys) -> None:

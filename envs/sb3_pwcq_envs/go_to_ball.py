@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import constants as C
-from .actions import ACTION_NVEC, validate_action, validate_box
+from .actions import ACTION_NVEC, action_to_box, command_to_action, validate_action, validate_box
 from .exposure import ExposureMeter
 from .physics import Physics
 from .robot import OmniRobot
@@ -78,6 +78,11 @@ class OmniRobotGoToBallEnv(gym.Env):
 
     Physical constants and their reasons are in :mod:`sb3_pwcq_envs.constants`.
     """
+
+    #: the robot's own mappings (a robot of yours gives its own): a command ``(speed %, direction deg,
+    #: rotation %)`` to the nearest discrete action, and a discrete action to its continuous twin's box command
+    command_to_action = staticmethod(command_to_action)
+    action_to_box = staticmethod(action_to_box)
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / C.CONTROL_DT)}
 
