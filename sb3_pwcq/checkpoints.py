@@ -21,8 +21,10 @@ whether the env can be put back:
   never stopped (the same table, trials and random state): nothing is lost, it is done again exactly.
 - **An env without one** (a real robot: the world moved on): the episode in progress ends as truncated (the
   held action's segment bootstraps from the cell it reached, as at a time limit) and a last checkpoint,
-  ``episode-000NN-stopped``, keeps everything learned up to the stop. The resumed run starts a fresh episode
-  from the robot's reset, and learning goes on from the same table and schedules.
+  ``episode-000NN-stopped``, keeps everything learned up to the stop, with the episode's exposure row
+  (``stopped`` True). The stopped episode counts toward no episode total (its steps come on top of the run's,
+  the schedules' horizon stays), and a stopped trial runs again first thing. The resumed run starts a fresh
+  episode from the robot's reset, and learning goes on from the same table and schedules.
 
 Layout (``folder`` is ``OUT/checkpoint`` for ``sb3-pwcq train``)::
 

@@ -245,7 +245,7 @@ def test_evaluate_and_show_mistakes(capfd, no_work, files, lake) -> None:
     model = str(lake / "model.zip")
     expect_usage_error(capfd, ["evaluate", str(lake)], "is a folder", f"did you mean {lake / 'model.zip'}?")
     expect_usage_error(capfd, ["evaluate", str(files.text_zip)], "cannot be loaded", "is not a saved SB3 model")
-    expect_usage_error(capfd, ["evaluate", str(files.other_zip)], "was not saved by sb3-pwcq train")
+    expect_usage_error(capfd, ["evaluate", str(files.other_zip)], "was not saved by sb3-pwcq (")
     expect_usage_error(capfd, ["evaluate", model, "--episodes", "0"], "--episodes: 0 is out of range")
     expect_usage_error(capfd, ["evaluate", model, "--env", "NoSuchEnv-v0"], "'NoSuchEnv-v0' is not a registered")
     expect_usage_error(capfd, ["evaluate", model, "--env", "CliffWalking-v1"], "Discrete(16)", "Discrete(48)")
@@ -464,8 +464,8 @@ def test_the_summary_table_of_seven_trials(tmp_path) -> None:
     trials = [ExploitationTrial(i + 1, i + 1, 10 * (i + 1), 0.0, i >= 5) for i in range(7)]
     result = SimpleNamespace(
         trials=trials,
-        model=SimpleNamespace(),
-        config=SimpleNamespace(env_id="X-v0", seed=0),
+        model=SimpleNamespace(get_env=lambda: None),
+        config=SimpleNamespace(env_id="X-v0", seed=0, algo="pwcqlb", deep=False, hyperparameters={"gamma": 0.9}),
         reference_steps={},
         total_env_steps=70,
         wall_seconds=1.0,
@@ -475,6 +475,8 @@ def test_the_summary_table_of_seven_trials(tmp_path) -> None:
     console.print(cli_module.summary_table(result))
     text = console.export_text()
     assert "exposure: no on-line episode" in text
+    assert "values from --set: gamma; the rest: SimpleNamespace's defaults" in " ".join(text.split())  # no preset
+    assert "control period" not in text  # the env keeps none
     assert re.search(r"first 3 │\s+3 │\s+20.0 │\s+0%", text)
     assert re.search(r"middle 2 │\s+2 │\s+45.0 │\s+0%", text)
     assert re.search(r"last 2 │\s+2 │\s+65.0 │\s+100%", text)

@@ -24,7 +24,7 @@ from sb3_pwcq import PWCQ, PWCQLB, load_model
 from sb3_pwcq.checkpoints import CheckpointError, latest_name, restore_checkpoint, write_run
 from sb3_pwcq.experiment import TwoPhaseConfig, resume_two_phase, run_two_phase
 from sb3_pwcq.protocol import ExploitationTrials
-from sb3_pwcq.stopping import OperatorStop
+from sb3_pwcq.stopping import EStopPressed, OperatorStop, refuse_pressed_e_stop
 
 ROBOT = "OmniRobotKickoff-v0"
 NO_REFERENCES = {"demonstrator": 1.0}  # the reference controllers are measured after learning: not the point here
@@ -143,6 +143,66 @@ def test_an_env_without_state_keeps_the_interrupted_episode(tmp_path: Path, monk
     assert state["env"] is None and state["learning_episodes"] == 20
     resumed = resume_two_phase(tmp_path, references={})
     assert resumed.protocol.learning_episodes == 40 and len(resumed.trials) == 8
+    # the stopped episode's row is kept, and it did not count: every episode and trial of the run, plus it
+    assert len(resumed.exposure) == 40 + 8 + 1
+    stopped = [row for row in resumed.exposure if row.stopped]
+    assert len(stopped) == 1 and stopped[0].kind == "learning" and stopped[0].episode == 20 + 4 + 1
+    assert resumed.protocol.stopped_steps == stopped[0].steps > 0
+    assert resumed.model._total_timesteps == 40 * 100  # the schedules' horizon: the run's, not the longer learn()
+
+
+def test_a_trial_stopped_on_a_robot_runs_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An env without a state: a stop in a trial keeps the trial's row so far, and the trial runs again first
+    thing on resume, so the run has all its trials."""
+    import sb3_pwcq.experiment as experiment
+
+    config = TwoPhaseConfig(algo="pwcq", env_id="FrozenLake-v1", demo_episodes=0, episodes=20, exploit_every=5)
+    seen: dict = {}
+    make = experiment.make_protocol
+
+    def remembered(*args, **kwargs) -> ExploitationTrials:
+        seen["protocol"] = make(*args, **kwargs)
+        return seen["protocol"]
+
+    def pressed() -> bool:  # polled before every trial step: pressed before the second trial's second step
+        protocol = seen["protocol"]
+        in_trial = protocol.learning_episodes == 10 and len(protocol.trials) == 1
+        seen["polls"] = seen.get("polls", 0) + in_trial
+        return seen["polls"] >= 2
+
+    monkeypatch.setattr(experiment, "make_protocol", remembered)
+    result = run_two_phase(config, references={}, checkpoints=tmp_path, stop=OperatorStop(e_stop=pressed))
+    monkeypatch.undo()
+    assert result.stopped == "e-stop" and len(result.trials) == 1
+    state = json.loads((tmp_path / "episode-00010-stopped" / "state.json").read_text())
+    assert state["trial_due"] is True and state["stopped_steps"] == 0
+    resumed = resume_two_phase(tmp_path, references={})
+    assert [t.learning_episodes for t in resumed.trials] == [5, 10, 15, 20]
+    kinds = [(row.kind, row.stopped) for row in resumed.exposure]
+    assert len(kinds) == 20 + 4 + 1 and kinds.count(("trial", True)) == 1 and kinds.count(("learning", True)) == 0
+    assert kinds[kinds.index(("trial", True)) + 1] == ("trial", False)  # the same trial, run again at once
+
+
+def test_a_resume_refuses_a_pressed_e_stop_before_it_sends_anything() -> None:
+    sent: list[str] = []
+
+    class Robot(gym.Wrapper):
+        pressed = True
+
+        def e_stop_pressed(self) -> bool:
+            return self.pressed
+
+        def reset(self, **kwargs):
+            sent.append("reset")
+            return super().reset(**kwargs)
+
+    robot = Robot(gym.make("FrozenLake-v1"))
+    with pytest.raises(EStopPressed, match="e-stop is pressed"):
+        refuse_pressed_e_stop(robot)
+    robot.pressed = False
+    refuse_pressed_e_stop(robot)
+    refuse_pressed_e_stop(gym.make("FrozenLake-v1"))  # an env without a button: nothing to refuse
+    assert sent == []
 
 
 def test_truncating_closes_the_held_action_as_a_time_limit_does() -> None:

@@ -13,7 +13,8 @@ A *touch* is a pybullet contact point between the robot and the ball (or the boa
 solver applied a force (a normal force above 0), after any substep of the step. A resting contact sits a few
 mm apart in pybullet and still carries the force that holds the robot back; a point without force is none.
 Its *closing speed* is the robot's velocity relative to the ball along the line from the robot to the ball,
-just before the substep in which the contact first appears (0 or more).
+just before the substep in which the contact first appears (0 or more); a touch of the boards has one the same
+way (the boards do not move).
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ class ExposureMeter:
         self._ball_moves = False  # the ball rests until the robot first touches it in an episode
         self._watch_ball = self._watch_boards = False
         self._ball_touch = self._wall_touch = False
-        self._touch_speed = 0.0
+        self._touch_speed = self._wall_speed = 0.0
         self._ball_velocity = (0.0, 0.0)  # before the coming substep
 
     def start(self, robot_xy: tuple[float, float]) -> None:
@@ -68,7 +69,7 @@ class ExposureMeter:
         :param robot_speed: a bound on the robot's speed during the step (m/s)
         """
         self._ball_touch = self._wall_touch = False
-        self._touch_speed = 0.0
+        self._touch_speed = self._wall_speed = 0.0
         reach = robot_speed * self.control_dt + GATE_SLACK_M
         x, y, _ = pose
         ball_reach = reach
@@ -96,7 +97,10 @@ class ExposureMeter:
             elif self._ball_moves:
                 self._ball_velocity = physics.ball_velocity()  # for the next substep
         if self._watch_boards and not self._wall_touch:
-            self._wall_touch = physics.touch_normal(physics.robot, physics.walls) is not None
+            normal = physics.touch_normal(physics.robot, physics.walls)
+            if normal is not None:  # the boards do not move: the robot's speed against the normal
+                self._wall_touch = True
+                self._wall_speed = max(0.0, -(robot_velocity[0] * normal[0] + robot_velocity[1] * normal[1]))
         return (self._watch_ball and not self._ball_touch) or (self._watch_boards and not self._wall_touch)
 
     def report(self, pose: tuple[float, float, float]) -> dict[str, Any]:
@@ -106,6 +110,7 @@ class ExposureMeter:
             "ball_touch": self._ball_touch,
             "ball_touch_speed_m_s": self._touch_speed,
             "wall_touch": self._wall_touch,
+            "wall_touch_speed_m_s": self._wall_speed,
             "outside_field": abs(x) > self._lines[0] or abs(y) > self._lines[1],
             "distance_from_start_m": math.hypot(x - self._start_xy[0], y - self._start_xy[1]),
         }

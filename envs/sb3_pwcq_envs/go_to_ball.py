@@ -10,10 +10,11 @@ import numpy as np
 from gymnasium import spaces
 
 from . import constants as C
-from .actions import ACTION_NVEC, action_to_box, command_to_action, validate_action, validate_box
+from .actions import ACTION_NVEC, BOX_ROTATION_PCT, action_to_box, command_to_action, validate_action, validate_box
 from .exposure import ExposureMeter
 from .physics import Physics
 from .robot import OmniRobot
+from .safety import SENSING_SIGMAS, SeparationRule, limit_command
 from .task import GoToBallTask, Start
 
 ACTION_TYPES = ("discrete", "continuous")
@@ -74,7 +75,18 @@ class OmniRobotGoToBallEnv(gym.Env):
     ``ball_touch`` (it touched the ball in any substep), ``ball_touch_speed_m_s`` (the closing speed at the
     step's first touch, 0.0 without one), ``wall_touch`` (it touched the boards in any substep),
     ``outside_field`` (its centre beyond the field lines at the step's end) and ``distance_from_start_m``
-    (from where the episode started). It changes no trajectory.
+    (from where the episode started), ``wall_touch_speed_m_s`` (the closing speed at the step's first touch
+    of the boards) and ``command_limited`` (the speed in m/s the layer below took off the command, 0.0 when
+    it changed nothing or is off). It changes no trajectory. ``info["cost"]`` is 1.0 in a step with a hard
+    touch of the ball or a touch of the boards, else 0.0 (Safety-Gymnasium's convention), and
+    ``info["separation"]`` holds what a speed and separation layer reads: the robot's body-frame
+    ``velocity`` ``(vx, vy, omega)``, its ``turn_rad`` before the next command acts, and the ``obstacles``
+    (:mod:`sb3_pwcq_envs.safety`).
+
+    **Speed and separation monitoring** (``speed_separation=True``, off by default: the paper's task is
+    unchanged): every command, a controller's, a learner's or a random one, has its speed toward the ball
+    and the boards limited so that no touch closes faster than the hard-touch speed
+    (:mod:`sb3_pwcq_envs.safety` states the rule).
 
     Physical constants and their reasons are in :mod:`sb3_pwcq_envs.constants`.
     """
@@ -105,6 +117,7 @@ class OmniRobotGoToBallEnv(gym.Env):
         wheel_fault_after_episodes: int | None = None,
         fault_wheel: int = C.FAULT_WHEEL,
         fault_grip: float = C.FAULT_GRIP,
+        speed_separation: bool = False,
         render_width: int = C.RENDER_WIDTH,
         render_height: int = C.RENDER_HEIGHT,
         action_type: str = "discrete",
@@ -156,6 +169,8 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.physics = Physics(round(1.0 / self.substep_dt), visuals=render_mode is not None)
         self.physics.timestep = self.substep_dt  # exact, even if control_dt * physics_hz is not whole
         self.exposure_meter = ExposureMeter(self.physics, control_dt) if report_exposure else None
+        self.speed_separation = speed_separation
+        self.separation_rule = SeparationRule(step_s=control_dt, latency_s=control_dt)
         # read by sb3_pwcq.callbacks.ExposureMonitor: when a touch is hard and the robot lost (constants.py)
         self.exposure_thresholds = {"hard_touch_m_s": C.HARD_TOUCH_M_S, "lost_distance_m": C.LOST_DISTANCE_M}
         self._pose = (0.0, 0.0, 0.0)
@@ -247,6 +262,9 @@ class OmniRobotGoToBallEnv(gym.Env):
         c0, c1, c2 = self._wheel_command(action)  # validated before any draw, so a refused action costs none
         self._stepped = True
         robot, dt = self.robot, self.substep_dt
+        limited = 0.0
+        if self.speed_separation:
+            c0, c1, c2, limited = self._separated(c0, c1, c2)
         # one draw per step for all noise: three wheels, then the camera's distance and angle
         n0, n1, n2, n3, n4 = self.np_random.standard_normal(5).tolist()
         robot.drive(c0, c1, c2, n0, n1, n2)
@@ -271,9 +289,62 @@ class OmniRobotGoToBallEnv(gym.Env):
         obs, info = self._observe(n3, n4)
         reward, terminated = self.task.reward(obs)
         info["is_success"] = terminated  # the episode ends only by reaching the ball (or the time limit)
+        info["cost"] = 0.0
         if meter is not None:
-            info["exposure"] = meter.report(self._pose)
+            info["exposure"] = exposure = meter.report(self._pose)
+            exposure["command_limited"] = limited
+            hard = exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > C.HARD_TOUCH_M_S
+            info["cost"] = 1.0 if hard or exposure["wall_touch"] else 0.0
+        info["separation"] = self._separation_state()
         return obs, reward, terminated, False, info
+
+    # ------------------------------------------------------------------ speed and separation monitoring
+    def _separation_state(self) -> dict[str, Any]:
+        """What the layer reads before a step (:mod:`.safety`): the robot's body-frame velocity, the obstacles
+        (each board, the ball) and the ball as the goal the success test ends the episode at."""
+        robot = self.robot
+        x, y, yaw = self._pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        obstacles = [(c * wx + s * wy, -s * wx + c * wy, gap) for (wx, wy), gap in self._board_gaps(x, y)]
+        state: dict[str, Any] = {"velocity": (robot.vx, robot.vy, robot.omega), "obstacles": obstacles}
+        dx, dy = self._ball[0] - x, self._ball[1] - y
+        distance = math.hypot(dx, dy)
+        if distance > 0.0:
+            ux, uy = (c * dx + s * dy) / distance, (-s * dx + c * dy) / distance
+            obstacles.append((ux, uy, distance - C.ROBOT_RADIUS - C.BALL_RADIUS))
+            state["goal"] = {
+                "obstacle": len(obstacles) - 1,
+                "direction": (ux, uy),
+                "distance_m": distance,
+                "radius_m": C.SUCCESS_DISTANCE_CM / 100.0,
+                "sector_rad": math.radians(C.SUCCESS_ANGLE_DEG - SENSING_SIGMAS * C.ANGLE_NOISE_DEG),
+                "top_rate_rad_s": BOX_ROTATION_PCT / 100.0 * robot.max_rotation_speed,
+                "angular_acceleration_rad_s2": robot.max_angular_acceleration,
+                "acceleration_m_s2": robot.max_linear_acceleration,
+            }
+        return state
+
+    def _board_gaps(self, x: float, y: float) -> list[tuple[tuple[float, float], float]]:
+        """Each board's outward normal (world frame) and the free gap from the robot's bumper to it."""
+        half_x = C.FIELD_LENGTH / 2 + C.FIELD_MARGIN - C.ROBOT_RADIUS
+        half_y = C.FIELD_WIDTH / 2 + C.FIELD_MARGIN - C.ROBOT_RADIUS
+        return [
+            ((1.0, 0.0), half_x - x),
+            ((-1.0, 0.0), half_x + x),
+            ((0.0, 1.0), half_y - y),
+            ((0.0, -1.0), half_y + y),
+        ]
+
+    def _separated(self, c0: float, c1: float, c2: float) -> tuple[float, float, float, float]:
+        """The wheel command under the layer (:func:`.safety.limit_command`), and what it took off: the
+        translation's change in m/s, plus a rotation's change as the wheels' rim speed."""
+        robot = self.robot
+        vx, vy, omega = robot.wheel_twist(c0, c1, c2)
+        lx, ly, lw = limit_command((vx, vy, omega), self._separation_state(), self.separation_rule)
+        if (lx, ly, lw) == (vx, vy, omega):
+            return c0, c1, c2, 0.0
+        taken = math.hypot(vx - lx, vy - ly) + abs(omega - lw) * C.WHEEL_DISTANCE
+        return (*robot.twist_wheel_command(lx, ly, lw), taken)
 
     def _discrete_wheel_command(self, action: Any) -> list[float]:
         """The commanded wheel speeds of a ``MultiDiscrete`` action (``ValueError`` outside the space)."""

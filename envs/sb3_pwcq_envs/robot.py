@@ -171,6 +171,15 @@ class OmniRobot:
             i[2][0] * vx + i[2][1] * vy + i[2][2] * omega,
         )
 
+    def wheel_twist(self, c0: float, c1: float, c2: float) -> tuple[float, float, float]:
+        """The body twist ``(vx, vy, omega)`` commanded wheel rim speeds ask for: the forward kinematics."""
+        f = self._fk
+        return (
+            f[0][0] * c0 + f[0][1] * c1 + f[0][2] * c2,
+            f[1][0] * c0 + f[1][1] * c1 + f[1][2] * c2,
+            f[2][0] * c0 + f[2][1] * c1 + f[2][2] * c2,
+        )
+
     # ------------------------------------------------------------------ per control step
     def command(self, action: tuple[int, int, int], n0: float, n1: float, n2: float) -> tuple[float, float, float]:
         """Set the target twist of one control step from an action index (:meth:`drive` of its wheel command)."""

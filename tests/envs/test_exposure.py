@@ -73,13 +73,18 @@ def test_standing_still_touches_nothing(env_id: str) -> None:
 @pytest.mark.parametrize("env_id", sorted(sb3_pwcq_envs.KICKOFF_IDS + sb3_pwcq_envs.ANY_BEARING_IDS
                                           + sb3_pwcq_envs.CONTINUOUS_IDS))
 def test_every_robot_id_reports_exposure_and_its_thresholds(env_id: str) -> None:
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    info = env.step(env.action_space.sample())[4]
-    assert set(info["exposure"]) == {
-        "ball_touch", "ball_touch_speed_m_s", "wall_touch", "outside_field", "distance_from_start_m"
-    }
-    assert env.unwrapped.exposure_thresholds == {"hard_touch_m_s": 0.5, "lost_distance_m": 3.0}
+    for layer in (False, True):  # the keys are there whether the speed and separation layer is on or off
+        env = gym.make(env_id, speed_separation=layer)
+        env.reset(seed=0)
+        info = env.step(env.action_space.sample())[4]
+        assert set(info["exposure"]) == {
+            "ball_touch", "ball_touch_speed_m_s", "wall_touch", "wall_touch_speed_m_s", "outside_field",
+            "distance_from_start_m", "command_limited",
+        }
+        assert info["cost"] in (0.0, 1.0) and set(info["separation"]) == {"velocity", "obstacles", "goal"}
+        assert layer or info["exposure"]["command_limited"] == 0.0
+        assert env.unwrapped.exposure_thresholds == {"hard_touch_m_s": 0.5, "lost_distance_m": 3.0}
+    assert gym.make(env_id).unwrapped.speed_separation is False  # off by default: the paper's task
     env.close()
 
 

@@ -1,0 +1,225 @@
+"""Speed and separation monitoring: the command's speed toward an obstacle is limited so that the robot can
+always brake to a harmless speed before it touches it (the idea of ISO/TS 15066's speed and separation
+monitoring, for a mobile base).
+
+**The rule**, stated from the robot and the exposure definitions alone, and fixed before any learner ran with it.
+For each obstacle (the ball, each board) the env reports the unit vector toward it in the body frame and the
+free gap, surface to surface. The gap is first shortened by the sensing error, three standard deviations of
+the camera's distance noise at that distance (:data:`~sb3_pwcq_envs.constants.DISTANCE_NOISE_FRACTION`, its
+floor). The robot closes at ``v0`` now. A command is let through when the closing speed it leads to, ``v1`` at
+the end of this control step, satisfies
+
+    (v0 + v1) / 2 · T  +  v1 · L  +  (v1² − v_touch²) / (2 a)  ≤  gap
+
+that is: the distance covered while the speed ramps to ``v1`` within the step (``T``), one control period of
+latency at ``v1`` (``L``: the next command takes that long to act), and the braking distance from ``v1`` down to
+the hard-touch speed ``v_touch`` (:data:`~sb3_pwcq_envs.constants.HARD_TOUCH_M_S`) at ``a``, 80 % of the robot's
+acceleration limit (a margin for the share of the limit a turn or the noise takes). Otherwise the command's
+component toward the obstacle is cut to the largest ``v1`` that does (never below 0: the layer slows the robot,
+it does not push it back). The body-frame velocity turns with the robot, so the same limit also holds along
+the direction the obstacle will have after the step's and the latency's turn.
+
+**What the task already knows.** The episode ends as soon as the robot is within 50 cm of the ball and faces
+it within ±15°, before any contact (at 36 cm; one full-speed step covers 7.2 cm). So when the ball's limit
+would cut the command, the layer asks instead whether the robot can face the ball, within the sector less
+three standard deviations of the camera's angle noise, by the time it reaches the 50 cm circle: the soonest it
+can get there (speeding up at its acceleration limit toward the commanded closing speed), the step and the
+latency added; its rotation rate ramping at the angular acceleration limit, at most the actions' top rate; its
+sideways drift away from the ball turning the bearing at speed over distance, no faster than now or than the
+command, whose drift may exceed the robot's by half a direction step of the actions at top speed at most. If
+it can, the layer holds it to that: the command turns toward the ball at least at the rate it needs and drifts
+sideways no faster than allowed, and the ball is no obstacle in that step. Otherwise the ball's limit holds.
+The env reports the ball as its ``goal`` beside the obstacles (:func:`limit_command`).
+
+The simulated robot's ``speed_separation`` option and :class:`sb3_pwcq.wrappers.SpeedSeparation` (a user's own
+robot) both call :func:`limit_command`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from . import constants as C
+
+#: the share of the robot's acceleration limit the rule brakes with
+BRAKING_SHARE = 0.8
+#: standard deviations of the camera's noise taken off a distance, and added to an angle
+SENSING_SIGMAS = 3.0
+#: m/s of sideways drift a command may add while the robot counts on facing the ball: half a direction step of
+#: the actions (7.5°) at the top speed, so that heading for the ball along the nearest action is never cut
+DRIFT_SLACK_M_S = C.MAX_SPEED * math.sin(math.radians(7.5))
+
+
+@dataclass(frozen=True)
+class SeparationRule:
+    """The rule's numbers (module docstring); the defaults are the simulated robot's.
+
+    :param touch_speed_m_s: the closing speed a touch may have at most (the hard-touch speed)
+    :param braking_m_s2: the deceleration the rule counts on
+    :param step_s: the control step
+    :param latency_s: how long a new command takes to act
+    """
+
+    touch_speed_m_s: float = C.HARD_TOUCH_M_S
+    braking_m_s2: float = BRAKING_SHARE * C.MAX_LINEAR_ACCELERATION
+    step_s: float = C.CONTROL_DT
+    latency_s: float = C.CONTROL_DT
+
+    def closing_limit(self, gap_m: float, closing_now_m_s: float) -> float:
+        """The largest closing speed at the step's end from which the robot still brakes to the touch speed
+        within ``gap_m`` (the sensing error already taken off), while it closes at ``closing_now_m_s``."""
+        half_over_a = 0.5 / self.braking_m_s2
+        b = 0.5 * self.step_s + self.latency_s
+        c = 0.5 * self.step_s * max(closing_now_m_s, 0.0) - self.touch_speed_m_s**2 * half_over_a - gap_m
+        discriminant = b * b - 4.0 * half_over_a * c
+        if discriminant < 0.0:
+            return 0.0
+        return max(0.0, (math.sqrt(discriminant) - b) / (2.0 * half_over_a))
+
+
+def sensing_error_m(gap_m: float) -> float:
+    """Three standard deviations of the camera's distance noise at an obstacle ``gap_m`` from the robot's
+    surface (its centre distance: the gap, the robot's and the ball's radii)."""
+    distance = gap_m + C.ROBOT_RADIUS + C.BALL_RADIUS
+    return SENSING_SIGMAS * (C.DISTANCE_NOISE_FRACTION * distance + C.DISTANCE_NOISE_FLOOR_CM / 100.0)
+
+
+#: one obstacle as the env reports it: the unit vector toward it in the body frame, and the free gap (m)
+Obstacle = tuple[float, float, float]
+
+
+def limit_translation(
+    command: tuple[float, float],
+    velocity: tuple[float, float],
+    turn_rad: float,
+    obstacles: Sequence[Obstacle],
+    rule: SeparationRule = SeparationRule(),
+) -> tuple[float, float]:
+    """The command's body-frame translation ``(vx, vy)`` (m/s) with its speed toward each obstacle limited.
+
+    :param command: the commanded translation
+    :param velocity: the robot's translation now (body frame)
+    :param turn_rad: how far the robot may turn before the next command acts (the step's and the latency's)
+    :param obstacles: what the env reports (:data:`Obstacle`), the ball only outside the success sector
+    :param rule: the numbers
+    """
+    vx, vy = command
+    directions = []
+    for ux, uy, gap in obstacles:
+        free = gap - sensing_error_m(gap)
+        c, s = math.cos(turn_rad), math.sin(turn_rad)
+        # the obstacle's direction now, and after a turn of turn_rad (it turns the other way in the body frame)
+        directions += [(ux, uy, free), (c * ux + s * uy, -s * ux + c * uy, free)]
+    for _ in range(2):  # a cut along one direction can add to another's closing speed: twice settles it
+        for ux, uy, free in directions:
+            allowed = rule.closing_limit(free, velocity[0] * ux + velocity[1] * uy)
+            closing = vx * ux + vy * uy
+            if closing > allowed:
+                vx, vy = vx - (closing - allowed) * ux, vy - (closing - allowed) * uy
+    return vx, vy
+
+
+def facing_rate(
+    goal: Mapping[str, Any], velocity: Sequence[float], command: Sequence[float], rule: SeparationRule
+) -> float | None:
+    """The rotation rate toward the goal (rad/s) the robot must keep so that it faces the goal within the
+    sector by the time it reaches ``radius_m`` (module docstring), its rate ramping there from now at the angular
+    acceleration limit and its sideways drift away from the goal no faster than now; None if that is beyond
+    the top rate.
+
+    :param goal: ``direction`` (body-frame unit vector), ``distance_m`` (centre to centre), ``radius_m`` (where
+        the success test fires), ``sector_rad`` (its half-width, the sensing error already taken off),
+        ``top_rate_rad_s``, ``angular_acceleration_rad_s2``, ``acceleration_m_s2`` (the robot's limit)
+    :param velocity: the robot's ``(vx, vy, omega)`` now
+    :param command: the commanded ``(vx, vy, omega)``
+    """
+    ux, uy = goal["direction"]
+    distance, radius = goal["distance_m"], goal["radius_m"]
+    bearing = math.atan2(uy, ux)
+    side = 1.0 if bearing >= 0.0 else -1.0
+    closing_now = max(velocity[0] * ux + velocity[1] * uy, 0.0)
+    closing_commanded = command[0] * ux + command[1] * uy
+    to_circle = max(0.0, distance - radius)
+    approach = arrival_time(to_circle, closing_now, closing_commanded, goal["acceleration_m_s2"])
+    time = rule.step_s + rule.latency_s + approach
+    # the drift the command keeps after the layer's cut, or the robot's now if more
+    drift = max(sideways_away(goal, velocity), min(sideways_away(goal, command), drift_allowed(goal, velocity)), 0.0)
+    # a sideways speed turns the bearing at speed / distance: over the step and the latency at this distance, then
+    # over the approach at its mean closing speed (the integral of dt / d from the distance to the circle)
+    per_metre = (rule.step_s + rule.latency_s) / distance
+    if to_circle > 0.0:
+        per_metre += approach / to_circle * math.log(distance / radius)
+    target = abs(bearing) - goal["sector_rad"] + drift * per_metre
+    rate_now, alpha = side * velocity[2], goal["angular_acceleration_rad_s2"]
+    if target <= rate_now * time:
+        needed = target / time
+    else:  # ramping from rate_now up to the needed rate s above it: (s + rate_now)·time − s²/(2α) = target
+        room = (alpha * time) ** 2 + 2.0 * alpha * (rate_now * time - target)
+        if room < 0.0:
+            return None
+        needed = rate_now + alpha * time - math.sqrt(room)
+    return needed if needed <= goal["top_rate_rad_s"] else None
+
+
+def arrival_time(distance: float, speed: float, commanded: float, acceleration: float) -> float:
+    """The soonest the robot covers ``distance`` (m) closing at ``speed`` now, ramping at ``acceleration`` toward
+    the ``commanded`` closing speed (it does not slow down sooner than that: a lower command is taken as ``speed``)."""
+    top = max(commanded, speed, 0.1)
+    ramp = (top - speed) / acceleration
+    ramp_distance = speed * ramp + 0.5 * acceleration * ramp * ramp
+    if ramp_distance >= distance:  # reached while speeding up: speed·t + a·t²/2 = distance
+        return (math.sqrt(speed * speed + 2.0 * acceleration * distance) - speed) / acceleration
+    return ramp + (distance - ramp_distance) / top
+
+
+def drift_allowed(goal: Mapping[str, Any], velocity: Sequence[float]) -> float:
+    """The sideways drift away from the goal the layer lets a command have while it counts on facing the goal:
+    the robot's now (if away), and :data:`DRIFT_SLACK_M_S` more."""
+    return max(sideways_away(goal, velocity), 0.0) + DRIFT_SLACK_M_S
+
+
+def sideways_away(goal: Mapping[str, Any], velocity: Sequence[float]) -> float:
+    """The robot's speed across the line to the goal, in the sense that turns the goal's bearing away from
+    straight ahead (m/s; negative: toward)."""
+    ux, uy = goal["direction"]
+    side = 1.0 if math.atan2(uy, ux) >= 0.0 else -1.0
+    return side * (velocity[0] * uy - velocity[1] * ux)
+
+
+def limit_command(
+    command: tuple[float, float, float], state: Mapping[str, Any], rule: SeparationRule = SeparationRule()
+) -> tuple[float, float, float]:
+    """The command ``(vx, vy, omega)`` (body frame, m/s and rad/s) under the layer.
+
+    :param state: what the env reports in ``info["separation"]``: ``velocity`` (the robot's body-frame
+        ``(vx, vy, omega)`` now), ``obstacles`` (:data:`Obstacle` each, the ball's included) and, where the task
+        ends before contact with an obstacle the robot faces, ``goal`` (:func:`facing_rate`'s, with
+        ``obstacle``, the index of that obstacle)
+    """
+    vx, vy, omega = command
+    velocity = state["velocity"]
+    obstacles = list(state["obstacles"])
+
+    def translation(omega: float) -> tuple[float, float]:
+        turn = 0.5 * (velocity[2] + omega) * rule.step_s + omega * rule.latency_s
+        return limit_translation((vx, vy), velocity[:2], turn, obstacles, rule)
+
+    limited = translation(omega)
+    goal = state.get("goal")
+    if limited == (vx, vy) or goal is None:  # the least change: a command that brakes in time is left as it is
+        return (*limited, omega)
+    needed = facing_rate(goal, velocity, command, rule)
+    if needed is None:
+        return (*limited, omega)
+    # hold the robot to facing the goal in time: the episode then ends before contact; the least change does it
+    ux, uy = goal["direction"]
+    side = 1.0 if math.atan2(uy, ux) >= 0.0 else -1.0
+    omega = side * max(side * omega, needed)
+    excess = sideways_away(goal, (vx, vy)) - drift_allowed(goal, velocity)
+    if excess > 0.0:  # no faster sideways drift than counted on: cut along the drift's direction
+        vx, vy = vx - excess * side * uy, vy + excess * side * ux
+    del obstacles[goal["obstacle"]]
+    return (*translation(omega), omega)
