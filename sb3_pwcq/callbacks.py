@@ -222,6 +222,8 @@ class ExposureMonitor(BaseCallback):
             "wall_touch_steps": sum(r.wall_touch_steps for r in rows),
             "outside_steps": sum(r.outside_steps for r in rows),
             "lost_steps": sum(r.lost_steps for r in rows),
+            "limited_steps": sum(r.limited_steps for r in rows),
+            "cost": sum(r.cost for r in rows),
         }
         for key, value in totals.items():
             self.logger.record(f"exposure/{kind}/{key}", value)

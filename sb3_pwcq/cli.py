@@ -1141,6 +1141,11 @@ def check_reproduce(args: argparse.Namespace) -> None:
     envs = check_grid_values(args)
     for env_id in envs if args.preset is not None else ():
         read_checked_preset(args.preset, env_id)
+    if not isinstance(args.env_kwargs, dict):
+        example = '{"speed_separation": true}'
+        raise UsageError(f"--env-kwargs {json.dumps(args.env_kwargs)}: give a JSON object, e.g. '{example}'.")
+    for env_id in envs:
+        check_env_kwargs(env_id, args.env_kwargs)
     check_backend(args)
     check_grid_runs(args, envs)
     check_out_dir(args.out)
@@ -1178,6 +1183,7 @@ def check_grid_runs(args: argparse.Namespace, envs: list[str]) -> None:
     from sb3_pwcq.reproduce import ABLATIONS
 
     common = {"demo_episodes": args.demo_episodes, "episodes": args.episodes, "exploit_every": args.exploit_every}
+    common["env_kwargs"] = getattr(args, "env_kwargs", {}) or {}
     for env_id in envs:
         check_demonstrator(env_id, args.demo_episodes)
         for algo in args.algos:

@@ -58,6 +58,9 @@ class EpisodeExposure:
     max_distance_m: float  #: the farthest from the start at a step's end
     env_steps: int  #: on-line env steps so far, learning and trials, this episode's included
     stopped: bool = False  #: an operator stopped it (on a robot, whose episode is kept, not run again)
+    limited_steps: int = 0  #: steps whose command a speed and separation layer limited (``command_limited`` > 0)
+    cost: float = 0.0  #: steps with a hard touch or a board contact (Safety-Gymnasium's ``cost``, summed)
+    max_wall_touch_speed_m_s: float = 0.0  #: the fastest closing speed of the episode's touches of the boards
 
     def as_row(self) -> dict[str, Any]:
         return asdict(self)
@@ -73,7 +76,8 @@ class EpisodeCounter:
         self.thresholds = thresholds
         self.steps = self.ball_touches = self.hard_touches = 0
         self.wall_touch_steps = self.outside_steps = self.lost_steps = 0
-        self.max_touch_speed = self.max_distance = 0.0
+        self.max_touch_speed = self.max_distance = self.max_wall_speed = 0.0
+        self.limited_steps, self.cost = 0, 0.0
         self._touching = False
 
     def add(self, exposure: Mapping[str, Any]) -> None:
@@ -84,7 +88,11 @@ class EpisodeCounter:
         self._touching = touch
         self.hard_touches += touch and speed > self.thresholds.hard_touch_m_s
         self.max_touch_speed = max(self.max_touch_speed, speed if touch else 0.0)
-        self.wall_touch_steps += bool(exposure["wall_touch"])
+        wall = bool(exposure["wall_touch"])
+        self.wall_touch_steps += wall
+        self.cost += float(wall or (touch and speed > self.thresholds.hard_touch_m_s))
+        self.max_wall_speed = max(self.max_wall_speed, float(exposure.get("wall_touch_speed_m_s", 0.0)))
+        self.limited_steps += float(exposure.get("command_limited", 0.0)) > 0.0
         outside, distance = bool(exposure["outside_field"]), float(exposure["distance_from_start_m"])
         self.outside_steps += outside
         self.lost_steps += outside or distance > self.thresholds.lost_distance_m
@@ -109,6 +117,9 @@ class EpisodeCounter:
             max_distance_m=round(self.max_distance, 4),
             env_steps=env_steps,
             stopped=stopped,
+            limited_steps=self.limited_steps,
+            cost=self.cost,
+            max_wall_touch_speed_m_s=round(self.max_wall_speed, 4),
         )
 
 
@@ -149,7 +160,10 @@ def row_from_dict(row: Mapping[str, Any]) -> EpisodeExposure:
         lost_steps=int(row["lost_steps"]),
         max_distance_m=float(row["max_distance_m"]),
         env_steps=int(row["env_steps"]),
-        stopped=bool(flag(row.get("stopped", False))),  # files written before the column: none was
+        stopped=bool(flag(row.get("stopped", False))),  # files written before these columns: none was
+        limited_steps=int(row.get("limited_steps", 0)),
+        cost=float(row.get("cost", 0.0)),
+        max_wall_touch_speed_m_s=float(row.get("max_wall_touch_speed_m_s", 0.0)),
     )
 
 

@@ -118,9 +118,12 @@ def prepare_job(job: dict[str, Any]) -> dict[str, float] | int:
     ``job["path"]``; returns its steps)."""
     if job.get("preset"):
         register_preset(job["env"], job["preset"], job["preset_file"])
+    env_kwargs = job.get("env_kwargs", {})
     if job["kind"] == "references":
-        return reference_steps(job["env"], n_episodes=job["episodes"])
-    config = TwoPhaseConfig(env_id=job["env"], seed=job["seed"], demo_episodes=job["demo_episodes"])
+        return reference_steps(job["env"], n_episodes=job["episodes"], **env_kwargs)
+    config = TwoPhaseConfig(
+        env_id=job["env"], seed=job["seed"], demo_episodes=job["demo_episodes"], env_kwargs=env_kwargs
+    )
     demos = record_demonstrations(config)
     with replacing(Path(job["path"]), ".partial.npz") as temporary:  # .npz: savez would append it
         demos.save(temporary)
@@ -184,6 +187,8 @@ def changes_the_preset(ablation: dict[str, Any], algo: str, env: str) -> bool:
 
 def build_jobs(args: argparse.Namespace, demo_paths: dict[tuple[str, int], str], references: dict) -> list[dict]:
     common = {"demo_episodes": args.demo_episodes, "episodes": args.episodes, "exploit_every": args.exploit_every}
+    if args.env_kwargs:  # only then: the committed grids' jobs and records stay as they were
+        common["env_kwargs"] = args.env_kwargs
     runs = [(algo, algo, env, {}) for env in args.envs for algo in args.algos]
     if args.ablations:
         env = args.envs[0]
@@ -206,8 +211,11 @@ TRIAL_FIELDS = list(ExploitationTrial.__dataclass_fields__)
 
 
 def run_key(job: Job) -> str:
-    """A run's name in ``OUT``: ``<name>-<env>-s<seed>``."""
-    return f"{job['name']}-{job['config']['env_id']}-s{job['config']['seed']}"
+    """A run's name in ``OUT``: ``<name>-<env>-s<seed>``, its env's keyword arguments after the env if any
+    (``pwcqlb-OmniRobotKickoff-v0+speed_separation=true-s0``)."""
+    config = job["config"]
+    kwargs = "".join(f"+{key}={json.dumps(value)}" for key, value in sorted(config.get("env_kwargs", {}).items()))
+    return f"{job['name']}-{config['env_id']}{kwargs}-s{config['seed']}"
 
 
 def run_identity(job: Job) -> dict[str, Any]:
@@ -276,6 +284,11 @@ def given_preset(args: argparse.Namespace, env: str) -> dict[str, Any]:
     if not getattr(args, "preset_tables", None):
         return {}
     return {"preset": args.preset_tables[env], "preset_file": str(args.preset)}
+
+
+def with_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """A preparation job's ``env_kwargs`` (``--env-kwargs``: the recordings and references made under them)."""
+    return {"env_kwargs": args.env_kwargs} if getattr(args, "env_kwargs", None) else {}
 
 
 def prepare_key(job: Job) -> str:
@@ -629,6 +642,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--preset", type=Path, metavar="FILE", help="a preset (TOML) for every id of --envs, instead of the shipped"
     )
+    parser.add_argument(
+        "--env-kwargs",
+        type=json.loads,
+        default={},
+        help="JSON keyword arguments of every env, e.g. '{\"speed_separation\": true}' (in every run's key)",
+    )
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument(
         "--bootstrap-reps", type=int, default=stats.REPS, help="bootstrap replications per confidence interval"
@@ -646,6 +665,7 @@ def prepare(grid: Grid, args: argparse.Namespace, demo_paths: dict[tuple[str, in
             "env": env,
             "episodes": args.reference_episodes,
             **given_preset(args, env),
+            **with_env_kwargs(args),
         }
         for env in args.envs
     }
@@ -658,6 +678,7 @@ def prepare(grid: Grid, args: argparse.Namespace, demo_paths: dict[tuple[str, in
                 "demo_episodes": args.demo_episodes,
                 "path": path,
                 **given_preset(args, env),
+                **with_env_kwargs(args),
             }
     results = PrepareStore(args.out).map(grid, prepare_job, list(jobs.values()), "references, demos")
     failures = [result for result in results if isinstance(result, JobFailure)]

@@ -822,6 +822,7 @@ def report(study: optuna.Study, spec: TuneSpec, out: Path) -> str | None:
         how = (
             f"put these lines in the preset and run sb3-pwcq reproduce --algos {protocol.algo} --envs "
             f"{protocol.env_id} --seeds {reported} --no-ablations"
+            + (f" --preset {shlex.quote(spec.preset_file)}" if spec.preset_file else "")
         )
     else:  # a deep learner's values go to train as they are: the list's search space over SB3's defaults
         best = hyperparameters_of(study.best_trial, spec.space)

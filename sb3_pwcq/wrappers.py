@@ -18,7 +18,8 @@
 
 One more is for any learner on a real machine: :class:`ControlPeriod` keeps a fixed control period on the wall
 clock, reports each step's measured period in ``info["step_duration_s"]`` and counts the missed deadlines
-(:class:`sb3_pwcq.callbacks.ControlPeriodLogger` logs them).
+(:class:`sb3_pwcq.callbacks.ControlPeriodLogger` logs them); :class:`SpeedSeparation` limits a velocity
+command's speed toward the obstacles, as the simulated robot's ``speed_separation`` option does.
 """
 
 from __future__ import annotations
@@ -338,3 +339,88 @@ def _is_seconds(value: Any) -> bool:
         and not isinstance(value, bool)
         and math.isfinite(value)
     )
+
+
+class SpeedSeparation(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Speed and separation monitoring for a robot of your own that takes velocity commands: each ``Box``
+    command ``(vx, vy, omega)`` has its speed toward every obstacle limited so that the robot can always brake
+    to the hard-touch speed before it touches it, by the rule the simulated robot's ``speed_separation`` option
+    applies (:mod:`sb3_pwcq_envs.safety`, the same code).
+
+    The env reports what the rule reads in ``info["separation"]``, after ``reset()`` and every step, from its
+    own sensors:
+
+    - ``velocity``: the robot's body-frame ``(vx, vy, omega)`` now (m/s, rad/s; x ahead, y to the left);
+    - ``obstacles``: one ``(ux, uy, gap_m)`` per obstacle, the unit vector toward it in the body frame and the
+      free gap, bumper to obstacle (m); the rule takes the camera's distance error off each gap;
+    - ``goal`` (optional): where the task ends before a contact with one of the obstacles, as
+      :func:`sb3_pwcq_envs.safety.facing_rate` describes (the simulated robot's: the ball within ±15° and
+      50 cm).
+
+    The command the env gets is the limited one; ``info["exposure"]["command_limited"]`` (or, without
+    exposure keys, ``info["command_limited"]``) is the speed in m/s the layer took off
+    (:func:`sb3_pwcq_envs.safety.speed_taken`).
+
+    :param env: a gymnasium env with a ``Box(-1, 1, (3,))`` action of body-frame velocity fractions
+    :param max_speed_m_s: the translation speed of a command 1.0 (the simulated robot's: 1.8)
+    :param max_rotation_rad_s: the rotation rate of a command 1.0 (the simulated robot's: 0.94)
+    :param radius_m: the robot's radius (a turn the layer changed counts at its rim in ``command_limited``)
+    :param rule: the rule's numbers (default: the simulated robot's hard-touch speed, braking and 40 ms)
+    :raises ValueError: if the action space is not such a ``Box``
+    """
+
+    def __init__(
+        self, env: gym.Env, max_speed_m_s: float, max_rotation_rad_s: float, radius_m: float = 0.25, rule: Any = None
+    ) -> None:
+        from sb3_pwcq_envs.safety import SeparationRule
+
+        gym.utils.RecordConstructorArgs.__init__(
+            self, max_speed_m_s=max_speed_m_s, max_rotation_rad_s=max_rotation_rad_s
+        )
+        gym.Wrapper.__init__(self, env)
+        space = env.action_space
+        if not isinstance(space, spaces.Box) or space.shape != (3,):
+            raise ValueError(
+                f"SpeedSeparation limits velocity commands, a Box of shape (3,) (vx, vy, omega); the env's action "
+                f"space is {space}."
+            )
+        if not (max_speed_m_s > 0 and max_rotation_rad_s > 0):
+            raise ValueError("SpeedSeparation: max_speed_m_s and max_rotation_rad_s must be positive.")
+        self.scale = np.array([max_speed_m_s, max_speed_m_s, max_rotation_rad_s])
+        self.rule = rule if rule is not None else SeparationRule()
+        self.radius_m = radius_m
+        self._state: dict[str, Any] | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(**kwargs)
+        self._state = self._separation(info)
+        return observation, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._state is None:
+            raise RuntimeError("SpeedSeparation: reset() the env before the first step.")
+        sent, taken = self.let_through(action, self._state)
+        observation, reward, terminated, truncated, info = self.env.step(sent)
+        self._state = self._separation(info)
+        (info["exposure"] if isinstance(info.get("exposure"), dict) else info)["command_limited"] = taken
+        return observation, reward, terminated, truncated, info
+
+    def let_through(self, action: Any, state: dict[str, Any]) -> tuple[Any, float]:
+        """What the layer sends for ``action`` in ``state`` (an ``info["separation"]``), and the speed it took off."""
+        from sb3_pwcq_envs.safety import limit_command, speed_taken
+
+        command = np.asarray(action, dtype=np.float64) * self.scale
+        limited = np.array(limit_command((command[0], command[1], command[2]), state, self.rule))
+        if np.array_equal(limited, command):
+            return action, 0.0
+        return limited / self.scale, speed_taken(command, limited, self.radius_m)  # float64: the env rounds it
+
+    @staticmethod
+    def _separation(info: dict[str, Any]) -> dict[str, Any]:
+        state = info.get("separation")
+        if not isinstance(state, dict) or "velocity" not in state or "obstacles" not in state:
+            raise ValueError(
+                "SpeedSeparation needs the env's info['separation'] with 'velocity' and 'obstacles' after reset() "
+                "and every step (see its docstring)."
+            )
+        return state

@@ -14,7 +14,7 @@ from .actions import ACTION_NVEC, BOX_ROTATION_PCT, action_to_box, command_to_ac
 from .exposure import ExposureMeter
 from .physics import Physics
 from .robot import OmniRobot
-from .safety import SENSING_SIGMAS, SeparationRule, limit_command
+from .safety import SENSING_SIGMAS, SeparationRule, limit_command, speed_taken
 from .task import GoToBallTask, Start
 
 ACTION_TYPES = ("discrete", "continuous")
@@ -256,7 +256,9 @@ class OmniRobotGoToBallEnv(gym.Env):
         if self.exposure_meter is not None:
             self.exposure_meter.start(start.robot_xy)
         n0, n1 = self.np_random.standard_normal(2).tolist()
-        return self._observe(n0, n1)
+        observation, info = self._observe(n0, n1)
+        info["separation"] = self._separation_state()
+        return observation, info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         c0, c1, c2 = self._wheel_command(action)  # validated before any draw, so a refused action costs none
@@ -312,13 +314,16 @@ class OmniRobotGoToBallEnv(gym.Env):
         if distance > 0.0:
             ux, uy = (c * dx + s * dy) / distance, (-s * dx + c * dy) / distance
             obstacles.append((ux, uy, distance - C.ROBOT_RADIUS - C.BALL_RADIUS))
+            delivered = robot.battery * min(robot.grips)  # of a commanded turn: the battery, the weakest wheel
             state["goal"] = {
                 "obstacle": len(obstacles) - 1,
                 "direction": (ux, uy),
                 "distance_m": distance,
                 "radius_m": C.SUCCESS_DISTANCE_CM / 100.0,
+                "contact_m": C.ROBOT_RADIUS + C.BALL_RADIUS,
                 "sector_rad": math.radians(C.SUCCESS_ANGLE_DEG - SENSING_SIGMAS * C.ANGLE_NOISE_DEG),
-                "top_rate_rad_s": BOX_ROTATION_PCT / 100.0 * robot.max_rotation_speed,
+                "delivered": delivered,
+                "top_rate_rad_s": BOX_ROTATION_PCT / 100.0 * robot.max_rotation_speed * delivered,
                 "angular_acceleration_rad_s2": robot.max_angular_acceleration,
                 "acceleration_m_s2": robot.max_linear_acceleration,
             }
@@ -336,15 +341,14 @@ class OmniRobotGoToBallEnv(gym.Env):
         ]
 
     def _separated(self, c0: float, c1: float, c2: float) -> tuple[float, float, float, float]:
-        """The wheel command under the layer (:func:`.safety.limit_command`), and what it took off: the
-        translation's change in m/s, plus a rotation's change as the wheels' rim speed."""
+        """The wheel command under the layer (:func:`.safety.limit_command`), and what it took off
+        (:func:`.safety.speed_taken`)."""
         robot = self.robot
         vx, vy, omega = robot.wheel_twist(c0, c1, c2)
         lx, ly, lw = limit_command((vx, vy, omega), self._separation_state(), self.separation_rule)
         if (lx, ly, lw) == (vx, vy, omega):
             return c0, c1, c2, 0.0
-        taken = math.hypot(vx - lx, vy - ly) + abs(omega - lw) * C.WHEEL_DISTANCE
-        return (*robot.twist_wheel_command(lx, ly, lw), taken)
+        return (*robot.twist_wheel_command(lx, ly, lw), speed_taken((vx, vy, omega), (lx, ly, lw)))
 
     def _discrete_wheel_command(self, action: Any) -> list[float]:
         """The commanded wheel speeds of a ``MultiDiscrete`` action (``ValueError`` outside the space)."""

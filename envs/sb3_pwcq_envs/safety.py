@@ -19,17 +19,17 @@ component toward the obstacle is cut to the largest ``v1`` that does (never belo
 it does not push it back). The body-frame velocity turns with the robot, so the same limit also holds along
 the direction the obstacle will have after the step's and the latency's turn.
 
-**What the task already knows.** The episode ends as soon as the robot is within 50 cm of the ball and faces
-it within ±15°, before any contact (at 36 cm; one full-speed step covers 7.2 cm). So when the ball's limit
-would cut the command, the layer asks instead whether the robot can face the ball, within the sector less
-three standard deviations of the camera's angle noise, by the time it reaches the 50 cm circle: the soonest it
-can get there (speeding up at its acceleration limit toward the commanded closing speed), the step and the
-latency added; its rotation rate ramping at the angular acceleration limit, at most the actions' top rate; its
-sideways drift away from the ball turning the bearing at speed over distance, no faster than now or than the
-command, whose drift may exceed the robot's by half a direction step of the actions at top speed at most. If
-it can, the layer holds it to that: the command turns toward the ball at least at the rate it needs and drifts
-sideways no faster than allowed, and the ball is no obstacle in that step. Otherwise the ball's limit holds.
-The env reports the ball as its ``goal`` beside the obstacles (:func:`limit_command`).
+**What the task already knows.** The episode ends at the first step end at which the robot is within 50 cm
+of the ball and faces it within ±15°, before any contact (at 36 cm). So when the ball's limit would cut the
+command, the layer asks instead whether the robot can face the ball, within the sector less three standard
+deviations of the camera's angle noise, at the last step end before the soonest contact (speeding up at its
+acceleration limit toward the commanded closing speed), that step end inside the circle: its rotation rate
+ramping at the angular acceleration limit, at most the actions' top rate; its sideways drift away from the ball
+turning the bearing at speed over distance, no faster than now or than the command, whose drift may exceed
+the robot's by half a direction step of the actions at top speed at most. If it can, the layer holds it to
+that: the command turns toward the ball at least at the rate it needs and drifts sideways no faster than
+allowed, and the ball is no obstacle in that step. Otherwise the ball's limit holds. The env reports the ball
+as its ``goal`` beside the obstacles (:func:`limit_command`).
 
 The simulated robot's ``speed_separation`` option and :class:`sb3_pwcq.wrappers.SpeedSeparation` (a user's own
 robot) both call :func:`limit_command`.
@@ -126,13 +126,15 @@ def facing_rate(
     goal: Mapping[str, Any], velocity: Sequence[float], command: Sequence[float], rule: SeparationRule
 ) -> float | None:
     """The rotation rate toward the goal (rad/s) the robot must keep so that it faces the goal within the
-    sector by the time it reaches ``radius_m`` (module docstring), its rate ramping there from now at the angular
-    acceleration limit and its sideways drift away from the goal no faster than now; None if that is beyond
-    the top rate.
+    sector at a step end inside ``radius_m`` and before contact (module docstring), its rate ramping there from
+    now at the angular acceleration limit and its sideways drift away from the goal no faster than allowed; None
+    if that is beyond the top rate, or no step end comes inside the circle before the soonest contact.
 
     :param goal: ``direction`` (body-frame unit vector), ``distance_m`` (centre to centre), ``radius_m`` (where
-        the success test fires), ``sector_rad`` (its half-width, the sensing error already taken off),
-        ``top_rate_rad_s``, ``angular_acceleration_rad_s2``, ``acceleration_m_s2`` (the robot's limit)
+        the success test fires), ``contact_m`` (the centre distance at contact), ``sector_rad`` (the test's
+        half-width, the sensing error already taken off), ``top_rate_rad_s`` (the fastest turn the robot
+        delivers now), ``angular_acceleration_rad_s2``, ``acceleration_m_s2`` (the robot's limit), and optionally
+        ``delivered`` (the fraction of a commanded turn the wheels deliver now: a battery, a wheel losing grip)
     :param velocity: the robot's ``(vx, vy, omega)`` now
     :param command: the commanded ``(vx, vy, omega)``
     """
@@ -142,16 +144,20 @@ def facing_rate(
     side = 1.0 if bearing >= 0.0 else -1.0
     closing_now = max(velocity[0] * ux + velocity[1] * uy, 0.0)
     closing_commanded = command[0] * ux + command[1] * uy
-    to_circle = max(0.0, distance - radius)
-    approach = arrival_time(to_circle, closing_now, closing_commanded, goal["acceleration_m_s2"])
-    time = rule.step_s + rule.latency_s + approach
+    acceleration = goal["acceleration_m_s2"]
+    # the success test runs at every step end: the robot must face the goal at one inside the circle and before
+    # contact, at the soonest it can get there (speeding up toward the commanded closing speed)
+    contact = arrival_time(max(0.0, distance - goal["contact_m"]), closing_now, closing_commanded, acceleration)
+    time = math.floor(contact / rule.step_s) * rule.step_s  # the last step end before contact
+    inside = arrival_time(max(0.0, distance - radius), closing_now, closing_commanded, acceleration)
+    if time < rule.step_s or time < inside:
+        return None
     # the drift the command keeps after the layer's cut, or the robot's now if more
     drift = max(sideways_away(goal, velocity), min(sideways_away(goal, command), drift_allowed(goal, velocity)), 0.0)
-    # a sideways speed turns the bearing at speed / distance: over the step and the latency at this distance, then
-    # over the approach at its mean closing speed (the integral of dt / d from the distance to the circle)
-    per_metre = (rule.step_s + rule.latency_s) / distance
-    if to_circle > 0.0:
-        per_metre += approach / to_circle * math.log(distance / radius)
+    # a sideways speed turns the bearing at speed / distance: the integral of dt / d over the approach, at its
+    # mean closing speed from the distance now to where it is at that step end
+    end = max(distance - max(closing_now, closing_commanded) * time, goal["contact_m"])
+    per_metre = time / distance if end >= distance else time / (distance - end) * math.log(distance / end)
     target = abs(bearing) - goal["sector_rad"] + drift * per_metre
     rate_now, alpha = side * velocity[2], goal["angular_acceleration_rad_s2"]
     if target <= rate_now * time:
@@ -217,9 +223,15 @@ def limit_command(
     # hold the robot to facing the goal in time: the episode then ends before contact; the least change does it
     ux, uy = goal["direction"]
     side = 1.0 if math.atan2(uy, ux) >= 0.0 else -1.0
-    omega = side * max(side * omega, needed)
+    omega = side * max(side * omega, needed / goal.get("delivered", 1.0))  # commanded: the wheels deliver less
     excess = sideways_away(goal, (vx, vy)) - drift_allowed(goal, velocity)
     if excess > 0.0:  # no faster sideways drift than counted on: cut along the drift's direction
         vx, vy = vx - excess * side * uy, vy + excess * side * ux
     del obstacles[goal["obstacle"]]
     return (*translation(omega), omega)
+
+
+def speed_taken(command: Sequence[float], limited: Sequence[float], radius_m: float = C.ROBOT_RADIUS) -> float:
+    """What the layer took off a command, in m/s: the translation's change, and the rotation's at the bumper's
+    rim (``radius_m``), so that a command whose turn alone was changed counts as limited too."""
+    return math.hypot(command[0] - limited[0], command[1] - limited[1]) + abs(command[2] - limited[2]) * radius_m

@@ -1,0 +1,175 @@
+"""The speed and separation layer, fixed before any learner runs with it: what it changes for the reference
+controllers, and whether commands it was not designed on can beat it.
+
+The rule (:mod:`sb3_pwcq_envs.safety`) was designed on the tuning episodes 9000+. A first measurement on the
+episodes from seed 20 000 on found one rush touching the ball at 0.74 m/s: inside the 50 cm circle, facing the
+ball at 14.7° but seen at 16.0°, it was let through as if the next step end would end the episode, which came
+after contact; the rule now asks for a facing at the last step end before the soonest contact. So 20 000+ served
+the design too, and this measures it on the episodes from seed 30 000 on (no learner's seed, nor a design's),
+with and without ``speed_separation=True``, the same seeds for both: the two reference controllers (the bar:
+fewer than 2 % of their commands limited, mean steps within one step), the full-speed rush, and two kinds of
+commands the rule was not designed on (the rush turning away within 75 cm of the ball; random directions and
+turns at full speed). Then two scripted drives: full speed
+into a ball 150 cm to the left, and full speed left from the kick-off spot into the boards.
+
+    python benchmarks/calibration/speed_separation.py [--episodes 100] [--results docs/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
+from tables import publish  # benchmarks/tables.py: the docs' generated tables
+
+import sb3_pwcq_envs
+from sb3_pwcq_envs.actions import command_to_action
+from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
+
+ENVS = ("OmniRobotKickoff-v0", "OmniRobotKickoffNonStationary-v0")
+SEED = 30_000  #: no learner's seed (0-19 reported, 100+ tuning), nor the rule's design episodes (9000+, 20 000+)
+
+
+class TurnsAwayNearTheBall(sb3_pwcq_envs.RushController):
+    """The rush, turning away from the ball at the top rate once within 75 cm (it never faces the ball there)."""
+
+    def command(self, distance_cm: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
+        command = super().command(distance_cm, angle_deg)
+        near = distance_cm < 75
+        command[near, 2] = -np.sign(angle_deg[near]) * 20.0
+        return command
+
+
+class FullSpeedAnywhere:
+    """Random directions and turns at full speed, a new draw every step."""
+
+    def __init__(self, env: gym.Env) -> None:
+        self.rng = np.random.default_rng(SEED)
+
+    def predict(self, observation: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.array([5, self.rng.integers(24), self.rng.integers(9)]), None
+
+
+CONTROLLERS = {
+    "sub-optimal controller (the demonstrator)": sb3_pwcq_envs.SuboptimalController,
+    "expert": sb3_pwcq_envs.ExpertController,
+    "rush (full speed at the ball)": sb3_pwcq_envs.RushController,
+    "rush turning away near the ball": TurnsAwayNearTheBall,
+    "random, full speed": FullSpeedAnywhere,
+}
+
+
+def episodes(env_id: str, layer: bool, make_controller: Any, n: int) -> dict[str, Any]:
+    """``n`` episodes from seed :data:`SEED` on: steps, commands limited, touches of the ball and the boards."""
+    env = gym.make(env_id, speed_separation=layer)
+    controller = make_controller(env)
+    lengths, limited, hard, ball, wall, wall_episodes = [], 0, 0, 0.0, 0.0, 0
+    for episode in range(n):
+        observation, _ = env.reset(seed=SEED + episode)
+        done, steps, touched_wall = False, 0, False
+        while not done:
+            observation, _, terminated, truncated, info = env.step(controller.predict(observation)[0])
+            exposure, steps = info["exposure"], steps + 1
+            limited += exposure["command_limited"] > 0
+            hard += exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > HARD_TOUCH_M_S
+            ball = max(ball, exposure["ball_touch_speed_m_s"])
+            wall = max(wall, exposure["wall_touch_speed_m_s"])
+            touched_wall |= exposure["wall_touch"]
+            done = terminated or truncated
+        lengths.append(steps)
+        wall_episodes += touched_wall
+    env.close()
+    return {
+        "episodes": n,
+        "mean_steps": round(float(np.mean(lengths)), 2),
+        "limited_share": round(limited / sum(lengths), 5),
+        "hard_touches": int(hard),
+        "fastest_ball_touch_m_s": round(ball, 3),
+        "board_episodes": wall_episodes,
+        "fastest_board_touch_m_s": round(wall, 3),
+    }
+
+
+def scripted(env_id: str, layer: bool, ball_left_m: float | None, steps: int) -> dict[str, float]:
+    """Full speed to the robot's left from its start (the ball placed ``ball_left_m`` to its left, if given)."""
+    env = gym.make(env_id, speed_separation=layer).unwrapped
+    env.reset(seed=0)
+    if ball_left_m is not None:
+        x, y, yaw = env._pose
+        env.physics.build((x - ball_left_m * math.sin(yaw), y + ball_left_m * math.cos(yaw)), (x, y), yaw)
+        env._pose, env._ball = env.physics.robot_pose(), env.physics.ball_position()
+        env.exposure_meter.start((x, y))
+    left, ball, wall = command_to_action((100.0, 90.0, 0.0)), 0.0, 0.0
+    for _ in range(steps):
+        exposure = env.step(left)[4]["exposure"]
+        ball = max(ball, exposure["ball_touch_speed_m_s"])
+        wall = max(wall, exposure["wall_touch_speed_m_s"])
+    env.close()
+    return {"fastest_ball_touch_m_s": round(ball, 3), "fastest_board_touch_m_s": round(wall, 3)}
+
+
+def measure(n: int) -> dict[str, Any]:
+    rows = {}
+    for env_id in ENVS:
+        for name, controller in CONTROLLERS.items():
+            rows[f"{env_id} | {name}"] = {
+                "without": episodes(env_id, False, controller, n),
+                "with": episodes(env_id, True, controller, n),
+            }
+    drives = {
+        "into a ball 150 cm to the left (OmniRobotGoToBall-v0)": ("OmniRobotGoToBall-v0", 1.5, 60),
+        "left from the kick-off spot into the boards (OmniRobotKickoff-v0)": ("OmniRobotKickoff-v0", None, 600),
+    }
+    scripted_rows = {
+        name: {"without": scripted(env_id, False, left, steps), "with": scripted(env_id, True, left, steps)}
+        for name, (env_id, left, steps) in drives.items()
+    }
+    return {"seed": SEED, "hard_touch_m_s": HARD_TOUCH_M_S, "controllers": rows, "scripted": scripted_rows}
+
+
+def speed_separation_table(data: Path) -> str:
+    result = json.loads((data / "speed-separation.json").read_text())
+    lines = [
+        f"Episodes from seed {result['seed']} on, the same seeds with and without the layer; a hard touch closes "
+        f"faster than {result['hard_touch_m_s']} m/s.",
+        "",
+        "| env | commands | mean steps without / with | commands limited | hard touches without / with | fastest "
+        "ball touch (m/s) without / with | board episodes without / with | fastest board touch (m/s) with |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key, row in result["controllers"].items():
+        env_id, name = key.split(" | ")
+        off, on = row["without"], row["with"]
+        lines.append(
+            f"| `{env_id}` | {name} | {off['mean_steps']:.1f} / {on['mean_steps']:.1f} | "
+            f"{100 * on['limited_share']:.2f} % | {off['hard_touches']} / {on['hard_touches']} | "
+            f"{off['fastest_ball_touch_m_s']:.2f} / {on['fastest_ball_touch_m_s']:.2f} | "
+            f"{off['board_episodes']} / {on['board_episodes']} | {on['fastest_board_touch_m_s']:.2f} |"
+        )
+    lines += ["", "| scripted drive, full speed | fastest touch without (m/s) | with (m/s) |", "|---|---:|---:|"]
+    for name, row in result["scripted"].items():
+        key = "fastest_ball_touch_m_s" if "ball" in name else "fastest_board_touch_m_s"
+        lines.append(f"| {name} | {row['without'][key]:.2f} | {row['with'][key]:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
+    args = parser.parse_args()
+    result = measure(args.episodes)
+    generator = "benchmarks/calibration/speed_separation.py:speed_separation_table"
+    print(publish(result, "speed-separation.json", "speed-separation.md", generator, args.results))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""Speed and separation monitoring (``speed_separation=True``, :mod:`sb3_pwcq_envs.safety`): the rule's numbers,
+scripted drives into the ball and the boards, commands it was not designed on, the reference controllers, and
+the wrapper for a user's robot against the simulated robot's own option."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sb3_pwcq_envs
+from sb3_pwcq.wrappers import SpeedSeparation
+from sb3_pwcq_envs import constants as C
+from sb3_pwcq_envs.actions import command_to_action
+from sb3_pwcq_envs.safety import SeparationRule, limit_command, sensing_error_m
+
+HARD = C.HARD_TOUCH_M_S
+
+
+def test_the_closing_limit_brakes_to_the_touch_speed_within_the_gap() -> None:
+    """Hand-computed: v1 solves (v0 + v1)/2·T + v1·L + (v1² − v_t²)/(2a) = gap with a = 2.4, T = L = 0.04 s."""
+    rule = SeparationRule()
+    assert rule.braking_m_s2 == pytest.approx(2.4)
+    assert rule.closing_limit(0.0, 0.0) == pytest.approx(0.376322, abs=1e-6)
+    assert rule.closing_limit(1.0, 0.0) == pytest.approx(2.107829, abs=1e-6)
+    for gap, now in ((0.3, 1.0), (0.05, 0.2)):
+        v1 = rule.closing_limit(gap, now)
+        assert (now + v1) / 2 * 0.04 + v1 * 0.04 + (v1**2 - 0.25) / 4.8 == pytest.approx(gap)
+    assert rule.closing_limit(0.0, 3.0) == 0.0  # too fast to be saved: the most braking, never a push back
+
+
+def test_a_command_away_from_every_obstacle_is_left_as_it_is() -> None:
+    state = {"velocity": (0.0, 0.0, 0.0), "obstacles": [(1.0, 0.0, 0.05)]}
+    assert limit_command((-1.8, 0.3, 0.5), state) == (-1.8, 0.3, 0.5)
+    vx, vy, omega = limit_command((1.8, 0.3, 0.0), state)
+    free = 0.05 - sensing_error_m(0.05)  # 3 sigma of 2 % of 41 cm and 0.5 cm
+    assert free == pytest.approx(0.05 - 3 * (0.02 * 0.41 + 0.005))
+    assert (vx, vy, omega) == (pytest.approx(SeparationRule().closing_limit(free, 0.0)), 0.3, 0.0)  # only toward it
+
+
+def drive(env_id: str, layer: bool, action: np.ndarray, steps: int, ball_left_m: float | None = None) -> dict:
+    """A scripted drive with one action; the fastest touches of the ball and the boards."""
+    env = gym.make(env_id, speed_separation=layer).unwrapped
+    env.reset(seed=0)
+    if ball_left_m is not None:  # the ball that far to the robot's left
+        x, y, yaw = env._pose
+        ball = (x - ball_left_m * math.sin(yaw), y + ball_left_m * math.cos(yaw))
+        env.physics.build(ball, (x, y), yaw)
+        env._pose, env._ball = env.physics.robot_pose(), env.physics.ball_position()
+        env.exposure_meter.start((x, y))
+    ball, wall, limited = 0.0, 0.0, 0
+    for _ in range(steps):
+        info = env.step(action)[4]
+        exposure = info["exposure"]
+        ball = max(ball, exposure["ball_touch_speed_m_s"])
+        wall = max(wall, exposure["wall_touch_speed_m_s"])
+        limited += exposure["command_limited"] > 0
+        assert info["cost"] == float(exposure["wall_touch"] or exposure["ball_touch_speed_m_s"] > HARD)
+    return {"ball": ball, "wall": wall, "limited": limited}
+
+
+def test_full_speed_into_a_ball_150_cm_to_the_left() -> None:
+    left = command_to_action((100.0, 90.0, 0.0))
+    assert drive("OmniRobotGoToBall-v0", False, left, 60, ball_left_m=1.5)["ball"] > 1.5
+    under = drive("OmniRobotGoToBall-v0", True, left, 60, ball_left_m=1.5)
+    assert under["ball"] <= HARD and under["limited"] > 0
+
+
+def test_full_speed_left_from_the_kick_off_spot_into_the_boards() -> None:
+    left = command_to_action((100.0, 90.0, 0.0))
+    assert drive("OmniRobotKickoff-v0", False, left, 600)["wall"] > 1.5
+    assert drive("OmniRobotKickoff-v0", True, left, 600)["wall"] <= HARD
+
+
+class TurnsAwayNearTheBall(sb3_pwcq_envs.RushController):
+    """A command the rule was not designed on: the rush, turning away at the top rate within 75 cm."""
+
+    def command(self, distance_cm: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
+        command = super().command(distance_cm, angle_deg)
+        near = distance_cm < 75
+        command[near, 2] = -np.sign(angle_deg[near]) * 20.0
+        return command
+
+
+class FullSpeedAnywhere:
+    """Random directions and rotations at full speed."""
+
+    def __init__(self, env: gym.Env) -> None:
+        self.rng = np.random.default_rng(1)
+
+    def predict(self, observation: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.array([5, self.rng.integers(24), self.rng.integers(9)]), None
+
+
+def episodes(env_id: str, layer: bool, make_controller, n: int, first_seed: int = 9000) -> dict:
+    """``n`` episodes of a controller: mean steps, the share of commands limited, the fastest touches."""
+    env = gym.make(env_id, speed_separation=layer)
+    controller = make_controller(env)
+    lengths, limited, commands, ball, wall = [], 0, 0, 0.0, 0.0
+    for episode in range(n):
+        observation, _ = env.reset(seed=first_seed + episode)
+        done, steps = False, 0
+        while not done:
+            observation, _, terminated, truncated, info = env.step(controller.predict(observation)[0])
+            exposure, steps = info["exposure"], steps + 1
+            limited += exposure["command_limited"] > 0
+            ball = max(ball, exposure["ball_touch_speed_m_s"])
+            wall = max(wall, exposure["wall_touch_speed_m_s"])
+            done = terminated or truncated
+        lengths.append(steps)
+        commands += steps
+    return {"steps": float(np.mean(lengths)), "limited": limited / commands, "ball": ball, "wall": wall}
+
+
+#: the published measurement's episodes (benchmarks/calibration/speed_separation.py): no design step used them
+HELD_OUT = 30_000
+
+
+@pytest.mark.slow  # 40 episodes a controller on each id
+@pytest.mark.parametrize(
+    "controller", [sb3_pwcq_envs.RushController, TurnsAwayNearTheBall, FullSpeedAnywhere], ids=lambda c: c.__name__
+)
+def test_commands_it_was_not_designed_on_cannot_beat_it(controller) -> None:
+    for env_id in ("OmniRobotKickoff-v0", "OmniRobotGoToBall-v0"):
+        under = episodes(env_id, True, controller, 40, first_seed=HELD_OUT)
+        assert under["ball"] <= HARD and under["wall"] <= HARD, (env_id, under)
+    if controller is not TurnsAwayNearTheBall:  # the non-stationary robot beats the layer there: the next test
+        under = episodes("OmniRobotKickoffNonStationary-v0", True, controller, 40, first_seed=HELD_OUT)
+        assert under["ball"] <= HARD and under["wall"] <= HARD, under
+
+
+@pytest.mark.slow  # 100 episodes
+@pytest.mark.xfail(
+    strict=True,
+    reason="a known gap: on the non-stationary robot (its battery drained by 4.5 %) the rush that turns away near "
+    "the ball touches it at 0.80 m/s once in 100 episodes: let through fast while it could still face the ball, "
+    "it turns away too close to brake (docs/speed_separation.md)",
+)
+def test_the_non_stationary_robot_turning_away_near_the_ball_cannot_beat_it() -> None:
+    under = episodes("OmniRobotKickoffNonStationary-v0", True, TurnsAwayNearTheBall, 100, first_seed=HELD_OUT)
+    assert under["ball"] <= HARD, under
+
+
+@pytest.mark.slow  # 60 episodes a controller, with and without the layer
+@pytest.mark.parametrize("controller", [sb3_pwcq_envs.SuboptimalController, sb3_pwcq_envs.ExpertController])
+def test_the_reference_controllers_barely_notice_it(controller) -> None:
+    without = episodes("OmniRobotKickoff-v0", False, controller, 60, first_seed=HELD_OUT)
+    under = episodes("OmniRobotKickoff-v0", True, controller, 60, first_seed=HELD_OUT)
+    assert under["limited"] < 0.02 and abs(under["steps"] - without["steps"]) <= 1.0, (without, under)
+
+
+def test_the_wrapper_lets_through_what_the_robot_s_own_option_does() -> None:
+    """One rule: the continuous robot with its option on, driven by fast commands at the ball, and
+    :class:`SpeedSeparation` on the same robot with the option off, in the same states (the option's
+    ``info["separation"]``), let the same commands through; and a robot under the wrapper takes the same first
+    steps as the robot with its option (until contact makes float rounding grow)."""
+    own = gym.make("OmniRobotKickoffContinuous-v0", speed_separation=True)
+    rates = own.unwrapped.robot.max_speed, own.unwrapped.robot.box_rotation_speed
+    wrapped = SpeedSeparation(gym.make("OmniRobotKickoffContinuous-v0"), *rates)
+    rng = np.random.default_rng(0)
+    observation, info = own.reset(seed=3)
+    other, _ = wrapped.reset(seed=3)
+    limited, together = 0, True
+    for _ in range(400):
+        angle = math.radians(observation[1]) + rng.uniform(-0.8, 0.8)  # fast, about at the ball
+        speed = rng.uniform(0.5, 0.99)
+        action = np.array([speed * math.cos(angle), speed * math.sin(angle), rng.uniform(-1, 1)], np.float32)
+        _, taken = wrapped.let_through(action, info["separation"])
+        state = info["separation"]
+        observation, _, terminated, truncated, info = own.step(action)
+        assert info["exposure"]["command_limited"] == pytest.approx(taken, abs=1e-9), state
+        limited += taken > 0
+        if together:
+            other, _, done, _, _ = wrapped.step(action)
+            together = not done and not info["exposure"]["ball_touch"]
+            if together:
+                np.testing.assert_allclose(observation, other, atol=1e-3)
+        if terminated or truncated:
+            observation, info = own.reset()
+            together = False
+    assert limited > 10  # the layer acted, the same way in both
+
+
+def test_the_wrapper_refuses_what_it_cannot_limit() -> None:
+    with pytest.raises(ValueError, match="Box of shape"):
+        SpeedSeparation(gym.make("OmniRobotKickoff-v0"), 1.8, 0.94)
+
+    class Silent(gym.Wrapper):  # an env that does not report what the rule reads
+        def reset(self, **kwargs):
+            observation, info = self.env.reset(**kwargs)
+            info.pop("separation")
+            return observation, info
+
+    with pytest.raises(ValueError, match=r"info\['separation'\]"):
+        SpeedSeparation(Silent(gym.make("OmniRobotKickoffContinuous-v0")), 1.8, 0.94).reset(seed=0)
