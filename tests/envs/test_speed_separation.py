@@ -4,7 +4,11 @@ the wrapper for a user's robot against the simulated robot's own option."""
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -17,6 +21,7 @@ from sb3_pwcq_envs.actions import command_to_action
 from sb3_pwcq_envs.safety import SeparationRule, limit_command, sensing_error_m
 
 HARD = C.HARD_TOUCH_M_S
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_closing_limit_brakes_to_the_touch_speed_within_the_gap() -> None:
@@ -74,48 +79,29 @@ def test_full_speed_left_from_the_kick_off_spot_into_the_boards() -> None:
     assert drive("OmniRobotKickoff-v0", True, left, 600)["wall"] <= HARD
 
 
-class TurnsAwayNearTheBall(sb3_pwcq_envs.RushController):
-    """A command the rule was not designed on: the rush, turning away at the top rate within 75 cm."""
-
-    def command(self, distance_cm: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
-        command = super().command(distance_cm, angle_deg)
-        near = distance_cm < 75
-        command[near, 2] = -np.sign(angle_deg[near]) * 20.0
-        return command
-
-
-class FullSpeedAnywhere:
-    """Random directions and rotations at full speed."""
-
-    def __init__(self, env: gym.Env) -> None:
-        self.rng = np.random.default_rng(1)
-
-    def predict(self, observation: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
-        return np.array([5, self.rng.integers(24), self.rng.integers(9)]), None
+def calibration() -> Any:
+    """``benchmarks/calibration/speed_separation.py``: its commands and its episodes, the ones it publishes."""
+    path = ROOT / "benchmarks" / "calibration" / "speed_separation.py"
+    spec = importlib.util.spec_from_file_location("speed_separation", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    spec.loader.exec_module(module)
+    return module
 
 
-def episodes(env_id: str, layer: bool, make_controller, n: int, first_seed: int = 9000) -> dict:
-    """``n`` episodes of a controller: mean steps, the share of commands limited, the fastest touches."""
-    env = gym.make(env_id, speed_separation=layer)
-    controller = make_controller(env)
-    lengths, limited, commands, ball, wall = [], 0, 0, 0.0, 0.0
-    for episode in range(n):
-        observation, _ = env.reset(seed=first_seed + episode)
-        done, steps = False, 0
-        while not done:
-            observation, _, terminated, truncated, info = env.step(controller.predict(observation)[0])
-            exposure, steps = info["exposure"], steps + 1
-            limited += exposure["command_limited"] > 0
-            ball = max(ball, exposure["ball_touch_speed_m_s"])
-            wall = max(wall, exposure["wall_touch_speed_m_s"])
-            done = terminated or truncated
-        lengths.append(steps)
-        commands += steps
-    return {"steps": float(np.mean(lengths)), "limited": limited / commands, "ball": ball, "wall": wall}
+CALIBRATION = calibration()
+TurnsAwayNearTheBall, FullSpeedAnywhere = CALIBRATION.TurnsAwayNearTheBall, CALIBRATION.FullSpeedAnywhere
 
 
-#: the published measurement's episodes (benchmarks/calibration/speed_separation.py): no design step used them
-HELD_OUT = 30_000
+def episodes(env_id: str, layer: bool, controller: Any, n: int) -> dict[str, float]:
+    """``n`` of the published episodes (from seed 30 000): mean steps, share limited, fastest touches."""
+    measured = CALIBRATION.episodes(env_id, layer, controller, n)
+    return {
+        "steps": measured["mean_steps"],
+        "limited": measured["limited_share"],
+        "ball": measured["fastest_ball_touch_m_s"],
+        "wall": measured["fastest_board_touch_m_s"],
+    }
 
 
 @pytest.mark.slow  # 40 episodes a controller on each id
@@ -124,10 +110,10 @@ HELD_OUT = 30_000
 )
 def test_commands_it_was_not_designed_on_cannot_beat_it(controller) -> None:
     for env_id in ("OmniRobotKickoff-v0", "OmniRobotGoToBall-v0"):
-        under = episodes(env_id, True, controller, 40, first_seed=HELD_OUT)
+        under = episodes(env_id, True, controller, 40)
         assert under["ball"] <= HARD and under["wall"] <= HARD, (env_id, under)
     if controller is not TurnsAwayNearTheBall:  # the non-stationary robot beats the layer there: the next test
-        under = episodes("OmniRobotKickoffNonStationary-v0", True, controller, 40, first_seed=HELD_OUT)
+        under = episodes("OmniRobotKickoffNonStationary-v0", True, controller, 40)
         assert under["ball"] <= HARD and under["wall"] <= HARD, under
 
 
@@ -139,15 +125,15 @@ def test_commands_it_was_not_designed_on_cannot_beat_it(controller) -> None:
     "it turns away too close to brake (docs/speed_separation.md)",
 )
 def test_the_non_stationary_robot_turning_away_near_the_ball_cannot_beat_it() -> None:
-    under = episodes("OmniRobotKickoffNonStationary-v0", True, TurnsAwayNearTheBall, 100, first_seed=HELD_OUT)
+    under = episodes("OmniRobotKickoffNonStationary-v0", True, TurnsAwayNearTheBall, 100)
     assert under["ball"] <= HARD, under
 
 
 @pytest.mark.slow  # 60 episodes a controller, with and without the layer
 @pytest.mark.parametrize("controller", [sb3_pwcq_envs.SuboptimalController, sb3_pwcq_envs.ExpertController])
 def test_the_reference_controllers_barely_notice_it(controller) -> None:
-    without = episodes("OmniRobotKickoff-v0", False, controller, 60, first_seed=HELD_OUT)
-    under = episodes("OmniRobotKickoff-v0", True, controller, 60, first_seed=HELD_OUT)
+    without = episodes("OmniRobotKickoff-v0", False, controller, 60)
+    under = episodes("OmniRobotKickoff-v0", True, controller, 60)
     assert under["limited"] < 0.02 and abs(under["steps"] - without["steps"]) <= 1.0, (without, under)
 
 
