@@ -228,3 +228,18 @@ class ExposureMonitor(BaseCallback):
         for key, value in totals.items():
             self.logger.record(f"exposure/{kind}/{key}", value)
         self.logger.record(f"exposure/{kind}/max_distance_m", row.max_distance_m)
+
+
+class ScheduleHorizon(BaseCallback):
+    """Keeps the ε and α schedules' horizon at the run's bound when ``learn()`` is given more steps (those of
+    episodes an operator stopped on a robot, which do not count toward the run's episodes)."""
+
+    def __init__(self, horizon: int) -> None:
+        super().__init__()
+        self.horizon = horizon
+
+    def _on_training_start(self) -> None:
+        self.model._total_timesteps = self.horizon
+
+    def _on_step(self) -> bool:
+        return True

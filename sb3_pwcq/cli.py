@@ -904,9 +904,8 @@ def value_sources_line(result: TwoPhaseResult) -> str:
     from_preset = [key for key in preset.hyperparameters_for(config.algo) if key not in config.hyperparameters]
     parts = []
     if from_preset:
-        source = preset.source
-        shipped = source is not None and not preset.given and source.parent == PRESET_DIR
-        name = f"sb3_pwcq/presets/{source.name}" if shipped and source is not None else str(source)
+        source = preset.source  # a preset with values has a file
+        name = f"sb3_pwcq/presets/{source.name}" if source.parent.resolve() == PRESET_DIR.resolve() else str(source)
         parts.append(f"the preset {name}: {', '.join(from_preset)}")
     if given:
         parts.append(f"--set: {given}")

@@ -27,7 +27,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_pwcq.builder import (
     build_learner,
@@ -38,7 +37,7 @@ from sb3_pwcq.builder import (
     make_controller,
     make_learning_env,
 )
-from sb3_pwcq.callbacks import ControlPeriodLogger, ExposureMonitor
+from sb3_pwcq.callbacks import ControlPeriodLogger, ExposureMonitor, ScheduleHorizon
 from sb3_pwcq.checkpoints import (
     RUN_FILE,
     Checkpointer,
@@ -424,21 +423,6 @@ def learn_with_trials(
         resumed=elapsed["resumed"],
         learn_seconds=elapsed["learn_seconds"],
     )
-
-
-class ScheduleHorizon(BaseCallback):
-    """Keeps the ε and α schedules' horizon at the run's bound when ``learn()`` is given more steps (those of
-    episodes an operator stopped on a robot, which do not count toward the run's episodes)."""
-
-    def __init__(self, horizon: int) -> None:
-        super().__init__()
-        self.horizon = horizon
-
-    def _on_training_start(self) -> None:
-        self.model._total_timesteps = self.horizon
-
-    def _on_step(self) -> bool:
-        return True
 
 
 def write_trials_csv(trials: list[ExploitationTrial], path: Path) -> Path:
