@@ -69,7 +69,8 @@ def per_run(folder: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
 def compare(without: Path, with_layer: Path) -> dict[str, Any]:
     before, after = per_run(without), per_run(with_layer)
     result = {}
-    for key in sorted(after):
+    order = list(LABELS)  # the grid's own order of algorithms, id by id
+    for key in sorted(after, key=lambda key: (key[1], order.index(key[0]) if key[0] in order else len(order))):
         if key not in before:
             continue
         off, on = before[key], after[key]
