@@ -107,9 +107,11 @@ def grid_references(data: Path) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------------------------------------- one run
-def run_key(method: str, budget_name: str, seed: int | str) -> str:
-    """A run's name in the data folder (``trials/<key>.csv``) and in a grid's records."""
-    return f"{method}-{budget_name}-s{seed}"
+def run_key(method: str, budget_name: str, seed: int | str, env_kwargs: Mapping[str, Any] | None = None) -> str:
+    """A run's name in the data folder (``trials/<key>.csv``) and in a grid's records; the env's keyword arguments
+    after the budget if any (``sac_demos-1x+speed_separation=true-s0``)."""
+    kwargs = "".join(f"+{key}={json.dumps(value)}" for key, value in sorted((env_kwargs or {}).items()))
+    return f"{method}-{budget_name}{kwargs}-s{seed}"
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,7 @@ class RunSpec:
     :param hyperparameters: flat hyperparameters (see :func:`model_kwargs`)
     :param source: where they come from (the tuned YAML, or "untuned: SB3's defaults")
     :param demo_episodes: the recording's episodes (``sac_demos``; the tabular runs' 60)
+    :param env_kwargs: keyword arguments of the env (``{"speed_separation": True}``), in the run's key
     """
 
     method: str
@@ -132,13 +135,16 @@ class RunSpec:
     hyperparameters: Mapping[str, Any]
     source: str = ""
     demo_episodes: int = DEFAULT_DEMO_EPISODES
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def key(self) -> str:
-        return run_key(self.method, self.budget_name, self.seed)
+        return run_key(self.method, self.budget_name, self.seed, self.env_kwargs)
 
     def config(self) -> dict[str, Any]:
+        given = {"env_kwargs": dict(self.env_kwargs)} if self.env_kwargs else {}  # the committed runs' as they were
         return {
+            **given,
             "method": self.method,
             "env_id": LEARNERS[self.method].env_id,
             "seed": self.seed,
@@ -203,6 +209,7 @@ def run_config(spec: RunSpec, checkpoint_every: int = 0) -> TwoPhaseConfig:
         budget=spec.budget,
         checkpoint_every=checkpoint_every,
         tuned=False,
+        env_kwargs=dict(spec.env_kwargs),
     )
 
 

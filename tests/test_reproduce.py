@@ -351,3 +351,19 @@ def test_an_ablation_that_sets_only_the_presets_own_values_is_not_run() -> None:
     assert changes(reverse[1], reverse[0], "OmniRobotGoToBall-v0")
     assert changes(ABLATIONS["pwcqlb-no-demos"][1], "pwcqlb", "OmniRobotKickoff-v0")  # not a hyperparameter
     assert changes(ABLATIONS["pwcqlb-paper-exact"][1], "pwcqlb", "OmniRobotKickoff-v0")
+
+
+def test_env_kwargs_are_in_a_run_s_key_and_only_then() -> None:
+    """Runs under ``--env-kwargs`` never share a key with the committed ones, whose keys stay as they were."""
+    from sb3_pwcq import fair_fight
+    from sb3_pwcq.reproduce import run_key
+
+    job = {"name": "pwcqlb", "config": {"env_id": "OmniRobotKickoff-v0", "seed": 3}}
+    assert run_key(job) == "pwcqlb-OmniRobotKickoff-v0-s3"
+    job["config"]["env_kwargs"] = {"speed_separation": True}
+    assert run_key(job) == "pwcqlb-OmniRobotKickoff-v0+speed_separation=true-s3"
+    plain = fair_fight.RunSpec("sac", 0, "1x", 1000, {})
+    layer = fair_fight.RunSpec("sac", 0, "1x", 1000, {}, env_kwargs={"speed_separation": True})
+    assert plain.key == "sac-1x-s0" and "env_kwargs" not in plain.config()
+    assert layer.key == "sac-1x+speed_separation=true-s0" and layer.config()["env_kwargs"] == {"speed_separation": True}
+    assert fair_fight.run_config(layer).env_kwargs == {"speed_separation": True}

@@ -90,6 +90,10 @@ def hyperparameters_for(method: str, untuned: bool) -> tuple[dict[str, Any], str
 
 def planned(args: argparse.Namespace) -> list[fair_fight.RunSpec]:
     """The runs asked for: ``--plan`` (the bars, :data:`sb3_pwcq.baselines.PLAN`) or methods × budgets × seeds."""
+    if args.env_kwargs and args.data is None:  # never into the committed runs' folder
+        raise SystemExit(
+            "--env-kwargs: give --data a folder of its own (e.g. docs/results/data/baselines-speed-separation)"
+        )
     if args.plan:
         wanted = [(method, budget, range(n)) for (method, budget), n in fair_fight.PLAN.items()]
     else:
@@ -99,7 +103,9 @@ def planned(args: argparse.Namespace) -> list[fair_fight.RunSpec]:
         hyperparameters, source = hyperparameters_for(method, args.untuned)
         steps = fair_fight.budget_steps(args.grid_data, budget) if args.budget_steps is None else args.budget_steps
         specs += [
-            fair_fight.RunSpec(method, seed, budget, steps, hyperparameters, source, args.demo_episodes)
+            fair_fight.RunSpec(
+                method, seed, budget, steps, hyperparameters, source, args.demo_episodes, env_kwargs=args.env_kwargs
+            )
             for seed in seeds
         ]
     return specs
@@ -113,7 +119,7 @@ def expected_seconds(spec: fair_fight.RunSpec) -> float:
 def as_data(spec: fair_fight.RunSpec) -> dict[str, Any]:
     """A spec as a job carries it to a spawned worker (plain data; :class:`~sb3_pwcq.baselines.RunSpec` again
     there)."""
-    return {**spec.__dict__, "hyperparameters": dict(spec.hyperparameters)}
+    return {**spec.__dict__, "hyperparameters": dict(spec.hyperparameters), "env_kwargs": dict(spec.env_kwargs)}
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -630,6 +636,13 @@ def add_run_selection(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, help="published data (default: docs/results/data/baselines)")
     parser.add_argument("--grid-data", type=Path, default=DATA, help="the folder holding figure2-kickoff/")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--env-kwargs",
+        type=json.loads,
+        default={},
+        help="JSON keyword arguments of every run's env, e.g. '{\"speed_separation\": true}' (in each run's key in "
+        "OUT; give --data a folder of its own, where the files are named as in any data folder)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
