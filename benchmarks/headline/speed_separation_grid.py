@@ -7,7 +7,8 @@ that the two never mix::
     sb3-pwcq reproduce --envs OmniRobotKickoff-v0 OmniRobotKickoffNonStationary-v0 --no-ablations \\
         --env-kwargs '{"speed_separation": true}' --out results/figure2-kickoff-speed-separation
     python benchmarks/headline/speed_separation_grid.py --with results/figure2-kickoff-speed-separation \\
-        --results docs/results   # copies the grid's data to docs/results/data/figure2-kickoff-speed-separation/
+        --results docs/results   # the grid's data to docs/results/data/figure2-kickoff-speed-separation/,
+                                 # the table, and benchmarks/figures/speed_separation_grid.png
 
 Per algorithm and id: the last-10 mean steps (IQM over runs, 95 % bootstrap CI), late trials at the limit (after
 learning episode 50), hard touches of the ball per 100 on-line episodes (mean over runs, CI), episodes touching the
@@ -38,6 +39,7 @@ from sb3_pwcq.reproduce import LABELS
 
 DATA = Path(__file__).resolve().parents[2] / "docs" / "results" / "data"
 WITHOUT, WITH = "figure2-kickoff", "figure2-kickoff-speed-separation"
+FIGURE = Path(__file__).resolve().parents[1] / "figures" / "speed_separation_grid.png"
 GRID_FILES = ("trials.csv", "runs.csv", "exposure.csv", "references.json", "starts.csv")
 REPS = 2000
 
@@ -112,6 +114,35 @@ def grid_table(data: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot(data: Path, path: Path) -> Path:
+    """Last-10 steps against hard touches per 100 on-line episodes, each algorithm with and without the layer (its
+    IQM and mean with their 95 % CIs), one panel per id."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    result = json.loads((data / "speed-separation-grid.json").read_text())
+    envs = sorted({key.split(" | ")[1] for key in result})
+    fig, axes = plt.subplots(1, len(envs), figsize=(6 * len(envs), 4.5), constrained_layout=True, squeeze=False)
+    for ax, env in zip(axes[0], envs, strict=True):
+        for index, (key, row) in enumerate(item for item in result.items() if item[0].endswith(env)):
+            color = f"C{index}"
+            for side, marker in (("without", "o"), ("with", "s")):
+                x, y = row[f"hard_per_100_{side}"], row[f"last10_{side}"]
+                ax.errorbar(
+                    x["value"], y["value"], xerr=[[x["value"] - x["low"]], [x["high"] - x["value"]]],
+                    yerr=[[y["value"] - y["low"]], [y["high"] - y["value"]]], fmt=marker, color=color,
+                    mfc="white" if side == "with" else color, capsize=2,
+                    label=f"{LABELS.get(key.split(' | ')[0], key)} ({side} the layer)",
+                )
+        ax.set(title=env, xlabel="hard touches per 100 on-line episodes", ylabel="last-10 steps (IQM)")
+        ax.legend(fontsize=6)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--with", dest="with_layer", type=Path, default=DATA / WITH, help="the grid under the layer")
@@ -126,6 +157,8 @@ def main() -> None:
     result = compare(args.without, args.with_layer)
     generator = "benchmarks/headline/speed_separation_grid.py:grid_table"
     print(publish(result, "speed-separation-grid.json", "speed-separation-grid.md", generator, args.results))
+    if args.results is not None:
+        print(f"wrote {plot(args.results / 'data', FIGURE)}")
 
 
 if __name__ == "__main__":
