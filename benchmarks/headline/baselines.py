@@ -4,10 +4,10 @@ Question: given the robot's env steps of a PWC-Q_LB run (1×, demonstrations inc
 how good are the greedy exploitation trials of a tuned deep learner, and how much robot time does it take to
 beat the demonstrator or to come within 1.2× the expert?
 
-The methods are those of :mod:`sb3_pwcq.baselines` (``ppo``, ``sac``, ``td3``, ``dqn``, ``sac_demos``, ``pwc_dqn``):
-one env (one robot) per run, a greedy trial every 5 learning episodes, every env step counted in the budget
-(recording, learning, trials). The budget is computed from the Figure 2 kick-off grid's committed data
-(:func:`sb3_pwcq.baselines.budget_steps`); the hyperparameters are each method's tuned YAML
+The methods are the deep learners of :data:`sb3_pwcq.learners.LEARNERS` (``ppo``, ``sac``, ``td3``, ``dqn``,
+``sac_demos``, ``pwc_dqn``): one env (one robot) per run, a greedy trial every 5 learning episodes, every env
+step counted in the budget (recording, learning, trials). The budget is computed from the Figure 2 kick-off
+grid's committed data (:func:`sb3_pwcq.fair_fight.budget_steps`); the hyperparameters are each method's tuned YAML
 (``sb3_pwcq/zoo_hyperparams/baselines_<method>.yml``, written by ``sb3-pwcq tune --write-yaml``). A run
 without one is refused, unless ``--untuned`` (SB3's defaults; its data then go to ``OUT/data``, not the docs).
 
@@ -89,7 +89,7 @@ def hyperparameters_for(method: str, untuned: bool) -> tuple[dict[str, Any], str
 
 
 def planned(args: argparse.Namespace) -> list[fair_fight.RunSpec]:
-    """The runs asked for: ``--plan`` (the bars, :data:`sb3_pwcq.baselines.PLAN`) or methods × budgets × seeds."""
+    """The runs asked for: ``--plan`` (the bars, :data:`sb3_pwcq.fair_fight.PLAN`) or methods × budgets × seeds."""
     if args.env_kwargs and args.data is None:  # never into the committed runs' folder
         raise SystemExit(
             "--env-kwargs: give --data a folder of its own (e.g. docs/results/data/baselines-speed-separation)"
@@ -117,7 +117,7 @@ def expected_seconds(spec: fair_fight.RunSpec) -> float:
 
 # ----------------------------------------------------------------------------------------------- running them
 def as_data(spec: fair_fight.RunSpec) -> dict[str, Any]:
-    """A spec as a job carries it to a spawned worker (plain data; :class:`~sb3_pwcq.baselines.RunSpec` again
+    """A spec as a job carries it to a spawned worker (plain data; :class:`~sb3_pwcq.fair_fight.RunSpec` again
     there)."""
     return {**spec.__dict__, "hyperparameters": dict(spec.hyperparameters), "env_kwargs": dict(spec.env_kwargs)}
 
@@ -301,7 +301,7 @@ def robot_time(steps: float) -> str:
 
 
 def time_to(values: Sequence[int | None]) -> str:
-    """:func:`sb3_pwcq.baselines.reached_median` of the runs, with robot minutes and how many runs got there."""
+    """:func:`sb3_pwcq.stats.reached_median` of the runs, with robot minutes and how many runs got there."""
     median, text = stats.reached_median(values)
     reached = sum(v is not None for v in values)
     shown = text if median is None else f"{text} · {robot_time(median)}"

@@ -1,7 +1,7 @@
 """PWC-DQN against DQN on MountainCar-v0, and their throughput.
 
 The robot under the paper's protocol is no longer here: PWC-DQN is one of the fair fight's learners
-(``pwc_dqn`` of :data:`sb3_pwcq.baselines.METHODS`), run through the one runner by ``sb3-pwcq train --algo pwc_dqn``
+(``pwc_dqn`` of :data:`sb3_pwcq.learners.LEARNERS`), run through the one runner by ``sb3-pwcq train --algo pwc_dqn``
 and ``benchmarks/headline/baselines.py run --methods pwc_dqn``. This script's ``robot`` command ran on the first harness
 (``benchmarks/legacy_baselines.py``), retired in issue 35; its recorded table (``docs/results/pwc-dqn-robot.md``)
 stays as it was measured.
