@@ -208,12 +208,7 @@ class OmniRobot:
         w0 = c0 * g0 * k * (1.0 + sigma * n0)
         w1 = c1 * g1 * k * (1.0 + sigma * n1)
         w2 = c2 * g2 * k * (1.0 + sigma * n2)
-        f = self._fk
-        self.target = (
-            f[0][0] * w0 + f[0][1] * w1 + f[0][2] * w2,
-            f[1][0] * w0 + f[1][1] * w1 + f[1][2] * w2,
-            f[2][0] * w0 + f[2][1] * w1 + f[2][2] * w2,
-        )
+        self.target = self.wheel_twist(w0, w1, w2)
         return self.target
 
     def drain(self, dt: float) -> None:

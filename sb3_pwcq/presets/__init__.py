@@ -103,7 +103,7 @@ def load_preset(env_id: str) -> Preset:
     env_id = bare_id(env_id)
     if env_id in GIVEN:
         data, source = GIVEN[env_id]
-        return preset_from(data, env_id, source)
+        return preset_from(data, env_id, source, given=True)
     for path in sorted(PRESET_DIR.glob("*.toml")):
         data = tomllib.loads(path.read_text())
         if env_id in data.get("env_ids", []):
@@ -111,7 +111,7 @@ def load_preset(env_id: str) -> Preset:
     return Preset()
 
 
-def preset_from(data: dict[str, Any], env_id: str, source: Path | str) -> Preset:
+def preset_from(data: dict[str, Any], env_id: str, source: Path | str, given: bool = False) -> Preset:
     """``env_id``'s :class:`Preset` from a preset file's tables."""
     for_env = data.get("env_hyperparameters", {})
     unknown = sorted(set(for_env) - {*data.get("env_ids", []), env_id})
@@ -135,5 +135,5 @@ def preset_from(data: dict[str, Any], env_id: str, source: Path | str) -> Preset
         references={label: float(v) for label, v in references.items()},
         tuned_from=data.get("tuned_from"),
         tune_space=data["tune"].get("space") if isinstance(data.get("tune"), dict) else None,
-        given=GIVEN.get(bare_id(env_id), (None,))[0] is data,
+        given=given,
     )
