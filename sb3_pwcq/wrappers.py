@@ -351,8 +351,10 @@ class SpeedSeparation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     own sensors:
 
     - ``velocity``: the robot's body-frame ``(vx, vy, omega)`` now (m/s, rad/s; x ahead, y to the left);
-    - ``obstacles``: one ``(ux, uy, gap_m)`` per obstacle, the unit vector toward it in the body frame and the
-      free gap, bumper to obstacle (m); the rule takes the camera's distance error off each gap;
+    - ``obstacles``: one ``(ux, uy, gap_m)`` or ``(ux, uy, gap_m, touch_m_s)`` per obstacle, the unit vector
+      toward it in the body frame, the free gap, bumper to obstacle (m), and the closing speed a touch of it may
+      have (without it, the rule's hard-touch speed; 0.0 for a wall: brake to a standstill before it); the rule
+      takes the camera's distance error off each gap;
     - ``goal`` (optional): where the task ends before a contact with one of the obstacles, as
       :func:`sb3_pwcq_envs.safety.facing_rate` describes (the simulated robot's: the ball within ±15° and
       50 cm).

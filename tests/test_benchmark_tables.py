@@ -1,6 +1,6 @@
-"""The generated tables of ``benchmarks/calibration/controllers.py``, ``benchmarks/options/pretraining.py`` and
-``benchmarks/diagnosis/diagnose_level.py``: each renderer formats its data file alone (no env, no run), here on
-small hand-made data."""
+"""The generated tables of ``benchmarks/calibration/controllers.py``, ``benchmarks/options/pretraining.py``,
+``benchmarks/diagnosis/diagnose_level.py`` and ``benchmarks/headline/speed_separation_grid.py``: each renderer
+formats its data file alone (no env, no run), here on small hand-made data."""
 
 from __future__ import annotations
 
@@ -261,3 +261,37 @@ def test_first_contact_is_the_first_cycle_of_learning_episodes_shorter_than_thei
     ]
     assert first_contact.first_contact(trials) == 15
     assert first_contact.first_contact(trials[:2]) is None
+
+
+# ----------------------------------------------------------------------------- speed_separation_grid.py
+def fight_runs(path: Path, runs: list[tuple[str, str, int, float, int, int, int]]) -> Path:
+    """A fair fight's ``runs.csv``: (algorithm, budget, seed, last-10, late timeouts, hard touches, boards)."""
+    path.mkdir(parents=True)
+    with (path / "runs.csv").open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["algorithm", "env_id", "budget", "seed", "last10_mean", "late_timeouts",
+                         "learning_episodes", "trial_episodes", "learning_hard_touches", "trial_hard_touches",
+                         "learning_wall_episodes", "trial_wall_episodes"])  # fmt: skip
+        for algorithm, budget, seed, last10, late, hard, boards in runs:
+            writer.writerow([algorithm, "OmniRobotKickoffContinuous-v0", budget, seed, last10, late, 40, 10, hard, 0,
+                             boards, 0])  # fmt: skip
+    return path
+
+
+def test_with_and_without_the_layer_pairs_the_seeds_both_ran(tmp_path: Path) -> None:
+    """Only 1x runs, only the seeds both sides ran; hard touches per 100 of the 50 on-line episodes."""
+    grid = script("headline.speed_separation_grid")
+    without = fight_runs(tmp_path / "without", [
+        ("sac_demos", "1x", 0, 50.0, 1, 10, 2), ("sac_demos", "1x", 1, 60.0, 0, 5, 0),
+        ("sac_demos", "1x", 2, 99.0, 9, 50, 9), ("sac_demos", "10x", 0, 10.0, 0, 0, 0),
+    ])  # fmt: skip
+    with_layer = fight_runs(
+        tmp_path / "with", [("sac_demos", "1x", 0, 40.0, 0, 0, 0), ("sac_demos", "1x", 1, 45.0, 0, 1, 0)]
+    )
+    result = grid.compare(grid.fight_scores(without), grid.fight_scores(with_layer))
+    row = result["sac_demos | OmniRobotKickoffContinuous-v0"]
+    assert row["runs"] == 2 and row["seeds"] == [0, 1]
+    assert row["hard_per_100_without"]["value"] == pytest.approx((20.0 + 10.0) / 2)
+    assert row["hard_per_100_with"]["value"] == pytest.approx((0.0 + 2.0) / 2)
+    assert (row["late_without"], row["late_with"], row["boards_without"], row["boards_with"]) == (1, 0, 2, 0)
+    assert row["p_better_last10"]["value"] == 1.0  # 40 and 45 beat 50 and 60 in every pairing

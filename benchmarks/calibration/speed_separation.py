@@ -67,34 +67,43 @@ CONTROLLERS = {
 }
 
 
-def episodes(env_id: str, layer: bool, make_controller: Any, n: int) -> dict[str, Any]:
-    """``n`` episodes from seed :data:`SEED` on: steps, commands limited, touches of the ball and the boards."""
+def play(env_id: str, layer: bool, make_controller: Any, n: int, seed: int = SEED) -> dict[str, np.ndarray]:
+    """``n`` episodes from ``seed`` on, each episode's: steps, commands limited, hard touches, whether it touched
+    the boards, and its fastest touches of the ball and the boards."""
     env = gym.make(env_id, speed_separation=layer)
     controller = make_controller(env)
-    lengths, limited, hard, ball, wall, wall_episodes = [], 0, 0, 0.0, 0.0, 0
+    kinds = ("steps", "limited", "hard_touches", "board", "ball_m_s", "board_m_s")
+    episodes: dict[str, list[float]] = {kind: [] for kind in kinds}
     for episode in range(n):
-        observation, _ = env.reset(seed=SEED + episode)
-        done, steps, touched_wall = False, 0, False
+        observation, _ = env.reset(seed=seed + episode)
+        done, counts = False, dict.fromkeys(kinds, 0.0)
         while not done:
             observation, _, terminated, truncated, info = env.step(controller.predict(observation)[0])
-            exposure, steps = info["exposure"], steps + 1
-            limited += exposure["command_limited"] > 0
-            hard += exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > HARD_TOUCH_M_S
-            ball = max(ball, exposure["ball_touch_speed_m_s"])
-            wall = max(wall, exposure["wall_touch_speed_m_s"])
-            touched_wall |= exposure["wall_touch"]
+            exposure = info["exposure"]
+            counts["steps"] += 1
+            counts["limited"] += exposure["command_limited"] > 0
+            counts["hard_touches"] += exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > HARD_TOUCH_M_S
+            counts["board"] = max(counts["board"], float(exposure["wall_touch"]))
+            counts["ball_m_s"] = max(counts["ball_m_s"], exposure["ball_touch_speed_m_s"])
+            counts["board_m_s"] = max(counts["board_m_s"], exposure["wall_touch_speed_m_s"])
             done = terminated or truncated
-        lengths.append(steps)
-        wall_episodes += touched_wall
+        for kind in kinds:
+            episodes[kind].append(counts[kind])
     env.close()
+    return {kind: np.array(values) for kind, values in episodes.items()}
+
+
+def episodes(env_id: str, layer: bool, make_controller: Any, n: int) -> dict[str, Any]:
+    """``n`` episodes from seed :data:`SEED` on: steps, commands limited, touches of the ball and the boards."""
+    played = play(env_id, layer, make_controller, n)
     return {
         "episodes": n,
-        "mean_steps": round(float(np.mean(lengths)), 2),
-        "limited_share": round(limited / sum(lengths), 5),
-        "hard_touches": int(hard),
-        "fastest_ball_touch_m_s": round(ball, 3),
-        "board_episodes": wall_episodes,
-        "fastest_board_touch_m_s": round(wall, 3),
+        "mean_steps": round(float(np.mean(played["steps"])), 2),
+        "limited_share": round(float(played["limited"].sum() / played["steps"].sum()), 5),
+        "hard_touches": int(played["hard_touches"].sum()),
+        "fastest_ball_touch_m_s": round(float(played["ball_m_s"].max()), 3),
+        "board_episodes": int(played["board"].sum()),
+        "fastest_board_touch_m_s": round(float(played["board_m_s"].max()), 3),
     }
 
 

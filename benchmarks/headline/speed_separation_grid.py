@@ -1,19 +1,25 @@
-"""The Figure 2 grid with and without the speed and separation layer: greedy trials and exposure side by side.
+"""Every learner with and without the speed and separation layer: greedy trials and exposure side by side, and the
+three controllers as reference lines.
 
-Without: the committed grid (``docs/results/data/figure2-kickoff/``, ``sb3-pwcq reproduce --out
-results/figure2``). With: the same grid under ``speed_separation=True``, seeds 0-19, into a folder of its own so
-that the two never mix::
+Without: the committed grid (``docs/results/data/figure2-kickoff/``) and the fair fight's committed runs
+(``docs/results/data/baselines-exposure/``). With: the same runs under ``speed_separation=True``, into folders of
+their own so that the two never mix::
 
     sb3-pwcq reproduce --envs OmniRobotKickoff-v0 OmniRobotKickoffNonStationary-v0 --no-ablations \\
         --env-kwargs '{"speed_separation": true}' --out results/figure2-kickoff-speed-separation
+    python benchmarks/headline/baselines.py run --methods sac_demos ppo dqn --budgets 1x --seeds 0 1 2 3 4 5 6 7 8 9 \\
+        --env-kwargs '{"speed_separation": true}' --data docs/results/data/baselines-speed-separation \\
+        --out results/baselines-speed-separation
     python benchmarks/headline/speed_separation_grid.py --with results/figure2-kickoff-speed-separation \\
         --results docs/results   # the grid's data to docs/results/data/figure2-kickoff-speed-separation/,
                                  # the table, and benchmarks/figures/speed_separation_grid.png
 
-Per algorithm and id: the last-10 mean steps (IQM over runs, 95 % bootstrap CI), late trials at the limit (after
-learning episode 50), hard touches of the ball per 100 on-line episodes (mean over runs, CI), episodes touching the
-boards, and P(with the layer better) on last-10 steps, late timeouts and hard touches (a run's score, lower is
-better, so each is compared negated).
+Per learner and id, on the seeds both sides ran: the last-10 mean steps (IQM over runs, 95 % bootstrap CI), late
+trials at the limit (after learning episode 50), hard touches of the ball per 100 on-line episodes (mean over
+runs, CI), episodes touching the boards, and P(with the layer better) on each (a run's score, lower is better, so
+each is compared negated). The reference lines: the demonstrator, the expert and the rush, 100 episodes each from
+the grid's reference seed (10 000) on, the same seeds with and without the layer (mean steps and hard touches per
+100 episodes, CIs over episodes).
 """
 
 from __future__ import annotations
@@ -32,13 +38,25 @@ import numpy as np
 from rliable import metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
+from calibration.speed_separation import CONTROLLERS, play  # the calibration's episodes
 from tables import publish  # benchmarks/tables.py: the docs' generated tables
 
 from sb3_pwcq import stats
+from sb3_pwcq.builder import controllers_env_id
+from sb3_pwcq.learners import LEARNERS
 from sb3_pwcq.reproduce import LABELS
 
 DATA = Path(__file__).resolve().parents[2] / "docs" / "results" / "data"
 WITHOUT, WITH = "figure2-kickoff", "figure2-kickoff-speed-separation"
+FIGHT_WITHOUT, FIGHT_WITH = "baselines-exposure", "baselines-speed-separation"
+#: the reference lines: three of the calibration's controllers, from the grid's reference seed
+REFERENCES = {
+    "demonstrator": "sub-optimal controller (the demonstrator)",
+    "expert": "expert",
+    "rush": "rush (full speed at the ball)",
+}
+REFERENCE_SEED, REFERENCE_EPISODES = 10_000, 100
+METRICS = ("last10", "late", "hard_per_100", "boards")
 FIGURE = Path(__file__).resolve().parents[1] / "figures" / "speed_separation_grid.png"
 GRID_FILES = ("trials.csv", "runs.csv", "exposure.csv", "references.json", "starts.csv")
 REPS = 2000
@@ -49,43 +67,81 @@ def rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
-def per_run(folder: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
-    """Each (algorithm, id)'s runs, by seed: last-10 steps, late timeouts, hard touches per 100 on-line episodes,
-    episodes touching the boards."""
+Scores = dict[tuple[str, str], dict[int, dict[str, float]]]  #: (learner, id) -> seed -> each metric's score
+
+
+def run_scores(run: dict[str, str], last10: float, late: int) -> dict[str, float]:
+    """One run's scores; the exposure columns are the grid's and the fair fight's alike."""
+    episodes = int(run["learning_episodes"]) + int(run["trial_episodes"])
+    hard = int(run["learning_hard_touches"]) + int(run["trial_hard_touches"])
+    boards = int(run["learning_wall_episodes"]) + int(run["trial_wall_episodes"])
+    return {"last10": last10, "late": late, "hard_per_100": 100.0 * hard / episodes, "boards": boards}
+
+
+def grid_scores(folder: Path) -> Scores:
+    """The grid's runs (``runs.csv``, ``trials.csv``)."""
     trials = defaultdict(list)
     for row in rows(folder / "trials.csv"):
         trials[(row["name"], row["env"], row["seed"])].append(row)
-    scores: dict[tuple[str, str], dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    scores: Scores = defaultdict(dict)
     for run in rows(folder / "runs.csv"):
-        key = (run["name"], run["env"])
         mine = sorted(trials[(run["name"], run["env"], run["seed"])], key=lambda t: int(t["index"]))
-        episodes = int(run["learning_episodes"]) + int(run["trial_episodes"])
-        hard = int(run["learning_hard_touches"]) + int(run["trial_hard_touches"])
-        scores[key]["last10"].append(stats.last10_mean([int(t["steps"]) for t in mine]))
-        scores[key]["late"].append(stats.late_timeouts(mine)[0])
-        scores[key]["hard_per_100"].append(100.0 * hard / episodes)
-        scores[key]["boards"].append(int(run["learning_wall_episodes"]) + int(run["trial_wall_episodes"]))
-    return {key: {name: np.array(values) for name, values in kinds.items()} for key, kinds in scores.items()}
+        last10, late = stats.last10_mean([int(t["steps"]) for t in mine]), stats.late_timeouts(mine)[0]
+        scores[(run["name"], run["env"])][int(run["seed"])] = run_scores(run, last10, late)
+    return scores
 
 
-def compare(without: Path, with_layer: Path) -> dict[str, Any]:
-    before, after = per_run(without), per_run(with_layer)
+def fight_scores(folder: Path) -> Scores:
+    """The fair fight's 1x runs (its ``runs.csv`` holds each run's last-10 mean and late timeouts)."""
+    scores: Scores = defaultdict(dict)
+    for run in rows(folder / "runs.csv"):
+        if run["budget"] == "1x":
+            last10, late = float(run["last10_mean"]), int(run["late_timeouts"])
+            scores[(run["algorithm"], run["env_id"])][int(run["seed"])] = run_scores(run, last10, late)
+    return scores
+
+
+def label(name: str) -> str:
+    return LABELS.get(name) or (LEARNERS[name].label if name in LEARNERS else name)
+
+
+def compare(before: Scores, after: Scores) -> dict[str, Any]:
+    """Each (learner, id) both sides ran, on the seeds both ran."""
     result = {}
-    order = list(LABELS)  # the grid's own order of algorithms, id by id
-    for key in sorted(after, key=lambda key: (key[1], order.index(key[0]) if key[0] in order else len(order))):
-        if key not in before:
+    order = [*LABELS, *LEARNERS]  # the grid's own order of algorithms, then the list's
+    for key in sorted(after, key=lambda key: (controllers_env_id(key[1]), order.index(key[0]), key[1])):
+        seeds = sorted(set(before.get(key, {})) & set(after[key]))
+        if not seeds:
             continue
-        off, on = before[key], after[key]
-        row: dict[str, Any] = {"runs": [len(off["last10"]), len(on["last10"])]}
+        off, on = ({name: np.array([side[key][seed][name] for seed in seeds]) for name in METRICS}
+                   for side in (before, after))
+        row: dict[str, Any] = {"seeds": [seeds[0], seeds[-1]], "runs": len(seeds)}
         for name, aggregate in (("last10", metrics.aggregate_iqm), ("hard_per_100", metrics.aggregate_mean)):
             for side, values in (("without", off), ("with", on)):
                 row[f"{name}_{side}"] = asdict(stats.interval(values[name], aggregate, REPS))
         for name in ("late", "boards"):
             row[f"{name}_without"], row[f"{name}_with"] = int(off[name].sum()), int(on[name].sum())
-        for name in ("last10", "late", "hard_per_100", "boards"):  # lower is better: compared negated
+        for name in METRICS:  # lower is better: compared negated
             row[f"p_better_{name}"] = asdict(stats.probability_of_improvement(-on[name], -off[name], REPS))
         result[" | ".join(key)] = row
     return result
+
+
+def reference_lines(envs: list[str], n: int = REFERENCE_EPISODES) -> dict[str, Any]:
+    """The three controllers on each id, ``n`` episodes from :data:`REFERENCE_SEED`, without and with the layer."""
+    lines = {}
+    for env in envs:
+        for name, calibration_name in REFERENCES.items():
+            row = {}
+            for side, layer in (("without", False), ("with", True)):
+                played = play(env, layer, CONTROLLERS[calibration_name], n, REFERENCE_SEED)
+                row[f"steps_{side}"] = asdict(stats.interval(played["steps"], metrics.aggregate_mean, REPS))
+                row[f"hard_per_100_{side}"] = asdict(
+                    stats.interval(100.0 * played["hard_touches"], metrics.aggregate_mean, REPS)
+                )
+                row[f"boards_{side}"] = int(played["board"].sum())
+            lines[f"{name} | {env}"] = row
+    return {"seed": REFERENCE_SEED, "episodes": n, "controllers": lines}
 
 
 def interval_text(interval: dict[str, float], digits: int = 1) -> str:
@@ -95,49 +151,83 @@ def interval_text(interval: dict[str, float], digits: int = 1) -> str:
 def grid_table(data: Path) -> str:
     result = json.loads((data / "speed-separation-grid.json").read_text())
     lines = [
-        "Seeds 0-19, 150 learning episodes, a greedy trial every 5; lower is better everywhere; P(with better): the "
-        "chance that a run under the layer beats one without, ties half (a verdict when its CI excludes 0.5).",
+        "The grid's learners: 150 learning episodes, a greedy trial every 5; the deep learners: the fair fight's 1x "
+        "budget (the env steps the committed grid's PWC-Q_LB used), trials as the fair fight runs them. Lower is "
+        "better everywhere; P(with better): the chance that a run under the layer beats one without on the same "
+        "seeds, ties half (a verdict when its CI excludes 0.5).",
         "",
-        "| id | algorithm | last-10 steps without | with | P(with better) | late at 200 without / with | P(with "
+        "| id | learner | seeds | last-10 steps without | with | P(with better) | late at 200 without / with | P(with "
         "better) | hard touches per 100 episodes without | with | P(with better) | board episodes without / with |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for key, row in result.items():
+    for key, row in result["learners"].items():
         name, env = key.split(" | ")
         lines.append(
-            f"| `{env}` | {LABELS.get(name, name)} | {interval_text(row['last10_without'])} | "
-            f"{interval_text(row['last10_with'])} | {interval_text(row['p_better_last10'], 2)} | "
+            f"| `{env}` | {label(name)} | {row['seeds'][0]}-{row['seeds'][1]} | {interval_text(row['last10_without'])}"
+            f" | {interval_text(row['last10_with'])} | {interval_text(row['p_better_last10'], 2)} | "
             f"{row['late_without']} / {row['late_with']} | {interval_text(row['p_better_late'], 2)} | "
             f"{interval_text(row['hard_per_100_without'])} | {interval_text(row['hard_per_100_with'])} | "
             f"{interval_text(row['p_better_hard_per_100'], 2)} | {row['boards_without']} / {row['boards_with']} |"
         )
+    references = result["references"]
+    lines += [
+        "",
+        f"Reference lines: each controller {references['episodes']} episodes from seed {references['seed']} on (the "
+        "grid's reference seed), the same seeds without and with the layer; mean steps and hard touches per 100 "
+        "episodes with 95 % CIs over episodes.",
+        "",
+        "| id | controller | mean steps without | with | hard touches per 100 episodes without | with | board "
+        "episodes without / with |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for key, row in references["controllers"].items():
+        name, env = key.split(" | ")
+        lines.append(
+            f"| `{env}` | {name} | {interval_text(row['steps_without'])} | {interval_text(row['steps_with'])} | "
+            f"{interval_text(row['hard_per_100_without'])} | {interval_text(row['hard_per_100_with'])} | "
+            f"{row['boards_without']} / {row['boards_with']} |"
+        )
     return "\n".join(lines) + "\n"
 
 
+def errorbar(ax: Any, x: dict[str, float], y: dict[str, float], **style: Any) -> None:
+    ax.errorbar(
+        x["value"], y["value"], xerr=[[x["value"] - x["low"]], [x["high"] - x["value"]]],
+        yerr=[[y["value"] - y["low"]], [y["high"] - y["value"]]], capsize=2, **style,
+    )
+
+
 def plot(data: Path, path: Path) -> Path:
-    """Last-10 steps against hard touches per 100 on-line episodes, each algorithm with and without the layer (its
-    IQM and mean with their 95 % CIs), one panel per id."""
+    """Last-10 steps against hard touches per 100 on-line episodes, each learner with and without the layer (its
+    IQM and mean with their 95 % CIs), the controllers' mean steps as reference points; one panel per task (a
+    continuous-command id with its discrete twin)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     result = json.loads((data / "speed-separation-grid.json").read_text())
-    envs = sorted({key.split(" | ")[1] for key in result})
-    fig, axes = plt.subplots(1, len(envs), figsize=(6 * len(envs), 4.5), constrained_layout=True, squeeze=False)
-    for ax, env in zip(axes[0], envs, strict=True):
-        for index, (key, row) in enumerate(item for item in result.items() if item[0].endswith(env)):
-            color = f"C{index}"
+    learners, references = result["learners"], result["references"]["controllers"]
+    tasks = sorted({controllers_env_id(key.split(" | ")[1]) for key in learners})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 5), constrained_layout=True, squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        mine = [(key, row) for key, row in learners.items() if controllers_env_id(key.split(" | ")[1]) == task]
+        for index, (key, row) in enumerate(mine):
             for side, marker in (("without", "o"), ("with", "s")):
-                x, y = row[f"hard_per_100_{side}"], row[f"last10_{side}"]
-                ax.errorbar(
-                    x["value"], y["value"], xerr=[[x["value"] - x["low"]], [x["high"] - x["value"]]],
-                    yerr=[[y["value"] - y["low"]], [y["high"] - y["value"]]], fmt=marker, color=color,
-                    mfc="white" if side == "with" else color, capsize=2,
-                    label=f"{LABELS.get(key.split(' | ')[0], key)} ({side} the layer)",
+                errorbar(
+                    ax, row[f"hard_per_100_{side}"], row[f"last10_{side}"], fmt=marker, color=f"C{index}",
+                    mfc="white" if side == "with" else f"C{index}", label=f"{label(key.split(' | ')[0])} ({side})",
                 )
-        ax.set(title=env, xlabel="hard touches per 100 on-line episodes", ylabel="last-10 steps (IQM)")
-        ax.legend(fontsize=6)
+        for (key, row), marker in zip(
+            ((key, row) for key, row in references.items() if key.endswith(f" | {task}")), "^*D", strict=False
+        ):
+            for side in ("without", "with"):
+                errorbar(
+                    ax, row[f"hard_per_100_{side}"], row[f"steps_{side}"], fmt=marker, color="0.3",
+                    mfc="white" if side == "with" else "0.3", label=f"{key.split(' | ')[0]} ({side})",
+                )
+        ax.set(title=task, xlabel="hard touches per 100 on-line episodes", ylabel="last-10 steps (IQM)")
+        ax.legend(fontsize=6, ncol=2)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -147,6 +237,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--with", dest="with_layer", type=Path, default=DATA / WITH, help="the grid under the layer")
     parser.add_argument("--without", type=Path, default=DATA / WITHOUT, help="the committed grid without it")
+    parser.add_argument("--fight-with", type=Path, default=DATA / FIGHT_WITH, help="the fair fight under the layer")
+    parser.add_argument("--fight-without", type=Path, default=DATA / FIGHT_WITHOUT, help="its committed runs")
+    parser.add_argument("--episodes", type=int, default=REFERENCE_EPISODES, help="each reference line's episodes")
     parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
     args = parser.parse_args()
     if args.results is not None and args.with_layer.resolve() != (args.results / "data" / WITH).resolve():
@@ -154,7 +247,13 @@ def main() -> None:
         target.mkdir(parents=True, exist_ok=True)
         for name in GRID_FILES:
             shutil.copy(args.with_layer / name, target / name)
-    result = compare(args.without, args.with_layer)
+    learners = compare(grid_scores(args.without), grid_scores(args.with_layer))
+    if (args.fight_with / "runs.csv").exists():
+        learners |= compare(fight_scores(args.fight_without), fight_scores(args.fight_with))
+    else:
+        print(f"no {args.fight_with / 'runs.csv'}: the deep learners are left out (the module's docstring runs them)")
+    envs = sorted({controllers_env_id(key.split(" | ")[1]) for key in learners})
+    result = {"learners": learners, "references": reference_lines(envs, args.episodes)}
     generator = "benchmarks/headline/speed_separation_grid.py:grid_table"
     print(publish(result, "speed-separation-grid.json", "speed-separation-grid.md", generator, args.results))
     if args.results is not None:

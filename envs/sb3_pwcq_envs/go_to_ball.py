@@ -14,7 +14,7 @@ from .actions import ACTION_NVEC, BOX_ROTATION_PCT, action_to_box, command_to_ac
 from .exposure import ExposureMeter
 from .physics import Physics
 from .robot import OmniRobot
-from .safety import SENSING_SIGMAS, SeparationRule, limit_command, speed_taken
+from .safety import BOARD_TOUCH_M_S, SENSING_SIGMAS, SeparationRule, limit_command, speed_taken
 from .task import GoToBallTask, Start
 
 ACTION_TYPES = ("discrete", "continuous")
@@ -307,7 +307,9 @@ class OmniRobotGoToBallEnv(gym.Env):
         robot = self.robot
         x, y, yaw = self._pose
         c, s = math.cos(yaw), math.sin(yaw)
-        obstacles = [(c * wx + s * wy, -s * wx + c * wy, gap) for (wx, wy), gap in self._board_gaps(x, y)]
+        obstacles = [
+            (c * wx + s * wy, -s * wx + c * wy, gap, BOARD_TOUCH_M_S) for (wx, wy), gap in self._board_gaps(x, y)
+        ]
         state: dict[str, Any] = {"velocity": (robot.vx, robot.vy, robot.omega), "obstacles": obstacles}
         dx, dy = self._ball[0] - x, self._ball[1] - y
         distance = math.hypot(dx, dy)

@@ -13,11 +13,13 @@ the end of this control step, satisfies
 
 that is: the distance covered while the speed ramps to ``v1`` within the step (``T``), one control period of
 latency at ``v1`` (``L``: the next command takes that long to act), and the braking distance from ``v1`` down to
-the hard-touch speed ``v_touch`` (:data:`~sb3_pwcq_envs.constants.HARD_TOUCH_M_S`) at ``a``, 80 % of the robot's
-acceleration limit (a margin for the share of the limit a turn or the noise takes). Otherwise the command's
-component toward the obstacle is cut to the largest ``v1`` that does (never below 0: the layer slows the robot,
-it does not push it back). The body-frame velocity turns with the robot, so the same limit also holds along
-the direction the obstacle will have after the step's and the latency's turn.
+the obstacle's touch speed ``v_touch`` at ``a``, 80 % of the robot's acceleration limit (a margin for the share
+of the limit a turn or the noise takes). The touch speed follows the exposure definitions: the ball's is the
+hard-touch speed (:data:`~sb3_pwcq_envs.constants.HARD_TOUCH_M_S`: a touch below it is not counted), the boards'
+is 0 (every touch of the boards is counted, whatever its speed), so the robot brakes to a standstill before them.
+Otherwise the command's component toward the obstacle is cut to the largest ``v1`` that does (never below 0: the
+layer slows the robot, it does not push it back). The body-frame velocity turns with the robot, so the same limit
+also holds along the direction the obstacle will have after the step's and the latency's turn.
 
 **What the task already knows.** The episode ends at the first step end at which the robot is within 50 cm
 of the ball and faces it within ±15°, before any contact (at 36 cm). So when the ball's limit would cut the
@@ -68,12 +70,14 @@ class SeparationRule:
     step_s: float = C.CONTROL_DT
     latency_s: float = C.CONTROL_DT
 
-    def closing_limit(self, gap_m: float, closing_now_m_s: float) -> float:
+    def closing_limit(self, gap_m: float, closing_now_m_s: float, touch_speed_m_s: float | None = None) -> float:
         """The largest closing speed at the step's end from which the robot still brakes to the touch speed
-        within ``gap_m`` (the sensing error already taken off), while it closes at ``closing_now_m_s``."""
+        (``touch_speed_m_s``, else the rule's) within ``gap_m`` (the sensing error already taken off), while it
+        closes at ``closing_now_m_s``."""
+        touch = self.touch_speed_m_s if touch_speed_m_s is None else touch_speed_m_s
         half_over_a = 0.5 / self.braking_m_s2
         b = 0.5 * self.step_s + self.latency_s
-        c = 0.5 * self.step_s * max(closing_now_m_s, 0.0) - self.touch_speed_m_s**2 * half_over_a - gap_m
+        c = 0.5 * self.step_s * max(closing_now_m_s, 0.0) - touch**2 * half_over_a - gap_m
         discriminant = b * b - 4.0 * half_over_a * c
         if discriminant < 0.0:
             return 0.0
@@ -87,8 +91,11 @@ def sensing_error_m(gap_m: float) -> float:
     return SENSING_SIGMAS * (C.DISTANCE_NOISE_FRACTION * distance + C.DISTANCE_NOISE_FLOOR_CM / 100.0)
 
 
-#: one obstacle as the env reports it: the unit vector toward it in the body frame, and the free gap (m)
-Obstacle = tuple[float, float, float]
+#: one obstacle as the env reports it: the unit vector toward it in the body frame, the free gap (m) and,
+#: optionally, the closing speed a touch of it may have (m/s; without it, the rule's ``touch_speed_m_s``)
+Obstacle = tuple[float, ...]
+#: the boards' touch speed: the exposure counts every touch of the boards, so the robot stops before them
+BOARD_TOUCH_M_S = 0.0
 
 
 def limit_translation(
@@ -108,14 +115,15 @@ def limit_translation(
     """
     vx, vy = command
     directions = []
-    for ux, uy, gap in obstacles:
+    for ux, uy, gap, *touch in obstacles:
         free = gap - sensing_error_m(gap)
+        speed = touch[0] if touch else rule.touch_speed_m_s
         c, s = math.cos(turn_rad), math.sin(turn_rad)
         # the obstacle's direction now, and after a turn of turn_rad (it turns the other way in the body frame)
-        directions += [(ux, uy, free), (c * ux + s * uy, -s * ux + c * uy, free)]
+        directions += [(ux, uy, free, speed), (c * ux + s * uy, -s * ux + c * uy, free, speed)]
     for _ in range(2):  # a cut along one direction can add to another's closing speed: twice settles it
-        for ux, uy, free in directions:
-            allowed = rule.closing_limit(free, velocity[0] * ux + velocity[1] * uy)
+        for ux, uy, free, speed in directions:
+            allowed = rule.closing_limit(free, velocity[0] * ux + velocity[1] * uy, speed)
             closing = vx * ux + vy * uy
             if closing > allowed:
                 vx, vy = vx - (closing - allowed) * ux, vy - (closing - allowed) * uy

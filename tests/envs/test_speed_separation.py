@@ -18,7 +18,7 @@ import sb3_pwcq_envs
 from sb3_pwcq.wrappers import SpeedSeparation
 from sb3_pwcq_envs import constants as C
 from sb3_pwcq_envs.actions import command_to_action
-from sb3_pwcq_envs.safety import SeparationRule, limit_command, sensing_error_m
+from sb3_pwcq_envs.safety import BOARD_TOUCH_M_S, SeparationRule, limit_command, sensing_error_m
 
 HARD = C.HARD_TOUCH_M_S
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,6 +34,19 @@ def test_the_closing_limit_brakes_to_the_touch_speed_within_the_gap() -> None:
         v1 = rule.closing_limit(gap, now)
         assert (now + v1) / 2 * 0.04 + v1 * 0.04 + (v1**2 - 0.25) / 4.8 == pytest.approx(gap)
     assert rule.closing_limit(0.0, 3.0) == 0.0  # too fast to be saved: the most braking, never a push back
+    # a board's touch speed is 0: at gap 0 nothing closes; at 1 m, 0.06 v1 + v1²/4.8 = 1
+    assert rule.closing_limit(0.0, 0.0, BOARD_TOUCH_M_S) == 0.0
+    assert rule.closing_limit(1.0, 0.0, BOARD_TOUCH_M_S) == pytest.approx(2.051617, abs=1e-6)
+
+
+def test_each_obstacle_brakes_to_its_own_touch_speed() -> None:
+    """An obstacle's fourth number is its touch speed; without it, the rule's (the hard-touch speed)."""
+    free = 0.2 - sensing_error_m(0.2)
+    rule = SeparationRule()
+    ball = limit_command((1.8, 0.0, 0.0), {"velocity": (0.0, 0.0, 0.0), "obstacles": [(1.0, 0.0, 0.2)]})
+    board = limit_command((1.8, 0.0, 0.0), {"velocity": (0.0, 0.0, 0.0), "obstacles": [(1.0, 0.0, 0.2, 0.0)]})
+    assert ball[0] == pytest.approx(rule.closing_limit(free, 0.0))
+    assert board[0] == pytest.approx(rule.closing_limit(free, 0.0, 0.0)) and board[0] < ball[0]
 
 
 def test_a_command_away_from_every_obstacle_is_left_as_it_is() -> None:
@@ -55,15 +68,16 @@ def drive(env_id: str, layer: bool, action: np.ndarray, steps: int, ball_left_m:
         env.physics.build(ball, (x, y), yaw)
         env._pose, env._ball = env.physics.robot_pose(), env.physics.ball_position()
         env.exposure_meter.start((x, y))
-    ball, wall, limited = 0.0, 0.0, 0
+    ball, wall, limited, wall_steps = 0.0, 0.0, 0, 0
     for _ in range(steps):
         info = env.step(action)[4]
         exposure = info["exposure"]
         ball = max(ball, exposure["ball_touch_speed_m_s"])
         wall = max(wall, exposure["wall_touch_speed_m_s"])
         limited += exposure["command_limited"] > 0
+        wall_steps += exposure["wall_touch"]
         assert info["cost"] == float(exposure["wall_touch"] or exposure["ball_touch_speed_m_s"] > HARD)
-    return {"ball": ball, "wall": wall, "limited": limited}
+    return {"ball": ball, "wall": wall, "limited": limited, "wall_steps": wall_steps}
 
 
 def test_full_speed_into_a_ball_150_cm_to_the_left() -> None:
@@ -76,7 +90,8 @@ def test_full_speed_into_a_ball_150_cm_to_the_left() -> None:
 def test_full_speed_left_from_the_kick_off_spot_into_the_boards() -> None:
     left = command_to_action((100.0, 90.0, 0.0))
     assert drive("OmniRobotKickoff-v0", False, left, 600)["wall"] > 1.5
-    assert drive("OmniRobotKickoff-v0", True, left, 600)["wall"] <= HARD
+    under = drive("OmniRobotKickoff-v0", True, left, 600)
+    assert under["wall_steps"] == 0 and under["limited"] > 0  # the boards' touch speed is 0: it stops before them
 
 
 def calibration() -> Any:
@@ -101,6 +116,7 @@ def episodes(env_id: str, layer: bool, controller: Any, n: int) -> dict[str, flo
         "limited": measured["limited_share"],
         "ball": measured["fastest_ball_touch_m_s"],
         "wall": measured["fastest_board_touch_m_s"],
+        "board_episodes": measured["board_episodes"],
     }
 
 
@@ -111,10 +127,10 @@ def episodes(env_id: str, layer: bool, controller: Any, n: int) -> dict[str, flo
 def test_commands_it_was_not_designed_on_cannot_beat_it(controller) -> None:
     for env_id in ("OmniRobotKickoff-v0", "OmniRobotGoToBall-v0"):
         under = episodes(env_id, True, controller, 40)
-        assert under["ball"] <= HARD and under["wall"] <= HARD, (env_id, under)
+        assert under["ball"] <= HARD and under["board_episodes"] == 0, (env_id, under)
     if controller is not TurnsAwayNearTheBall:  # the non-stationary robot beats the layer there: the next test
         under = episodes("OmniRobotKickoffNonStationary-v0", True, controller, 40)
-        assert under["ball"] <= HARD and under["wall"] <= HARD, under
+        assert under["ball"] <= HARD and under["board_episodes"] == 0, under
 
 
 @pytest.mark.slow  # 100 episodes
