@@ -239,3 +239,26 @@ def test_the_continuous_id_s_recording_and_references_are_its_discrete_twin_s() 
         gym.make("CartPole-v1").observation_space
     )
     env.close()
+
+
+# ----------------------------------------------------------------------------------------------- under the layer
+@pytest.mark.slow  # twelve short training runs
+@pytest.mark.parametrize("method", list(learners.LEARNERS))
+def test_every_learner_trains_under_speed_and_separation_monitoring(method: str, tmp_path: Path) -> None:
+    """``sb3-pwcq train ... --env-kwargs '{"speed_separation": true}'`` for each of the twelve: the run's env has the
+    layer on (run.json, and the model's env says so), and its exposure rows count the limited steps."""
+    learner, out = learners.LEARNERS[method], tmp_path / method
+    env_id = CONTINUOUS if learner.actions == "box" else ROBOT
+    train = ["train", "--algo", method, "--env", env_id, "--episodes", "2", "--exploit-every", "2", "--seed", "0"]
+    train += ["--demo-episodes", "2" if learner.demonstrations else "0", "--no-progress", "--out", str(out)]
+    train += ["--env-kwargs", '{"speed_separation": true}']
+    for name, value in TINY.get(method, {}).items():
+        train += ["--set", f"{name}={json.dumps(value)}"]
+    cli.main(train)
+    assert json.loads((out / "run.json").read_text())["config"]["env_kwargs"] == {"speed_separation": True}
+    header = (out / "exposure.csv").read_text().splitlines()[0].split(",")
+    assert {"limited_steps", "cost", "max_wall_touch_speed_m_s"} <= set(header)
+    config = TwoPhaseConfig(algo=method, env_id=env_id, env_kwargs={"speed_separation": True})
+    env = builder.make_learning_env(config)  # what the run learned on, through the learner's wrappers
+    assert env.unwrapped.speed_separation is True
+    env.close()
