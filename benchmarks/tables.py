@@ -25,7 +25,7 @@ import json
 import re
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -74,6 +74,12 @@ def write_table(name: str, generator: str, results: Path = RESULTS, save: str = 
     with stats.remembered_intervals(results / "data" / INTERVALS, save=save):
         path.write_text(render(generator, results / "data"), encoding="utf-8")
     return path
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]], text_columns: int = 1) -> list[str]:
+    """A table's lines: the header, the alignment (the first ``text_columns`` left, the numbers right), the rows."""
+    alignment = "|" + "|".join(["---"] * text_columns + ["---:"] * (len(header) - text_columns)) + "|"
+    return ["| " + " | ".join(header) + " |", alignment, *("| " + " | ".join(cells) + " |" for cells in rows)]
 
 
 def publish(result: Any, data_file: str, table: str, generator: str, results: Path | None) -> str:

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
-from tables import publish  # benchmarks/tables.py: the docs' generated tables
+from tables import markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
 
 import sb3_pwcq_envs
 from sb3_pwcq_envs.actions import command_to_action
@@ -144,29 +144,36 @@ def measure(n: int) -> dict[str, Any]:
     return {"seed": SEED, "hard_touch_m_s": HARD_TOUCH_M_S, "controllers": rows, "scripted": scripted_rows}
 
 
+def controller_cells(key: str, row: dict[str, Any]) -> list[str]:
+    env_id, name = key.split(" | ")
+    off, on = row["without"], row["with"]
+    return [
+        f"`{env_id}`", name, f"{off['mean_steps']:.1f} / {on['mean_steps']:.1f}", f"{100 * on['limited_share']:.2f} %",
+        f"{off['hard_touches']} / {on['hard_touches']}",
+        f"{off['fastest_ball_touch_m_s']:.2f} / {on['fastest_ball_touch_m_s']:.2f}",
+        f"{off['board_episodes']} / {on['board_episodes']}", f"{on['fastest_board_touch_m_s']:.2f}",
+    ]  # fmt: skip
+
+
+def drive_cells(name: str, row: dict[str, Any]) -> list[str]:
+    key = "fastest_ball_touch_m_s" if "ball" in name else "fastest_board_touch_m_s"
+    return [name, f"{row['without'][key]:.2f}", f"{row['with'][key]:.2f}"]
+
+
 def speed_separation_table(data: Path) -> str:
     result = json.loads((data / "speed-separation.json").read_text())
+    controllers = ["env", "commands", "mean steps without / with", "commands limited", "hard touches without / with",
+                   "fastest ball touch (m/s) without / with", "board episodes without / with",
+                   "fastest board touch (m/s) with"]  # fmt: skip
+    drives = ["scripted drive, full speed", "fastest touch without (m/s)", "with (m/s)"]
     lines = [
         f"Episodes from seed {result['seed']} on, the same seeds with and without the layer; a hard touch closes "
         f"faster than {result['hard_touch_m_s']} m/s.",
         "",
-        "| env | commands | mean steps without / with | commands limited | hard touches without / with | fastest "
-        "ball touch (m/s) without / with | board episodes without / with | fastest board touch (m/s) with |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        *markdown_table(controllers, (controller_cells(*item) for item in result["controllers"].items()), 2),
+        "",
+        *markdown_table(drives, (drive_cells(*item) for item in result["scripted"].items())),
     ]
-    for key, row in result["controllers"].items():
-        env_id, name = key.split(" | ")
-        off, on = row["without"], row["with"]
-        lines.append(
-            f"| `{env_id}` | {name} | {off['mean_steps']:.1f} / {on['mean_steps']:.1f} | "
-            f"{100 * on['limited_share']:.2f} % | {off['hard_touches']} / {on['hard_touches']} | "
-            f"{off['fastest_ball_touch_m_s']:.2f} / {on['fastest_ball_touch_m_s']:.2f} | "
-            f"{off['board_episodes']} / {on['board_episodes']} | {on['fastest_board_touch_m_s']:.2f} |"
-        )
-    lines += ["", "| scripted drive, full speed | fastest touch without (m/s) | with (m/s) |", "|---|---:|---:|"]
-    for name, row in result["scripted"].items():
-        key = "fastest_ball_touch_m_s" if "ball" in name else "fastest_board_touch_m_s"
-        lines.append(f"| {name} | {row['without'][key]:.2f} | {row['with'][key]:.2f} |")
     return "\n".join(lines) + "\n"
 
 

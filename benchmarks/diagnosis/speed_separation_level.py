@@ -35,7 +35,7 @@ import numpy as np
 from rliable import metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
-from tables import publish  # benchmarks/tables.py: the docs' generated tables
+from tables import markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
 
 from sb3_pwcq import stats
 from sb3_pwcq.experiment import TwoPhaseConfig, run_two_phase
@@ -163,41 +163,41 @@ def text(interval: dict[str, float], digits: int = 1, scale: float = 1.0) -> str
     return f"{value:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
+def learned_cells(learned: str, row: dict[str, Any]) -> list[str]:
+    touches = row["explorative touches"]
+    return [
+        f"{learned} the layer", text(row["last10"]), text(row["learning_hard_per_100"]),
+        text(row["acted without mean_steps"]), text(row["acted with mean_steps"]),
+        f"{text(row['acted without full_speed_share'], 0, 100)} %",
+        f"{text(row['acted with full_speed_share'], 0, 100)} %",
+        text(row["acted without hard_per_100"]), text(row["acted with hard_per_100"]),
+        text(row["explorative hard_per_100"]), f"{touches['held']} of {touches['held'] + touches['not held']}",
+    ]  # fmt: skip
+
+
+QUESTIONS = {
+    "learned with the layer vs without, both acted without": "P(learned with better | acted without)",
+    "learned with the layer vs without, both acted with": "P(learned with better | acted with)",
+    "the table learned without, acted with vs without": "P(acted with better | learned without)",
+}
+
+
 def level_table(data: Path) -> str:
     result = json.loads((data / "speed-separation-level.json").read_text())
     summary, seeds = result["summary"], result["seeds"]
+    header = ["table learned", "protocol last-10 steps", "hard touches per 100 learning episodes",
+              "greedy steps, acted without", "acted with", "full-speed share, acted without", "acted with",
+              "hard touches per 100, acted without", "acted with",
+              f"explorative ({100 * result['explore']:.0f} % random), acted with: hard per 100",
+              f"of which held in the {result['before']} steps before"]  # fmt: skip
     lines = [
         f"`{result['env']}`, PWC-Q_LB (the preset), tuning seeds {seeds[0]}-{seeds[-1]}, one run per seed and "
         f"condition; each final table run greedily from the same {result['episodes']} starts, acted with and "
         "without the layer. IQM of steps over seeds (mean for shares and touches), 95 % bootstrap CIs.",
         "",
-        "| table learned | protocol last-10 steps | hard touches per 100 learning episodes | greedy steps, acted "
-        "without | acted with | full-speed share, acted without | acted with | hard touches per 100, acted "
-        "without | acted with | explorative (10 % random), acted with: hard per 100 | of which held in the 10 "
-        "steps before |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for learned in SIDES:
-        row = summary[f"learned {learned}"]
-        touches = row["explorative touches"]
-        lines.append(
-            f"| {learned} the layer | {text(row['last10'])} | {text(row['learning_hard_per_100'])} | "
-            f"{text(row['acted without mean_steps'])} | {text(row['acted with mean_steps'])} | "
-            f"{text(row['acted without full_speed_share'], 0, 100)} % | "
-            f"{text(row['acted with full_speed_share'], 0, 100)} % | {text(row['acted without hard_per_100'])} | "
-            f"{text(row['acted with hard_per_100'])} | "
-            f"{text(row['explorative hard_per_100'])} | {touches['held']} of {touches['held'] + touches['not held']} |"
-        )
-    lines += [
+        *markdown_table(header, (learned_cells(side, summary[f"learned {side}"]) for side in SIDES)),
         "",
-        "| question | P(first better) |",
-        "|---|---:|",
-        f"| learned with the layer vs without, both acted without | "
-        f"{text(summary['P(learned with better | acted without)'], 2)} |",
-        f"| learned with the layer vs without, both acted with | "
-        f"{text(summary['P(learned with better | acted with)'], 2)} |",
-        f"| the table learned without, acted with vs without | "
-        f"{text(summary['P(acted with better | learned without)'], 2)} |",
+        *markdown_table(["question", "P(first better)"], ([q, text(summary[k], 2)] for q, k in QUESTIONS.items())),
     ]
     return "\n".join(lines) + "\n"
 

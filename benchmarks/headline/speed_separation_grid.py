@@ -39,7 +39,7 @@ from rliable import metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
 from calibration.speed_separation import CONTROLLERS, play  # the calibration's episodes
-from tables import publish  # benchmarks/tables.py: the docs' generated tables
+from tables import markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
 
 from sb3_pwcq import stats
 from sb3_pwcq.builder import controllers_env_id
@@ -148,45 +148,48 @@ def interval_text(interval: dict[str, float], digits: int = 1) -> str:
     return f"{interval['value']:.{digits}f} [{interval['low']:.{digits}f}, {interval['high']:.{digits}f}]"
 
 
+def learner_cells(key: str, row: dict[str, Any]) -> list[str]:
+    name, env = key.split(" | ")
+    return [
+        f"`{env}`", label(name), f"{row['seeds'][0]}-{row['seeds'][1]}", interval_text(row["last10_without"]),
+        interval_text(row["last10_with"]), interval_text(row["p_better_last10"], 2),
+        f"{row['late_without']} / {row['late_with']}", interval_text(row["p_better_late"], 2),
+        interval_text(row["hard_per_100_without"]), interval_text(row["hard_per_100_with"]),
+        interval_text(row["p_better_hard_per_100"], 2), f"{row['boards_without']} / {row['boards_with']}",
+    ]  # fmt: skip
+
+
+def controller_cells(key: str, row: dict[str, Any]) -> list[str]:
+    name, env = key.split(" | ")
+    return [
+        f"`{env}`", name, interval_text(row["steps_without"]), interval_text(row["steps_with"]),
+        interval_text(row["hard_per_100_without"]), interval_text(row["hard_per_100_with"]),
+        f"{row['boards_without']} / {row['boards_with']}",
+    ]  # fmt: skip
+
+
 def grid_table(data: Path) -> str:
     result = json.loads((data / "speed-separation-grid.json").read_text())
+    references = result["references"]
+    learners = ["id", "learner", "seeds", "last-10 steps without", "with", "P(with better)",
+                "late at 200 without / with", "P(with better)", "hard touches per 100 episodes without", "with",
+                "P(with better)", "board episodes without / with"]  # fmt: skip
+    controllers = ["id", "controller", "mean steps without", "with", "hard touches per 100 episodes without", "with",
+                   "board episodes without / with"]  # fmt: skip
     lines = [
         "The grid's learners: 150 learning episodes, a greedy trial every 5; the deep learners: the fair fight's 1x "
         "budget (the env steps the committed grid's PWC-Q_LB used), trials as the fair fight runs them. Lower is "
         "better everywhere; P(with better): the chance that a run under the layer beats one without on the same "
         "seeds, ties half (a verdict when its CI excludes 0.5).",
         "",
-        "| id | learner | seeds | last-10 steps without | with | P(with better) | late at 200 without / with | P(with "
-        "better) | hard touches per 100 episodes without | with | P(with better) | board episodes without / with |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for key, row in result["learners"].items():
-        name, env = key.split(" | ")
-        lines.append(
-            f"| `{env}` | {label(name)} | {row['seeds'][0]}-{row['seeds'][1]} | {interval_text(row['last10_without'])}"
-            f" | {interval_text(row['last10_with'])} | {interval_text(row['p_better_last10'], 2)} | "
-            f"{row['late_without']} / {row['late_with']} | {interval_text(row['p_better_late'], 2)} | "
-            f"{interval_text(row['hard_per_100_without'])} | {interval_text(row['hard_per_100_with'])} | "
-            f"{interval_text(row['p_better_hard_per_100'], 2)} | {row['boards_without']} / {row['boards_with']} |"
-        )
-    references = result["references"]
-    lines += [
+        *markdown_table(learners, (learner_cells(*item) for item in result["learners"].items()), text_columns=3),
         "",
         f"Reference lines: each controller {references['episodes']} episodes from seed {references['seed']} on (the "
         "grid's reference seed), the same seeds without and with the layer; mean steps and hard touches per 100 "
         "episodes with 95 % CIs over episodes.",
         "",
-        "| id | controller | mean steps without | with | hard touches per 100 episodes without | with | board "
-        "episodes without / with |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        *markdown_table(controllers, (controller_cells(*item) for item in references["controllers"].items()), 2),
     ]
-    for key, row in references["controllers"].items():
-        name, env = key.split(" | ")
-        lines.append(
-            f"| `{env}` | {name} | {interval_text(row['steps_without'])} | {interval_text(row['steps_with'])} | "
-            f"{interval_text(row['hard_per_100_without'])} | {interval_text(row['hard_per_100_with'])} | "
-            f"{row['boards_without']} / {row['boards_with']} |"
-        )
     return "\n".join(lines) + "\n"
 
 
