@@ -156,6 +156,7 @@ def learner_cells(key: str, row: dict[str, Any]) -> list[str]:
         f"{row['late_without']} / {row['late_with']}", interval_text(row["p_better_late"], 2),
         interval_text(row["hard_per_100_without"]), interval_text(row["hard_per_100_with"]),
         interval_text(row["p_better_hard_per_100"], 2), f"{row['boards_without']} / {row['boards_with']}",
+        interval_text(row["p_better_boards"], 2),
     ]  # fmt: skip
 
 
@@ -173,7 +174,7 @@ def grid_table(data: Path) -> str:
     references = result["references"]
     learners = ["id", "learner", "seeds", "last-10 steps without", "with", "P(with better)",
                 "late at 200 without / with", "P(with better)", "hard touches per 100 episodes without", "with",
-                "P(with better)", "board episodes without / with"]  # fmt: skip
+                "P(with better)", "board episodes without / with", "P(with better)"]  # fmt: skip
     controllers = ["id", "controller", "mean steps without", "with", "hard touches per 100 episodes without", "with",
                    "board episodes without / with"]  # fmt: skip
     lines = [
