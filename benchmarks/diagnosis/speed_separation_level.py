@@ -12,11 +12,12 @@ run greedily from the same 50 starts (seeds 5000+) **acted** with and without th
 - (b) **the rush-like policy**: does the table learned under the layer command more full speed (the speed
   index at its top) in its greedy episodes than the one learned without? The rush under the layer beats the
   expert (``benchmarks/calibration/speed_separation.py``); a table that found that policy would drive faster.
-- (c) **the residual hard touches**: every hard touch under the layer, in the on-line learning episodes'
-  exposure and in 50 explorative episodes per table (10 % uniformly random actions, acted with the layer), is
-  classified by whether the layer *held* the robot to facing the ball (the task knowledge, :func:`sb3_pwcq_envs.
-  safety.limit_command`'s goal: a command let through faster than braking allows, because it could face the ball
-  in time) in any of the 10 steps before it. If the touches come from that, nearly all are "held".
+- (c) **the residual hard touches**: every hard touch under the layer in 200 explorative episodes per table (10 %
+  uniformly random actions, acted with the layer) gets the first class that fits: *held* (in one of the 10 steps
+  before it the layer held the robot to facing the ball, :func:`sb3_pwcq_envs.safety.limit_command`'s goal: a
+  command let through faster than braking allows, because it could face the ball in time), *after an earlier
+  touch* (the ball was touched before in the episode, so it may be rolling: the rule takes it as standing), or
+  *other*. If the touches come from the facing commitment, nearly all are held.
 
     python benchmarks/diagnosis/speed_separation_level.py [--seeds 100 ... 119] [--workers 2] [--results docs/results]
 """
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -46,7 +48,7 @@ from sb3_pwcq_envs.safety import limit_command
 ENV = "OmniRobotKickoff-v0"
 SEEDS = range(100, 120)  #: tuning seeds, never among the reported 0-19
 EPISODES, EVAL_SEED = 50, 5000  #: each table's greedy episodes, from these starts, acted with and without
-EXPLORE = 0.1  #: the explorative episodes' share of uniformly random actions
+EXPLORE, EXPLORE_EPISODES = 0.1, 200  #: the explorative episodes' share of uniformly random actions, and their number
 BEFORE = 10  #: steps before a hard touch in which a held command counts
 SIDES = ("without", "with")
 REPS = 2000
@@ -62,36 +64,53 @@ def held(env: Any, action: np.ndarray, state: dict[str, Any]) -> bool:
     return limit_command(command, state) != limit_command(command, {**state, "goal": None})
 
 
+CLASSES = ("held", "after an earlier touch", "other")  #: a hard touch's class, the first that fits
+
+
+def touch_record(state: dict[str, Any], action: np.ndarray, speed: float, held_recently: bool, touched: bool):
+    """One hard touch: its class and what the layer saw in the step before it."""
+    goal = state.get("goal") or {"direction": (1.0, 0.0), "distance_m": math.nan}
+    vx, vy, _ = state["velocity"]
+    kind = CLASSES[0] if held_recently else CLASSES[1] if touched else CLASSES[2]
+    bearing = math.degrees(math.atan2(goal["direction"][1], goal["direction"][0]))
+    return {
+        "class": kind, "speed_m_s": round(speed, 3), "bearing_deg": round(bearing, 1),
+        "distance_m": round(goal["distance_m"], 3), "robot_speed_m_s": round(math.hypot(vx, vy), 3),
+        "commanded_speed_index": int(action[0]),
+    }  # fmt: skip
+
+
 def act(model: Any, layer: bool, episodes: int, seed: int, explore: float = 0.0) -> dict[str, Any]:
     """``episodes`` episodes of ``model`` (greedy; ``explore`` of its actions uniformly random), with or without
-    the layer: steps, hard touches, full-speed share, commands limited, and each hard touch's class."""
+    the layer: steps, hard touches, full-speed share, commands limited, and each hard touch (:func:`touch_record`)."""
     env = gym.make(ENV, speed_separation=layer)
     rng = np.random.default_rng(seed)
     top_speed = int(env.action_space.nvec[0]) - 1
-    steps, hard, full, limited, touches = [], 0, 0, 0, {"held": 0, "not held": 0}
+    steps, full, limited, touches = [], 0, 0, []
     for episode in range(episodes):
         observation, info = env.reset(seed=seed + episode)
         recent: list[bool] = []
-        done, length = False, 0
+        done, length, touched = False, 0, False
         while not done:
             action = np.asarray(model.predict(observation, deterministic=True)[0])
             if explore and rng.random() < explore:
                 action = np.array([rng.integers(n) for n in env.action_space.nvec])
-            recent = [*recent[-(BEFORE - 1) :], layer and held(env, action, info["separation"])]
+            state = info["separation"]
+            recent = [*recent[-(BEFORE - 1) :], layer and held(env, action, state)]
             observation, _, terminated, truncated, info = env.step(action)
             exposure, length = info["exposure"], length + 1
             full += int(action[0]) == top_speed
             limited += exposure["command_limited"] > 0
             if exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > HARD_TOUCH_M_S:
-                hard += 1
-                touches["held" if any(recent) else "not held"] += 1
+                touches.append(touch_record(state, action, exposure["ball_touch_speed_m_s"], any(recent), touched))
+            touched |= bool(exposure["ball_touch"])
             done = terminated or truncated
         steps.append(length)
     env.close()
     total = sum(steps)
     return {
         "mean_steps": float(np.mean(steps)),
-        "hard_per_100": 100.0 * hard / episodes,
+        "hard_per_100": 100.0 * len(touches) / episodes,
         "full_speed_share": full / total,
         "limited_share": limited / total,
         "touches": touches,
@@ -110,7 +129,7 @@ def one_seed(seed: int) -> dict[str, Any]:
             "learning_hard_per_100": 100.0 * sum(e.hard_touches for e in learning) / len(learning),
             "acted without": act(result.model, False, EPISODES, EVAL_SEED),
             "acted with": act(result.model, True, EPISODES, EVAL_SEED),
-            "explorative, acted with": act(result.model, True, EPISODES, EVAL_SEED, EXPLORE),
+            "explorative, acted with": act(result.model, True, EXPLORE_EPISODES, EVAL_SEED, EXPLORE),
         }
     return report
 
@@ -119,6 +138,7 @@ def measure(seeds: list[int], workers: int) -> dict[str, Any]:
     with process_pool(workers) as pool:
         reports = list(pool.map(one_seed, seeds))
     return {"env": ENV, "seeds": seeds, "episodes": EPISODES, "explore": EXPLORE, "before": BEFORE,
+            "explore_episodes": EXPLORE_EPISODES,
             "runs": reports, "summary": summarize(reports)}
 
 
@@ -144,8 +164,8 @@ def summarize(reports: list[dict[str, Any]]) -> dict[str, Any]:
             for name, aggregate in (("mean_steps", metrics.aggregate_iqm), ("hard_per_100", metrics.aggregate_mean),
                                     ("full_speed_share", metrics.aggregate_mean)):
                 row[f"{acted} {name}"] = asdict(stats.interval(values(learned, (acted, name)), aggregate))
-        explorative = [report[f"learned {learned}"]["explorative, acted with"]["touches"] for report in reports]
-        row["explorative touches"] = {kind: sum(t[kind] for t in explorative) for kind in ("held", "not held")}
+        touches = [t for report in reports for t in report[f"learned {learned}"]["explorative, acted with"]["touches"]]
+        row["explorative touches"] = {kind: sum(t["class"] == kind for t in touches) for kind in CLASSES}
         row["explorative hard_per_100"] = asdict(
             stats.interval(values(learned, ("explorative, acted with", "hard_per_100")), metrics.aggregate_mean)
         )
@@ -171,7 +191,7 @@ def learned_cells(learned: str, row: dict[str, Any]) -> list[str]:
         f"{text(row['acted without full_speed_share'], 0, 100)} %",
         f"{text(row['acted with full_speed_share'], 0, 100)} %",
         text(row["acted without hard_per_100"]), text(row["acted with hard_per_100"]),
-        text(row["explorative hard_per_100"]), f"{touches['held']} of {touches['held'] + touches['not held']}",
+        text(row["explorative hard_per_100"]), " / ".join(str(touches[kind]) for kind in CLASSES),
     ]  # fmt: skip
 
 
@@ -188,8 +208,9 @@ def level_table(data: Path) -> str:
     header = ["table learned", "protocol last-10 steps", "hard touches per 100 learning episodes",
               "greedy steps, acted without", "acted with", "full-speed share, acted without", "acted with",
               "hard touches per 100, acted without", "acted with",
-              f"explorative ({100 * result['explore']:.0f} % random), acted with: hard per 100",
-              f"of which held in the {result['before']} steps before"]  # fmt: skip
+              f"{result['explore_episodes']} explorative ({100 * result['explore']:.0f} % random), acted with: hard "
+              "per 100",
+              f"of which: held in the {result['before']} steps before / after an earlier touch / other"]  # fmt: skip
     lines = [
         f"`{result['env']}`, PWC-Q_LB (the preset), tuning seeds {seeds[0]}-{seeds[-1]}, one run per seed and "
         f"condition; each final table run greedily from the same {result['episodes']} starts, acted with and "
