@@ -1,0 +1,177 @@
+"""Where do the hard touches under the speed and separation layer come from? A SAC + recording policy's.
+
+Under the layer SAC + recording still hits the ball hard in some on-line episodes, each just above the hard-touch
+speed (``docs/results/speed-separation-grid.md``). Two hypotheses, each with a measurement that can refute it:
+
+- **the facing commitment** (the task knowledge of :func:`sb3_pwcq_envs.safety.limit_command`: a command let
+  through faster than braking allows, because the robot can face the ball in time): then the layer *held* the
+  robot in one of the steps before the touch;
+- **the braking share**: the rule counts on braking toward the ball at 80 % of the acceleration limit, but the
+  robot's limit is on the whole change of its velocity (``OmniRobot.accelerate``), so a command that also changes
+  the sideways velocity a lot leaves less for braking. Then, in the steps before the touch, the share of the
+  velocity change that goes along the ball's direction (``-(Δv · u) / |Δv|``, braking positive) is well under 0.8.
+
+- **the wheels' noise**: each wheel delivers its command with a 5 % error per step (``actuator_noise``), which the
+  rule does not budget for (it takes the camera's error off the gap, not the wheels'); the touches are then just
+  above the hard-touch speed, and without that noise they go away.
+
+A candidate repair is measured beside it, as a probe (not the env's rule): where the layer cut the command's speed
+toward an obstacle, the sideways change is limited to 0.75 of the change toward it, so that at least 80 % of the
+acceleration goes to braking. And the rule on the robot without actuator noise (``actuator_noise=0``, a probe of
+the third hypothesis). The same policy, the same episodes.
+
+Tuning seed 101 (never reported): SAC + recording, the fair fight's tuned values, 80 learning episodes under the
+layer, then 300 episodes of its stochastic policy (as it acts while learning) from seed 50 000 on.
+
+    python benchmarks/diagnosis/speed_separation_touches.py [--episodes 300] [--model PATH] [--results docs/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
+from tables import markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
+
+from sb3_pwcq.builder import make_learning_env
+from sb3_pwcq.experiment import TwoPhaseConfig, run_two_phase
+from sb3_pwcq.learners import load_learner
+from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
+from sb3_pwcq_envs.safety import SeparationRule, limit_command, speed_taken
+
+CONFIG = TwoPhaseConfig(
+    algo="sac_demos", env_id="OmniRobotKickoffContinuous-v0", seed=101, episodes=80,
+    env_kwargs={"speed_separation": True},
+)  # fmt: skip
+EVAL_SEED, BEFORE = 50_000, 3  #: the episodes' seeds; the steps before a touch whose braking share is kept
+SIDEWAYS_PER_BRAKING = 0.75  #: the candidate's bound: 0.6 / 0.8, so that 80 % of |Δv| goes to braking
+
+
+def braking_kept(command: tuple[float, float, float], state: dict[str, Any], rule: SeparationRule):
+    """The candidate: the layer's command, its sideways change bounded wherever it cut the speed toward an obstacle."""
+    lx, ly, lw = limit_command(command, state, rule)
+    vx, vy = state["velocity"][:2]
+    for ux, uy, *_ in state["obstacles"]:
+        if (command[0] - lx) * ux + (command[1] - ly) * uy <= 1e-12:
+            continue  # not cut toward this one
+        along = (lx - vx) * ux + (ly - vy) * uy
+        sideways = -(lx - vx) * uy + (ly - vy) * ux
+        bound = SIDEWAYS_PER_BRAKING * abs(along)
+        if abs(sideways) > bound:
+            sideways = math.copysign(bound, sideways)
+            lx, ly = vx + along * ux - sideways * uy, vy + along * uy + sideways * ux
+    return lx, ly, lw
+
+
+def braking_share(state: dict[str, Any], sent: tuple[float, float, float]) -> float:
+    """The share of the velocity change the command asks for that goes to braking toward the ball."""
+    goal = state.get("goal")
+    if goal is None:
+        return math.nan
+    ux, uy = goal["direction"]
+    dx, dy = sent[0] - state["velocity"][0], sent[1] - state["velocity"][1]
+    size = math.hypot(dx, dy)
+    return -(dx * ux + dy * uy) / size if size > 0 else math.nan
+
+
+def play(model: Any, candidate: bool, episodes: int, **env_kwargs: Any) -> dict[str, Any]:
+    """The policy's episodes under the layer (or the candidate), on the robot with ``env_kwargs`` changed: hard
+    touches, each with its class and the braking share of the steps before it."""
+    env = make_learning_env(dataclasses.replace(CONFIG, env_kwargs={**CONFIG.env_kwargs, **env_kwargs}))
+    base = env.unwrapped
+    rule, robot = base.separation_rule, base.robot
+    limit = braking_kept if candidate else limit_command
+    if candidate:  # the env's own step with the candidate in place of the rule: a probe, never the env's option
+
+        def separated(c0: float, c1: float, c2: float) -> tuple[float, float, float, float]:
+            command = robot.wheel_twist(c0, c1, c2)
+            sent = braking_kept(command, base._separation_state(), rule)
+            return (*robot.twist_wheel_command(*sent), speed_taken(command, sent))
+
+        base._separated = separated
+    model.set_random_seed(EVAL_SEED)
+    touches, steps = [], 0
+    for episode in range(episodes):
+        observation, info = env.reset(seed=EVAL_SEED + episode)
+        recent: list[tuple[bool, float]] = []
+        done = False
+        while not done:
+            action, _ = model.predict(observation, deterministic=False)
+            state = info["separation"]
+            command = robot.box_twist(np.clip(action, -1.0, 1.0).tolist())
+            sent = limit(command, state, rule)
+            held = sent != limit(command, {**state, "goal": None}, rule)
+            recent = [*recent[-(BEFORE - 1) :], (held, braking_share(state, sent))]
+            observation, _, terminated, truncated, info = env.step(action)
+            exposure, steps = info["exposure"], steps + 1
+            if exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > HARD_TOUCH_M_S:
+                shares = [share for _, share in recent if not math.isnan(share)]
+                touches.append({
+                    "episode": episode, "speed_m_s": round(exposure["ball_touch_speed_m_s"], 3),
+                    "held": any(h for h, _ in recent), "min_braking_share": round(min(shares), 3) if shares else None,
+                })  # fmt: skip
+            done = terminated or truncated
+    env.close()
+    return {"episodes": episodes, "steps": steps, "touches": touches}
+
+
+def measure(model: Any, episodes: int) -> dict[str, Any]:
+    rules = {"the layer's rule": play(model, False, episodes)}
+    rules["candidate: braking share kept"] = play(model, True, episodes)
+    rules["the layer's rule, no actuator noise (a probe)"] = play(model, False, episodes, actuator_noise=0.0)
+    return {"seed": CONFIG.seed, "learning_episodes": CONFIG.episodes, "eval_seed": EVAL_SEED, "before": BEFORE,
+            "rules": rules}  # fmt: skip
+
+
+def touches_table(data: Path) -> str:
+    result = json.loads((data / "speed-separation-touches.json").read_text())
+    rows = []
+    for name, run in result["rules"].items():
+        touches = run["touches"]
+        shares = [t["min_braking_share"] for t in touches if t["min_braking_share"] is not None]
+        rows.append([
+            name, str(run["episodes"]), str(len(touches)), f"{100 * len(touches) / run['episodes']:.1f}",
+            str(sum(t["held"] for t in touches)), f"{max((t['speed_m_s'] for t in touches), default=0.0):.2f}",
+            f"{np.median(shares):.2f}" if shares else "—", str(sum(s < 0.8 for s in shares)),
+        ])  # fmt: skip
+    header = ["rule", "episodes", "hard touches", "per 100 episodes", "held before", "fastest (m/s)",
+              f"median braking share (least of {result['before']} steps before)",
+              "touches with a share under 0.8"]  # fmt: skip
+    lines = [
+        f"SAC + recording, tuning seed {result['seed']}, {result['learning_episodes']} learning episodes under the "
+        f"layer; its stochastic policy from seed {result['eval_seed']} on, the same episodes under each rule. The "
+        "braking share: the part of the commanded velocity change that goes to braking toward the ball (the rule "
+        "counts on 0.8).",
+        "",
+        *markdown_table(header, rows),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--model", type=Path, help="a model.zip trained as CONFIG says (else one is trained)")
+    parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
+    args = parser.parse_args()
+    if args.model is not None and args.model.exists():
+        model = load_learner(str(args.model), device="cpu")
+    else:
+        model = run_two_phase(CONFIG, references={}).model
+        if args.model is not None:
+            model.save(args.model)
+    generator = "benchmarks/diagnosis/speed_separation_touches.py:touches_table"
+    print(publish(measure(model, args.episodes), "speed-separation-touches.json", "speed-separation-touches.md",
+                  generator, args.results))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
