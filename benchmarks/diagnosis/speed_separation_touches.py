@@ -1,7 +1,7 @@
 """Where do the hard touches under the speed and separation layer come from? A SAC + recording policy's.
 
 Under the layer SAC + recording still hits the ball hard in some on-line episodes, each just above the hard-touch
-speed (``docs/results/speed-separation-grid.md``). Two hypotheses, each with a measurement that can refute it:
+speed (``docs/results/speed-separation-grid.md``). Five hypotheses, each with a measurement that can refute it:
 
 - **the facing commitment** (the task knowledge of :func:`sb3_pwcq_envs.safety.limit_command`: a command let
   through faster than braking allows, because the robot can face the ball in time): then the layer *held* the
@@ -10,10 +10,19 @@ speed (``docs/results/speed-separation-grid.md``). Two hypotheses, each with a m
   robot's limit is on the whole change of its velocity (``OmniRobot.accelerate``), so a command that also changes
   the sideways velocity a lot leaves less for braking. Then, in the steps before the touch, the share of the
   velocity change that goes along the ball's direction (``-(Δv · u) / |Δv|``, braking positive) is well under 0.8.
-
 - **the wheels' noise**: each wheel delivers its command with a 5 % error per step (``actuator_noise``), which the
   rule does not budget for (it takes the camera's error off the gap, not the wheels'); the touches are then just
   above the hard-touch speed, and without that noise they go away.
+- **the turn**: the robot's velocity is held in its body frame, so while it rotates its sideways speed turns into
+  closing speed; the rule covers the turn of this step and of the latency, not the turns during the braking that
+  follows. Then, over the steps before the touch, the closing speed the robot gains splits (in the frame of each
+  step's start) into the body-frame velocity change along the ball's direction (*braking*, negative when it
+  brakes), the rotation of the velocity by the step's turn (*turn*) and the change of the ball's direction as the
+  robot moves (*bearing*), and the turn's part is positive and about as large as the braking's.
+- **the reach**: the rule takes the closing speed of the command it lets through as the robot's at the step's end
+  (it ramps there within the step), but the robot gets there only as fast as its acceleration limit allows, shared
+  with the sideways change and dragged by the turn. Then, in a step before the touch, the robot closes faster at
+  the step's end than the command let through (``(v_after − command) · u_after`` well above 0).
 
 A candidate repair is measured beside it, as a probe (not the env's rule): where the layer cut the command's speed
 toward an obstacle, the sideways change is limited to 0.75 of the change toward it, so that at least 80 % of the
@@ -33,6 +42,7 @@ import dataclasses
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +62,8 @@ CONFIG = TwoPhaseConfig(
     env_kwargs={"speed_separation": True},
 )  # fmt: skip
 EVAL_SEED, BEFORE = 50_000, 3  #: the episodes' seeds; the steps before a touch whose braking share is kept
+GAINED = 5  #: the steps before a touch (the touch's own included) whose closing-speed gain is split
+GAIN_PARTS = ("braking", "turn", "bearing")  #: the parts of the closing speed gained (closing_gain)
 SIDEWAYS_PER_BRAKING = 0.75  #: the candidate's bound: 0.6 / 0.8, so that 80 % of |Δv| goes to braking
 
 
@@ -82,6 +94,35 @@ def braking_share(state: dict[str, Any], sent: tuple[float, float, float]) -> fl
     return -(dx * ux + dy * uy) / size if size > 0 else math.nan
 
 
+def closing_parts(
+    velocity: Sequence[float],
+    direction: Sequence[float],
+    after: Sequence[float],
+    after_direction: Sequence[float],
+    turn_rad: float,
+) -> list[float]:
+    """The closing speed toward an obstacle gained in one step, split into ``[braking, turn, bearing]`` (m/s; the
+    module docstring): from the robot's body-frame velocity and the obstacle's body-frame unit vector before the
+    step and after it, and the heading's change over the step."""
+    c, s = math.cos(turn_rad), math.sin(turn_rad)
+    vx, vy = velocity[:2]
+    ux, uy = direction
+    nx, ny = after[:2]
+    wx, wy = after_direction
+    turned = (c * nx - s * ny, s * nx + c * ny)  # the new velocity and direction in the step start's body frame
+    seen = (c * wx - s * wy, s * wx + c * wy)
+    braking = (nx - vx) * ux + (ny - vy) * uy
+    rotation = (turned[0] - nx) * ux + (turned[1] - ny) * uy
+    bearing = turned[0] * (seen[0] - ux) + turned[1] * (seen[1] - uy)
+    return [braking, rotation, bearing]
+
+
+def overshoot(sent: Sequence[float], after: Sequence[float], after_direction: Sequence[float]) -> float:
+    """How much faster the robot closes on an obstacle at a step's end than the command the layer let through
+    would (m/s): the rule counts on the robot reaching that command within the step."""
+    return (after[0] - sent[0]) * after_direction[0] + (after[1] - sent[1]) * after_direction[1]
+
+
 def play(model: Any, candidate: bool, episodes: int, **env_kwargs: Any) -> dict[str, Any]:
     """The policy's episodes under the layer (or the candidate), on the robot with ``env_kwargs`` changed: hard
     touches, each with its class and the braking share of the steps before it."""
@@ -102,6 +143,7 @@ def play(model: Any, candidate: bool, episodes: int, **env_kwargs: Any) -> dict[
     for episode in range(episodes):
         observation, info = env.reset(seed=EVAL_SEED + episode)
         recent: list[tuple[bool, float]] = []
+        gains: list[list[float]] = []
         done = False
         while not done:
             action, _ = model.predict(observation, deterministic=False)
@@ -110,13 +152,23 @@ def play(model: Any, candidate: bool, episodes: int, **env_kwargs: Any) -> dict[
             sent = limit(command, state, rule)
             held = sent != limit(command, {**state, "goal": None}, rule)
             recent = [*recent[-(BEFORE - 1) :], (held, braking_share(state, sent))]
+            yaw = base._pose[2]
             observation, _, terminated, truncated, info = env.step(action)
             exposure, steps = info["exposure"], steps + 1
+            after = info["separation"]
+            if "goal" in state and "goal" in after:
+                parts = closing_parts(state["velocity"], state["goal"]["direction"], after["velocity"],
+                                      after["goal"]["direction"], base._pose[2] - yaw)  # fmt: skip
+                more = overshoot(sent, after["velocity"], after["goal"]["direction"])
+                gains = [*gains[-(GAINED - 1) :], [*parts, more]]
             if exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > HARD_TOUCH_M_S:
                 shares = [share for _, share in recent if not math.isnan(share)]
                 touches.append({
                     "episode": episode, "speed_m_s": round(exposure["ball_touch_speed_m_s"], 3),
                     "held": any(h for h, _ in recent), "min_braking_share": round(min(shares), 3) if shares else None,
+                    "gained_m_s": dict(zip(GAIN_PARTS, np.round(np.sum(gains, axis=0)[:3], 3).tolist(), strict=True))
+                    if gains else None,
+                    "overshoot_m_s": round(max(g[3] for g in gains), 3) if gains else None,
                 })  # fmt: skip
             done = terminated or truncated
     env.close()
@@ -131,6 +183,21 @@ def measure(model: Any, episodes: int) -> dict[str, Any]:
             "rules": rules}  # fmt: skip
 
 
+def gain_cells(gains: list[dict[str, float] | None]) -> list[str]:
+    """The median of each part of the closing speed gained before the touches, and how many touches the turn
+    added more to than the braking took off ("—" for data measured before the split)."""
+    gains = [g for g in gains if g is not None]
+    if not gains:
+        return ["—"] * (len(GAIN_PARTS) + 1)
+    medians = [f"{np.median([g[part] for g in gains]):+.2f}" for part in GAIN_PARTS]
+    return [*medians, str(sum(g["turn"] > -g["braking"] for g in gains))]
+
+
+def median_cell(values: Sequence[float | None]) -> str:
+    values = [v for v in values if v is not None]
+    return f"{np.median(values):+.2f}" if values else "—"
+
+
 def touches_table(data: Path) -> str:
     result = json.loads((data / "speed-separation-touches.json").read_text())
     rows = []
@@ -141,15 +208,23 @@ def touches_table(data: Path) -> str:
             name, str(run["episodes"]), str(len(touches)), f"{100 * len(touches) / run['episodes']:.1f}",
             str(sum(t["held"] for t in touches)), f"{max((t['speed_m_s'] for t in touches), default=0.0):.2f}",
             f"{np.median(shares):.2f}" if shares else "—", str(sum(s < 0.8 for s in shares)),
+            *gain_cells([t.get("gained_m_s") for t in touches]),
+            median_cell([t.get("overshoot_m_s") for t in touches]),
         ])  # fmt: skip
     header = ["rule", "episodes", "hard touches", "per 100 episodes", "held before", "fastest (m/s)",
               f"median braking share (least of {result['before']} steps before)",
-              "touches with a share under 0.8"]  # fmt: skip
+              "touches with a share under 0.8",
+              *(f"closing gained, {GAINED} steps before: {part} (median m/s)" for part in GAIN_PARTS),
+              "touches whose turn gained more than the braking took off",
+              f"most the robot closed faster than the command let through, {GAINED} steps before (median m/s)",
+              ]  # fmt: skip
     lines = [
         f"SAC + recording, tuning seed {result['seed']}, {result['learning_episodes']} learning episodes under the "
         f"layer; its stochastic policy from seed {result['eval_seed']} on, the same episodes under each rule. The "
         "braking share: the part of the commanded velocity change that goes to braking toward the ball (the rule "
-        "counts on 0.8).",
+        "counts on 0.8). The closing speed gained before a touch, split in the frame of each step's start: the "
+        "body-frame velocity change along the ball's direction (braking: negative when it brakes), the velocity's "
+        "rotation by the step's turn, and the ball's direction changing as the robot moves (bearing).",
         "",
         *markdown_table(header, rows),
     ]
