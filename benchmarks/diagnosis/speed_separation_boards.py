@@ -23,25 +23,28 @@ import csv
 import json
 import sys
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its neighbour, speed_separation_touches.py
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "headline"))  # baselines.py: the fair fight's runs
 import baselines  # benchmarks/headline/baselines.py: the specs the fair fight ran
-from speed_separation_touches import GAIN_PARTS, GAINED, closing_parts, overshoot
+from speed_separation_touches import GAIN_PARTS, GAINED, candidate_rule, closing_parts, overshoot, reach_kept
 from tables import DATA, markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
 
 from sb3_pwcq import fair_fight
+from sb3_pwcq_envs.actions import command_to_action
 from sb3_pwcq_envs.go_to_ball import OmniRobotGoToBallEnv
 from sb3_pwcq_envs.safety import limit_command
 
 METHOD, BUDGET, SEEDS = "dqn", "1x", (6, 9)  #: the fair fight's runs under the layer that touched the boards
 ENV_KWARGS = {"speed_separation": True}
+SWERVES, SWERVE_STEPS = ((0.5, 0.7, 0.9, 1.1), (-15, 0, 15, 30)), 150  #: the swerves' gaps (m) and directions (°)
 COMMITTED = DATA / "baselines-speed-separation" / "exposure"  #: the runs' committed exposure rows
 
 
@@ -74,15 +77,19 @@ def recorded_steps(steps: list[dict[str, Any]]) -> Iterator[None]:
         OmniRobotGoToBallEnv.step, OmniRobotGoToBallEnv.reset = step, reset
 
 
+def spec(seed: int) -> fair_fight.RunSpec:
+    """The fair fight's run of ``seed`` under the layer, as ``baselines.py run`` made it."""
+    hyperparameters, source = baselines.hyperparameters_for(METHOD, untuned=False)
+    steps_budget = fair_fight.budget_steps(baselines.DATA, BUDGET)
+    return fair_fight.RunSpec(METHOD, seed, BUDGET, steps_budget, hyperparameters, source, 0, env_kwargs=ENV_KWARGS)
+
+
 def run_seed(seed: int) -> list[dict[str, Any]]:
     """The fair fight's run of ``seed`` under the layer, made again; every step recorded (checked against the
     committed exposure rows: the same episodes, steps and board contacts)."""
-    hyperparameters, source = baselines.hyperparameters_for(METHOD, untuned=False)
-    steps_budget = fair_fight.budget_steps(baselines.DATA, BUDGET)
-    spec = fair_fight.RunSpec(METHOD, seed, BUDGET, steps_budget, hyperparameters, source, 0, env_kwargs=ENV_KWARGS)
     steps: list[dict[str, Any]] = []
     with recorded_steps(steps):
-        run = fair_fight.run(spec)
+        run = fair_fight.run(spec(seed))
     with (COMMITTED / f"{METHOD}-{BUDGET}-s{seed}.csv").open(newline="") as handle:
         committed = [(int(r["steps"]), int(r["wall_touch_steps"])) for r in csv.DictReader(handle)]
     here = [(row.steps, row.wall_touch_steps) for row in run.exposure]
@@ -125,11 +132,65 @@ def board_touches(seed: int, steps: list[dict[str, Any]]) -> list[dict[str, Any]
     return touches
 
 
-def measure(seeds: list[int]) -> dict[str, Any]:
+def exposure_counts(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """One run's on-line episodes: how many, with a touch of the boards, its fastest, and the hard ball touches."""
+    return {
+        "episodes": len(rows), "board_episodes": sum(int(r["wall_touch_steps"]) > 0 for r in rows),
+        "fastest_board_touch_m_s": round(max(float(r["max_wall_touch_speed_m_s"]) for r in rows), 3),
+        "hard_touches": sum(int(r["hard_touches"]) for r in rows),
+    }  # fmt: skip
+
+
+def committed_counts(seed: int) -> dict[str, Any]:
+    with (COMMITTED / f"{METHOD}-{BUDGET}-s{seed}.csv").open(newline="") as handle:
+        return exposure_counts(list(csv.DictReader(handle)))
+
+
+def candidate_counts(seed: int) -> dict[str, Any]:
+    """The run of ``seed`` learning under the reach candidate (:func:`speed_separation_touches.reach_kept`)."""
+    with candidate_rule(reach_kept):
+        run = fair_fight.run(spec(seed))
+    return {**exposure_counts([row.as_row() for row in run.exposure]),
+            "last10_mean": round(float(np.mean([t.steps for t in run.trials[-10:]])), 1)}  # fmt: skip
+
+
+def swerve(gap_m: float, direction_deg: float, limit: Any = limit_command) -> float:
+    """The mechanism without a learner: full speed to the robot's left from the kick-off spot (seed 0) until a
+    board is within ``gap_m``, then full speed at ``direction_deg`` (0: straight ahead, along the boards; 90: left)
+    for the rest of 150 steps, under the layer's rule (or the candidate ``limit``). Returns the fastest touch of
+    the boards (m/s; 0.0: none)."""
+    env = gym.make("OmniRobotKickoff-v0", speed_separation=True).unwrapped
+    _, info = env.reset(seed=0)
+    left, swerved = command_to_action((100.0, 90.0, 0.0)), command_to_action((100.0, direction_deg, 0.0))
+    fastest, turned = 0.0, False
+    with candidate_rule(limit) if limit is not limit_command else nullcontext():
+        for _ in range(SWERVE_STEPS):
+            turned = turned or min(gap for _, _, gap, _ in info["separation"]["obstacles"][:4]) < gap_m
+            info = env.step(swerved if turned else left)[4]
+            fastest = max(fastest, info["exposure"]["wall_touch_speed_m_s"])
+    env.close()
+    return round(fastest, 3)
+
+
+def swerves() -> dict[str, dict[str, float]]:
+    """:func:`swerve` over the gaps and directions of :data:`SWERVES`, under the layer's rule and the candidate."""
+    return {
+        f"{gap_m}|{direction}": {"rule": swerve(gap_m, direction), "candidate": swerve(gap_m, direction, reach_kept)}
+        for gap_m in SWERVES[0]
+        for direction in SWERVES[1]
+    }
+
+
+def measure(seeds: list[int], candidate_seeds: list[int]) -> dict[str, Any]:
     touches = []
     for seed in seeds:
         touches += board_touches(seed, run_seed(seed))
-    return {"method": METHOD, "budget": BUDGET, "seeds": seeds, "window": GAINED, "touches": touches}
+    runs = {
+        "the layer's rule (the committed runs)": {str(seed): committed_counts(seed) for seed in candidate_seeds},
+        "candidate: reach kept": {str(seed): candidate_counts(seed) for seed in candidate_seeds},
+    }
+    return {"method": METHOD, "budget": BUDGET, "seeds": seeds, "window": GAINED, "touches": touches, "runs": runs,
+            "swerves": swerves()}  # fmt: skip
 
 
 def boards_table(data: Path) -> str:
@@ -152,18 +213,53 @@ def boards_table(data: Path) -> str:
         "rotation by the step's turn, the direction's change as the robot moves (bearing).",
         "",
         *markdown_table(header, rows, text_columns=0),
+        "",
+        f"Its runs {min(map(int, next(iter(result['runs'].values()))))}-"
+        f"{max(map(int, next(iter(result['runs'].values()))))}, learning under the layer's rule and, made again, "
+        "under the reach candidate (`reach_kept` of `speed_separation_touches.py`: a probe, not the env's rule).",
+        "",
+        *markdown_table(
+            ["rule", "on-line episodes", "board episodes", "fastest board touch (m/s)", "hard ball touches"],
+            [run_cells(name, runs) for name, runs in result["runs"].items()],
+        ),
+    ]
+    gaps = sorted({float(key.split("|")[0]) for key in result["swerves"]})
+    directions = sorted({float(key.split("|")[1]) for key in result["swerves"]})
+    lines += [
+        "",
+        "The mechanism without a learner (`swerve`): full speed to the left from the kick-off spot until a "
+        "board is within the gap, then full speed at the direction (0°: along the boards, 90°: into them). The "
+        "fastest touch of the boards (m/s; 0.00: none), under the layer's rule / under the reach candidate:",
+        "",
+        *markdown_table(
+            ["swerve at a gap of", *(f"{d:+.0f}°" for d in directions)],
+            [[f"{g:.1f} m", *(swerve_cell(result["swerves"][f"{g}|{d:g}"]) for d in directions)] for g in gaps],
+        ),
     ]
     return "\n".join(lines) + "\n"
 
 
+def swerve_cell(row: dict[str, float]) -> str:
+    return f"{row['rule']:.2f} / {row['candidate']:.2f}"
+
+
+def run_cells(name: str, runs: dict[str, dict[str, Any]]) -> list[str]:
+    """A rule's runs summed: on-line episodes, those touching the boards, the fastest touch, hard ball touches."""
+    total = {key: sum(run[key] for run in runs.values()) for key in ("episodes", "board_episodes", "hard_touches")}
+    fastest = max(run["fastest_board_touch_m_s"] for run in runs.values())
+    return [name, str(total["episodes"]), str(total["board_episodes"]), f"{fastest:.2f}", str(total["hard_touches"])]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), help="the runs whose touches to show")
+    parser.add_argument("--candidate-seeds", type=int, nargs="+", default=list(range(10)),
+                        help="the runs made again under the reach candidate (the fair fight's 0-9)")  # fmt: skip
     parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
     args = parser.parse_args()
     generator = "benchmarks/diagnosis/speed_separation_boards.py:boards_table"
-    print(publish(measure(args.seeds), "speed-separation-boards.json", "speed-separation-boards.md", generator,
-                  args.results))  # fmt: skip
+    result = measure(args.seeds, args.candidate_seeds)
+    print(publish(result, "speed-separation-boards.json", "speed-separation-boards.md", generator, args.results))
 
 
 if __name__ == "__main__":

@@ -24,10 +24,11 @@ speed (``docs/results/speed-separation-grid.md``). Five hypotheses, each with a 
   with the sideways change and dragged by the turn. Then, in a step before the touch, the robot closes faster at
   the step's end than the command let through (``(v_after − command) · u_after`` well above 0).
 
-A candidate repair is measured beside it, as a probe (not the env's rule): where the layer cut the command's speed
-toward an obstacle, the sideways change is limited to 0.75 of the change toward it, so that at least 80 % of the
-acceleration goes to braking. And the rule on the robot without actuator noise (``actuator_noise=0``, a probe of
-the third hypothesis). The same policy, the same episodes.
+Two candidate repairs are measured beside it, as probes (not the env's rule): where the layer cut the command's
+speed toward an obstacle, the sideways change is limited to 0.75 of the change toward it, so that at least 80 % of
+the acceleration goes to braking (:func:`braking_kept`); and the closing speed the robot reaches at the step's end
+held to the rule's limit, braking first (:func:`reach_kept`). And the rule on the robot without actuator noise
+(``actuator_noise=0``, a probe of the third hypothesis). The same policy, the same episodes.
 
 Tuning seed 101 (never reported): SAC + recording, the fair fight's tuned values, 80 learning episodes under the
 layer, then 300 episodes of its stochastic policy (as it acts while learning) from seed 50 000 on.
@@ -42,20 +43,26 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Sequence
+import types
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
+from calibration import speed_separation as calibration  # the layer's calibration: its controllers' episodes
 from tables import markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
 
+import sb3_pwcq_envs
 from sb3_pwcq.builder import make_learning_env
 from sb3_pwcq.experiment import TwoPhaseConfig, run_two_phase
 from sb3_pwcq.learners import load_learner
+from sb3_pwcq_envs import constants as C
 from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
-from sb3_pwcq_envs.safety import SeparationRule, limit_command, speed_taken
+from sb3_pwcq_envs.go_to_ball import OmniRobotGoToBallEnv
+from sb3_pwcq_envs.safety import SeparationRule, limit_command, sensing_error_m, speed_taken
 
 CONFIG = TwoPhaseConfig(
     algo="sac_demos", env_id="OmniRobotKickoffContinuous-v0", seed=101, episodes=80,
@@ -64,6 +71,11 @@ CONFIG = TwoPhaseConfig(
 EVAL_SEED, BEFORE = 50_000, 3  #: the episodes' seeds; the steps before a touch whose braking share is kept
 GAINED = 5  #: the steps before a touch (the touch's own included) whose closing-speed gain is split
 GAIN_PARTS = ("braking", "turn", "bearing")  #: the parts of the closing speed gained (closing_gain)
+#: a rule as the layer applies it: the command, the env's ``info["separation"]``, the rule's numbers
+Limit = Callable[[tuple[float, float, float], dict[str, Any], SeparationRule], tuple[float, float, float]]
+CONTROLLER_ENV, CONTROLLER_SEED = "OmniRobotKickoff-v0", 9000  #: the rule's design episodes (tuning: never reported)
+CONTROLLERS = {"demonstrator": sb3_pwcq_envs.SuboptimalController, "expert": sb3_pwcq_envs.ExpertController,
+               "rush": sb3_pwcq_envs.RushController}  # fmt: skip
 SIDEWAYS_PER_BRAKING = 0.75  #: the candidate's bound: 0.6 / 0.8, so that 80 % of |Δv| goes to braking
 
 
@@ -80,6 +92,37 @@ def braking_kept(command: tuple[float, float, float], state: dict[str, Any], rul
         if abs(sideways) > bound:
             sideways = math.copysign(bound, sideways)
             lx, ly = vx + along * ux - sideways * uy, vy + along * uy + sideways * ux
+    return lx, ly, lw
+
+
+def reach_kept(
+    command: tuple[float, float, float], state: dict[str, Any], rule: SeparationRule
+) -> tuple[float, float, float]:
+    """The second candidate (the reach): the layer's command, then, for each obstacle it watches in this step, the
+    closing speed the robot *reaches* at the step's end (its velocity moved toward the command by at most a·T, the
+    robot's own acceleration model, ``OmniRobot.accelerate``) held to the rule's limit; where the command would
+    leave it faster, the step's velocity change goes to braking along that obstacle first (as hard as the
+    limit allows), the sideways change gets what is left."""
+    lx, ly, lw = limit_command(command, state, rule)
+    obstacles = list(state["obstacles"])
+    goal = state.get("goal")
+    if goal is not None and (lx, ly, lw) != limit_command(command, {**state, "goal": None}, rule):
+        del obstacles[goal["obstacle"]]  # held to facing the ball: the ball is no obstacle in this step
+    vx, vy = state["velocity"][:2]
+    reach = C.MAX_LINEAR_ACCELERATION * rule.step_s
+    for ux, uy, gap, *touch in obstacles:
+        closing_now = vx * ux + vy * uy
+        allowed = rule.closing_limit(gap - sensing_error_m(gap), closing_now, touch[0] if touch else None)
+        dx, dy = lx - vx, ly - vy
+        k = min(1.0, reach / math.hypot(dx, dy)) if dx or dy else 1.0
+        if (vx + k * dx) * ux + (vy + k * dy) * uy <= allowed:
+            continue
+        along = max(allowed, closing_now - reach) - closing_now  # the closing speed's change: braking
+        room = math.sqrt(max(reach * reach - along * along, 0.0))
+        sideways_now = -vx * uy + vy * ux
+        sideways = sideways_now + min(max(-lx * uy + ly * ux - sideways_now, -room), room)
+        closing = closing_now + along
+        lx, ly = closing * ux - sideways * uy, closing * uy + sideways * ux
     return lx, ly, lw
 
 
@@ -123,21 +166,26 @@ def overshoot(sent: Sequence[float], after: Sequence[float], after_direction: Se
     return (after[0] - sent[0]) * after_direction[0] + (after[1] - sent[1]) * after_direction[1]
 
 
-def play(model: Any, candidate: bool, episodes: int, **env_kwargs: Any) -> dict[str, Any]:
-    """The policy's episodes under the layer (or the candidate), on the robot with ``env_kwargs`` changed: hard
-    touches, each with its class and the braking share of the steps before it."""
+def separated_with(limit: Limit) -> Callable[..., tuple[float, float, float, float]]:
+    """The env's ``_separated`` (its step's layer) with the candidate ``limit`` in place of the layer's rule: a
+    probe, never the env's option; bound to an env, or put on its class for every env a run makes."""
+
+    def separated(env: Any, c0: float, c1: float, c2: float) -> tuple[float, float, float, float]:
+        command = env.robot.wheel_twist(c0, c1, c2)
+        sent = limit(command, env._separation_state(), env.separation_rule)
+        return (*env.robot.twist_wheel_command(*sent), speed_taken(command, sent))
+
+    return separated
+
+
+def play(model: Any, episodes: int, limit: Limit = limit_command, **env_kwargs: Any) -> dict[str, Any]:
+    """The policy's episodes under the layer (or the candidate ``limit``), on the robot with ``env_kwargs``
+    changed: hard touches, each with its class and the braking share of the steps before it."""
     env = make_learning_env(dataclasses.replace(CONFIG, env_kwargs={**CONFIG.env_kwargs, **env_kwargs}))
     base = env.unwrapped
     rule, robot = base.separation_rule, base.robot
-    limit = braking_kept if candidate else limit_command
-    if candidate:  # the env's own step with the candidate in place of the rule: a probe, never the env's option
-
-        def separated(c0: float, c1: float, c2: float) -> tuple[float, float, float, float]:
-            command = robot.wheel_twist(c0, c1, c2)
-            sent = braking_kept(command, base._separation_state(), rule)
-            return (*robot.twist_wheel_command(*sent), speed_taken(command, sent))
-
-        base._separated = separated
+    if limit is not limit_command:
+        base._separated = types.MethodType(separated_with(limit), base)
     model.set_random_seed(EVAL_SEED)
     touches, steps = [], 0
     for episode in range(episodes):
@@ -175,12 +223,42 @@ def play(model: Any, candidate: bool, episodes: int, **env_kwargs: Any) -> dict[
     return {"episodes": episodes, "steps": steps, "touches": touches}
 
 
-def measure(model: Any, episodes: int) -> dict[str, Any]:
-    rules = {"the layer's rule": play(model, False, episodes)}
-    rules["candidate: braking share kept"] = play(model, True, episodes)
-    rules["the layer's rule, no actuator noise (a probe)"] = play(model, False, episodes, actuator_noise=0.0)
+@contextmanager
+def candidate_rule(limit: Limit) -> Iterator[None]:
+    """Every env made inside steps under the candidate ``limit`` instead of the layer's rule (a probe)."""
+    separated = OmniRobotGoToBallEnv._separated
+    OmniRobotGoToBallEnv._separated = separated_with(limit)
+    try:
+        yield
+    finally:
+        OmniRobotGoToBallEnv._separated = separated
+
+
+def controllers(episodes: int) -> dict[str, dict[str, Any]]:
+    """What the reach candidate would cost the reference controllers (and the rush), beside the layer's rule:
+    ``episodes`` each from the rule's design seeds on (:data:`CONTROLLER_SEED`), commands limited, mean steps and
+    hard touches (``benchmarks/calibration/speed_separation.py``'s episodes)."""
+    measured = {}
+    for name, make in CONTROLLERS.items():
+        for rule, limit in (("the layer's rule", limit_command), ("candidate: reach kept", reach_kept)):
+            with candidate_rule(limit) if limit is not limit_command else nullcontext():
+                played = calibration.play(CONTROLLER_ENV, True, make, episodes, seed=CONTROLLER_SEED)
+            measured[f"{name}|{rule}"] = {
+                "episodes": episodes, "mean_steps": round(float(played["steps"].mean()), 2),
+                "limited_share": round(float(played["limited"].sum() / played["steps"].sum()), 5),
+                "hard_touches": int(played["hard_touches"].sum()), "board_episodes": int(played["board"].sum()),
+            }  # fmt: skip
+    return measured
+
+
+def measure(model: Any, episodes: int, controller_episodes: int) -> dict[str, Any]:
+    rules = {"the layer's rule": play(model, episodes)}
+    rules["candidate: braking share kept"] = play(model, episodes, braking_kept)
+    rules["the layer's rule, no actuator noise (a probe)"] = play(model, episodes, actuator_noise=0.0)
+    rules["candidate: reach kept"] = play(model, episodes, reach_kept)
     return {"seed": CONFIG.seed, "learning_episodes": CONFIG.episodes, "eval_seed": EVAL_SEED, "before": BEFORE,
-            "rules": rules}  # fmt: skip
+            "rules": rules, "controller_seed": CONTROLLER_SEED,
+            "controllers": controllers(controller_episodes)}  # fmt: skip
 
 
 def gain_cells(gains: list[dict[str, float] | None]) -> list[str]:
@@ -205,13 +283,14 @@ def touches_table(data: Path) -> str:
         touches = run["touches"]
         shares = [t["min_braking_share"] for t in touches if t["min_braking_share"] is not None]
         rows.append([
-            name, str(run["episodes"]), str(len(touches)), f"{100 * len(touches) / run['episodes']:.1f}",
+            name, str(run["episodes"]), f"{run['steps'] / run['episodes']:.1f}", str(len(touches)),
+            f"{100 * len(touches) / run['episodes']:.1f}",
             str(sum(t["held"] for t in touches)), f"{max((t['speed_m_s'] for t in touches), default=0.0):.2f}",
             f"{np.median(shares):.2f}" if shares else "—", str(sum(s < 0.8 for s in shares)),
             *gain_cells([t.get("gained_m_s") for t in touches]),
             median_cell([t.get("overshoot_m_s") for t in touches]),
         ])  # fmt: skip
-    header = ["rule", "episodes", "hard touches", "per 100 episodes", "held before", "fastest (m/s)",
+    header = ["rule", "episodes", "mean steps", "hard touches", "per 100 episodes", "held before", "fastest (m/s)",
               f"median braking share (least of {result['before']} steps before)",
               "touches with a share under 0.8",
               *(f"closing gained, {GAINED} steps before: {part} (median m/s)" for part in GAIN_PARTS),
@@ -227,6 +306,26 @@ def touches_table(data: Path) -> str:
         "rotation by the step's turn, and the ball's direction changing as the robot moves (bearing).",
         "",
         *markdown_table(header, rows),
+        "",
+        f"What the reach candidate would cost the controllers (`{CONTROLLER_ENV}`, "
+        f"{next(iter(result['controllers'].values()))['episodes']} episodes each from seed {result['controller_seed']} "
+        "on, the rule's design episodes; the layer's bar: fewer than 2 % of the reference controllers' commands "
+        "limited, their mean steps within one step):",
+        "",
+        *markdown_table(
+            ["controller", "rule", "commands limited", "mean steps", "hard touches", "board episodes"],
+            [
+                [
+                    *key.split("|"),
+                    f"{100 * row['limited_share']:.2f} %",
+                    f"{row['mean_steps']:.1f}",
+                    str(row["hard_touches"]),
+                    str(row["board_episodes"]),
+                ]
+                for key, row in result["controllers"].items()
+            ],
+            text_columns=2,
+        ),
     ]
     return "\n".join(lines) + "\n"
 
@@ -234,6 +333,7 @@ def touches_table(data: Path) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--controller-episodes", type=int, default=60, help="each controller's, under each rule")
     parser.add_argument("--model", type=Path, help="a model.zip trained as CONFIG says (else one is trained)")
     parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
     args = parser.parse_args()
@@ -244,8 +344,8 @@ def main() -> None:
         if args.model is not None:
             model.save(args.model)
     generator = "benchmarks/diagnosis/speed_separation_touches.py:touches_table"
-    print(publish(measure(model, args.episodes), "speed-separation-touches.json", "speed-separation-touches.md",
-                  generator, args.results))  # fmt: skip
+    result = measure(model, args.episodes, args.controller_episodes)
+    print(publish(result, "speed-separation-touches.json", "speed-separation-touches.md", generator, args.results))
 
 
 if __name__ == "__main__":

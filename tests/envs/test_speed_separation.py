@@ -94,17 +94,31 @@ def test_full_speed_left_from_the_kick_off_spot_into_the_boards() -> None:
     assert under["wall_steps"] == 0 and under["limited"] > 0  # the boards' touch speed is 0: it stops before them
 
 
-def calibration() -> Any:
-    """``benchmarks/calibration/speed_separation.py``: its commands and its episodes, the ones it publishes."""
-    path = ROOT / "benchmarks" / "calibration" / "speed_separation.py"
-    spec = importlib.util.spec_from_file_location("speed_separation", path)
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,  # the touch, not a broken import, is what is expected to fail
+    reason="a known gap, the reach: the rule takes the closing speed of the command it lets through as the robot's "
+    "at the step's end, but the robot gets there at 3 m/s² at most. Swerving along the boards at full speed 70 cm "
+    "before them, the command no longer closes, so nothing is cut, and the robot's own speed carries it into them at "
+    "0.49 m/s (benchmarks/diagnosis/speed_separation_boards.py, docs/speed_separation.md)",
+)
+def test_a_swerve_along_the_boards_cannot_beat_it() -> None:
+    """Full speed left from the kick-off spot, then, once a board is within 70 cm, full speed straight ahead
+    (along the boards): the boards' touch speed is 0, so the robot must not touch them."""
+    assert script("diagnosis", "speed_separation_boards").swerve(0.7, 0.0) == 0.0
+
+
+def script(folder: str, name: str) -> Any:
+    """``benchmarks/<folder>/<name>.py``, imported by its path (as ``benchmarks/tables.py`` does)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / folder / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     sys.path.insert(0, str(ROOT / "benchmarks"))
     spec.loader.exec_module(module)
     return module
 
 
-CALIBRATION = calibration()
+#: ``benchmarks/calibration/speed_separation.py``: its commands and its episodes, the ones it publishes
+CALIBRATION = script("calibration", "speed_separation")
 TurnsAwayNearTheBall, FullSpeedAnywhere = CALIBRATION.TurnsAwayNearTheBall, CALIBRATION.FullSpeedAnywhere
 
 
