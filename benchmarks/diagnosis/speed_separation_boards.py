@@ -13,7 +13,13 @@ board, two hypotheses of ``speed_separation_touches.py`` with their measurements
 - **the reach**: the rule takes the closing speed of the command it lets through as the robot's at the step's end.
   Then the robot closes faster than that command at the step's end (:func:`speed_separation_touches.overshoot`).
 
-    python benchmarks/diagnosis/speed_separation_boards.py [--seeds 6 9] [--results docs/results]
+Two probes follow. DQN's runs 0-9 made again, learning under the reach candidate
+(:func:`speed_separation_touches.reach_kept`, not the env's rule), beside the committed runs under the rule. And
+the mechanism without a learner (:func:`swerve`): full speed toward the boards, then along them once they are
+near, under the rule and under the candidate.
+
+    python benchmarks/diagnosis/speed_separation_boards.py [--seeds 6 9] [--candidate-seeds 0 ... 9] \\
+        [--results docs/results]
 """
 
 from __future__ import annotations
