@@ -13,12 +13,12 @@ board, two hypotheses of ``speed_separation_touches.py`` with their measurements
 - **the reach**: the rule takes the closing speed of the command it lets through as the robot's at the step's end.
   Then the robot closes faster than that command at the step's end (:func:`speed_separation_touches.overshoot`).
 
-Two probes follow. DQN's runs 0-9 made again, learning under the reach candidate
-(:func:`speed_separation_touches.reach_kept`, not the env's rule), beside the committed runs under the rule. And
+Two probes follow. DQN on tuning seeds 100-109 (a repair is designed on no reported seed), learning under the
+layer's rule and under the reach candidate (:func:`speed_separation_touches.reach_kept`, not the env's rule). And
 the mechanism without a learner (:func:`swerve`): full speed toward the boards, then along them once they are
 near, under the rule and under the candidate.
 
-    python benchmarks/diagnosis/speed_separation_boards.py [--seeds 6 9] [--candidate-seeds 0 ... 9] \\
+    python benchmarks/diagnosis/speed_separation_boards.py [--seeds 6 9] [--probe-seeds 100 ... 109] \\
         [--results docs/results]
 """
 
@@ -49,6 +49,7 @@ from sb3_pwcq_envs.go_to_ball import OmniRobotGoToBallEnv
 from sb3_pwcq_envs.safety import limit_command
 
 METHOD, BUDGET, SEEDS = "dqn", "1x", (6, 9)  #: the fair fight's runs under the layer that touched the boards
+PROBE_SEEDS = range(100, 110)  #: tuning seeds (never reported) for the candidate: a repair is designed on no other
 ENV_KWARGS = {"speed_separation": True}
 SWERVES, SWERVE_STEPS = ((0.5, 0.7, 0.9, 1.1), (-15, 0, 15, 30)), 150  #: the swerves' gaps (m) and directions (°)
 COMMITTED = DATA / "baselines-speed-separation" / "exposure"  #: the runs' committed exposure rows
@@ -147,14 +148,10 @@ def exposure_counts(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def committed_counts(seed: int) -> dict[str, Any]:
-    with (COMMITTED / f"{METHOD}-{BUDGET}-s{seed}.csv").open(newline="") as handle:
-        return exposure_counts(list(csv.DictReader(handle)))
-
-
-def candidate_counts(seed: int) -> dict[str, Any]:
-    """The run of ``seed`` learning under the reach candidate (:func:`speed_separation_touches.reach_kept`)."""
-    with candidate_rule(reach_kept):
+def probe_counts(seed: int, limit: Any) -> dict[str, Any]:
+    """The fair fight's DQN run of (tuning) ``seed`` under the layer, learning under ``limit`` (the layer's rule or
+    a candidate such as :func:`speed_separation_touches.reach_kept`): its exposure counts and last-10 steps."""
+    with candidate_rule(limit) if limit is not limit_command else nullcontext():
         run = fair_fight.run(spec(seed))
     return {**exposure_counts([row.as_row() for row in run.exposure]),
             "last10_mean": round(float(np.mean([t.steps for t in run.trials[-10:]])), 1)}  # fmt: skip
@@ -187,13 +184,13 @@ def swerves() -> dict[str, dict[str, float]]:
     }
 
 
-def measure(seeds: list[int], candidate_seeds: list[int]) -> dict[str, Any]:
+def measure(seeds: list[int], probe_seeds: list[int]) -> dict[str, Any]:
     touches = []
     for seed in seeds:
         touches += board_touches(seed, run_seed(seed))
     runs = {
-        "the layer's rule (the committed runs)": {str(seed): committed_counts(seed) for seed in candidate_seeds},
-        "candidate: reach kept": {str(seed): candidate_counts(seed) for seed in candidate_seeds},
+        name: {str(seed): probe_counts(seed, limit) for seed in probe_seeds}
+        for name, limit in (("the layer's rule", limit_command), ("candidate: reach kept", reach_kept))
     }
     return {"method": METHOD, "budget": BUDGET, "seeds": seeds, "window": GAINED, "touches": touches, "runs": runs,
             "swerves": swerves()}  # fmt: skip
@@ -220,9 +217,9 @@ def boards_table(data: Path) -> str:
         "",
         *markdown_table(header, rows, text_columns=0),
         "",
-        f"Its runs {min(map(int, next(iter(result['runs'].values()))))}-"
-        f"{max(map(int, next(iter(result['runs'].values()))))}, learning under the layer's rule and, made again, "
-        "under the reach candidate (`reach_kept` of `speed_separation_touches.py`: a probe, not the env's rule).",
+        f"The same {result['method'].upper()} on tuning seeds {min(map(int, next(iter(result['runs'].values()))))}-"
+        f"{max(map(int, next(iter(result['runs'].values()))))} (never reported), learning under the layer's rule "
+        "and under the reach candidate (`reach_kept` of `speed_separation_touches.py`: a probe, not the env's rule).",
         "",
         *markdown_table(
             ["rule", "on-line episodes", "board episodes", "fastest board touch (m/s)", "hard ball touches"],
@@ -259,12 +256,12 @@ def run_cells(name: str, runs: dict[str, dict[str, Any]]) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), help="the runs whose touches to show")
-    parser.add_argument("--candidate-seeds", type=int, nargs="+", default=list(range(10)),
-                        help="the runs made again under the reach candidate (the fair fight's 0-9)")  # fmt: skip
+    parser.add_argument("--probe-seeds", type=int, nargs="+", default=list(PROBE_SEEDS),
+                        help="tuning seeds run under the rule and under the reach candidate")  # fmt: skip
     parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
     args = parser.parse_args()
     generator = "benchmarks/diagnosis/speed_separation_boards.py:boards_table"
-    result = measure(args.seeds, args.candidate_seeds)
+    result = measure(args.seeds, args.probe_seeds)
     print(publish(result, "speed-separation-boards.json", "speed-separation-boards.md", generator, args.results))
 
 
