@@ -29,7 +29,7 @@ import csv
 import json
 import sys
 from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -151,7 +151,7 @@ def exposure_counts(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def probe_counts(seed: int, limit: Any) -> dict[str, Any]:
     """The fair fight's DQN run of (tuning) ``seed`` under the layer, learning under ``limit`` (the layer's rule or
     a candidate such as :func:`speed_separation_touches.reach_kept`): its exposure counts and last-10 steps."""
-    with candidate_rule(limit) if limit is not limit_command else nullcontext():
+    with candidate_rule(limit):
         run = fair_fight.run(spec(seed))
     return {**exposure_counts([row.as_row() for row in run.exposure]),
             "last10_mean": round(float(np.mean([t.steps for t in run.trials[-10:]])), 1)}  # fmt: skip
@@ -166,7 +166,7 @@ def swerve(gap_m: float, direction_deg: float, limit: Any = limit_command) -> fl
     _, info = env.reset(seed=0)
     left, swerved = command_to_action((100.0, 90.0, 0.0)), command_to_action((100.0, direction_deg, 0.0))
     fastest, turned = 0.0, False
-    with candidate_rule(limit) if limit is not limit_command else nullcontext():
+    with candidate_rule(limit):
         for _ in range(SWERVE_STEPS):
             turned = turned or min(gap for _, _, gap, _ in info["separation"]["obstacles"][:4]) < gap_m
             info = env.step(swerved if turned else left)[4]

@@ -43,9 +43,8 @@ import dataclasses
 import json
 import math
 import sys
-import types
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -70,7 +69,7 @@ CONFIG = TwoPhaseConfig(
 )  # fmt: skip
 EVAL_SEED, BEFORE = 50_000, 3  #: the episodes' seeds; the steps before a touch whose braking share is kept
 GAINED = 5  #: the steps before a touch (the touch's own included) whose closing-speed gain is split
-GAIN_PARTS = ("braking", "turn", "bearing")  #: the parts of the closing speed gained (closing_gain)
+GAIN_PARTS = ("braking", "turn", "bearing")  #: the parts of the closing speed gained (closing_parts)
 #: a rule as the layer applies it: the command, the env's ``info["separation"]``, the rule's numbers
 Limit = Callable[[tuple[float, float, float], dict[str, Any], SeparationRule], tuple[float, float, float]]
 CONTROLLER_ENV, CONTROLLER_SEED = "OmniRobotKickoff-v0", 9000  #: the rule's design episodes (tuning: never reported)
@@ -168,7 +167,7 @@ def overshoot(sent: Sequence[float], after: Sequence[float], after_direction: Se
 
 def separated_with(limit: Limit) -> Callable[..., tuple[float, float, float, float]]:
     """The env's ``_separated`` (its step's layer) with the candidate ``limit`` in place of the layer's rule: a
-    probe, never the env's option; bound to an env, or put on its class for every env a run makes."""
+    probe, never the env's option (:func:`candidate_rule` puts it on the env's class)."""
 
     def separated(env: Any, c0: float, c1: float, c2: float) -> tuple[float, float, float, float]:
         command = env.robot.wheel_twist(c0, c1, c2)
@@ -182,11 +181,17 @@ def play(model: Any, episodes: int, limit: Limit = limit_command, **env_kwargs: 
     """The policy's episodes under the layer (or the candidate ``limit``), on the robot with ``env_kwargs``
     changed: hard touches, each with its class and the braking share of the steps before it."""
     env = make_learning_env(dataclasses.replace(CONFIG, env_kwargs={**CONFIG.env_kwargs, **env_kwargs}))
+    model.set_random_seed(EVAL_SEED)
+    with candidate_rule(limit):
+        touches, steps = played(model, env, episodes, limit)
+    env.close()
+    return {"episodes": episodes, "steps": steps, "touches": touches}
+
+
+def played(model: Any, env: Any, episodes: int, limit: Limit) -> tuple[list[dict[str, Any]], int]:
+    """:func:`play`'s episodes: the hard touches, and the steps taken."""
     base = env.unwrapped
     rule, robot = base.separation_rule, base.robot
-    if limit is not limit_command:
-        base._separated = types.MethodType(separated_with(limit), base)
-    model.set_random_seed(EVAL_SEED)
     touches, steps = [], 0
     for episode in range(episodes):
         observation, info = env.reset(seed=EVAL_SEED + episode)
@@ -219,15 +224,16 @@ def play(model: Any, episodes: int, limit: Limit = limit_command, **env_kwargs: 
                     "overshoot_m_s": round(max(g[3] for g in gains), 3) if gains else None,
                 })  # fmt: skip
             done = terminated or truncated
-    env.close()
-    return {"episodes": episodes, "steps": steps, "touches": touches}
+    return touches, steps
 
 
 @contextmanager
 def candidate_rule(limit: Limit) -> Iterator[None]:
-    """Every env made inside steps under the candidate ``limit`` instead of the layer's rule (a probe)."""
+    """Every env steps inside under the candidate ``limit`` instead of the layer's rule (a probe; the layer's own
+    :func:`~sb3_pwcq_envs.safety.limit_command` changes nothing)."""
     separated = OmniRobotGoToBallEnv._separated
-    OmniRobotGoToBallEnv._separated = separated_with(limit)
+    if limit is not limit_command:
+        OmniRobotGoToBallEnv._separated = separated_with(limit)
     try:
         yield
     finally:
@@ -241,7 +247,7 @@ def controllers(episodes: int) -> dict[str, dict[str, Any]]:
     measured = {}
     for name, make in CONTROLLERS.items():
         for rule, limit in (("the layer's rule", limit_command), ("candidate: reach kept", reach_kept)):
-            with candidate_rule(limit) if limit is not limit_command else nullcontext():
+            with candidate_rule(limit):
                 played = calibration.play(CONTROLLER_ENV, True, make, episodes, seed=CONTROLLER_SEED)
             measured[f"{name}|{rule}"] = {
                 "episodes": episodes, "mean_steps": round(float(played["steps"].mean()), 2),
