@@ -94,6 +94,12 @@ def braking_kept(command: tuple[float, float, float], state: dict[str, Any], rul
     return lx, ly, lw
 
 
+def held(limit: Limit, command: tuple[float, float, float], state: dict[str, Any], rule: SeparationRule) -> bool:
+    """Whether ``limit`` lets ``command`` through otherwise than it would without the task's goal: the layer held
+    the robot to facing the ball (a command let through faster than braking allows)."""
+    return limit(command, state, rule) != limit(command, {**state, "goal": None}, rule)
+
+
 def reach_kept(
     command: tuple[float, float, float], state: dict[str, Any], rule: SeparationRule
 ) -> tuple[float, float, float]:
@@ -104,9 +110,8 @@ def reach_kept(
     limit allows), the sideways change gets what is left."""
     lx, ly, lw = limit_command(command, state, rule)
     obstacles = list(state["obstacles"])
-    goal = state.get("goal")
-    if goal is not None and (lx, ly, lw) != limit_command(command, {**state, "goal": None}, rule):
-        del obstacles[goal["obstacle"]]  # held to facing the ball: the ball is no obstacle in this step
+    if state.get("goal") is not None and held(limit_command, command, state, rule):
+        del obstacles[state["goal"]["obstacle"]]  # held to facing the ball: the ball is no obstacle in this step
     vx, vy = state["velocity"][:2]
     reach = C.MAX_LINEAR_ACCELERATION * rule.step_s
     for ux, uy, gap, *touch in obstacles:
@@ -203,8 +208,7 @@ def played(model: Any, env: Any, episodes: int, limit: Limit) -> tuple[list[dict
             state = info["separation"]
             command = robot.box_twist(np.clip(action, -1.0, 1.0).tolist())
             sent = limit(command, state, rule)
-            held = sent != limit(command, {**state, "goal": None}, rule)
-            recent = [*recent[-(BEFORE - 1) :], (held, braking_share(state, sent))]
+            recent = [*recent[-(BEFORE - 1) :], (held(limit, command, state, rule), braking_share(state, sent))]
             yaw = base._pose[2]
             observation, _, terminated, truncated, info = env.step(action)
             exposure, steps = info["exposure"], steps + 1

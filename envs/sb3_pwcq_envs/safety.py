@@ -115,10 +115,10 @@ def limit_translation(
     """
     vx, vy = command
     directions = []
+    c, s = math.cos(turn_rad), math.sin(turn_rad)
     for ux, uy, gap, *touch in obstacles:
         free = gap - sensing_error_m(gap)
         speed = touch[0] if touch else rule.touch_speed_m_s
-        c, s = math.cos(turn_rad), math.sin(turn_rad)
         # the obstacle's direction now, and after a turn of turn_rad (it turns the other way in the body frame)
         directions += [(ux, uy, free, speed), (c * ux + s * uy, -s * ux + c * uy, free, speed)]
     for _ in range(2):  # a cut along one direction can add to another's closing speed: twice settles it
