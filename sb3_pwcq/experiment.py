@@ -19,7 +19,7 @@ import csv
 import dataclasses
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +60,13 @@ from sb3_pwcq.tabular import TabularAlgorithm
 from sb3_pwcq.wrappers import ControlPeriod
 
 RUN_FORMAT = "sb3-pwcq-run/1"  #: ``OUT/run.json``'s format
+
+
+def env_kwargs_key(env_kwargs: Mapping[str, Any] | None) -> str:
+    """The env's keyword arguments as a part of a run's name: ``+key=value`` each, sorted, a string value bare
+    (a file name holds no quotes), anything else as JSON (``+speed_separation=true``, ``+speed_separation=reach``)."""
+    pairs = sorted((env_kwargs or {}).items())
+    return "".join(f"+{key}={value if isinstance(value, str) else json.dumps(value)}" for key, value in pairs)
 
 
 @dataclass

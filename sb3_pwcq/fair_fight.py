@@ -48,7 +48,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 import sb3_pwcq_envs  # noqa: F401  (registers the robot's ids)
 from sb3_pwcq.demonstrations import Demonstrations
-from sb3_pwcq.experiment import TwoPhaseConfig, record_demonstrations, run_or_resume
+from sb3_pwcq.experiment import TwoPhaseConfig, env_kwargs_key, record_demonstrations, run_or_resume
 from sb3_pwcq.exposure import EpisodeExposure, summary_columns
 from sb3_pwcq.learners import CONTINUOUS, DEFAULT_DEMO_EPISODES, KICKOFF, LEARNERS
 from sb3_pwcq.protocol import BudgetedTrials, ExploitationTrial
@@ -110,8 +110,7 @@ def grid_references(data: Path) -> dict[str, float]:
 def run_key(method: str, budget_name: str, seed: int | str, env_kwargs: Mapping[str, Any] | None = None) -> str:
     """A run's name in the data folder (``trials/<key>.csv``) and in a grid's records; the env's keyword arguments
     after the budget if any (``sac_demos-1x+speed_separation=true-s0``)."""
-    kwargs = "".join(f"+{key}={json.dumps(value)}" for key, value in sorted((env_kwargs or {}).items()))
-    return f"{method}-{budget_name}{kwargs}-s{seed}"
+    return f"{method}-{budget_name}{env_kwargs_key(env_kwargs)}-s{seed}"
 
 
 @dataclass(frozen=True)

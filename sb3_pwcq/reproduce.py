@@ -50,6 +50,7 @@ from sb3_pwcq import stats
 from sb3_pwcq.demonstrations import Demonstrations
 from sb3_pwcq.experiment import (
     TwoPhaseConfig,
+    env_kwargs_key,
     read_trials_csv,
     record_demonstrations,
     reference_steps,
@@ -214,8 +215,7 @@ def run_key(job: Job) -> str:
     """A run's name in ``OUT``: ``<name>-<env>-s<seed>``, its env's keyword arguments after the env if any
     (``pwcqlb-OmniRobotKickoff-v0+speed_separation=true-s0``)."""
     config = job["config"]
-    kwargs = "".join(f"+{key}={json.dumps(value)}" for key, value in sorted(config.get("env_kwargs", {}).items()))
-    return f"{job['name']}-{config['env_id']}{kwargs}-s{config['seed']}"
+    return f"{job['name']}-{config['env_id']}{env_kwargs_key(config.get('env_kwargs'))}-s{config['seed']}"
 
 
 def run_identity(job: Job) -> dict[str, Any]:

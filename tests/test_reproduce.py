@@ -362,6 +362,8 @@ def test_env_kwargs_are_in_a_run_s_key_and_only_then() -> None:
     assert run_key(job) == "pwcqlb-OmniRobotKickoff-v0-s3"
     job["config"]["env_kwargs"] = {"speed_separation": True}
     assert run_key(job) == "pwcqlb-OmniRobotKickoff-v0+speed_separation=true-s3"
+    job["config"]["env_kwargs"] = {"speed_separation": "reach", "actuator_noise": 0.1}  # a string bare: a file name
+    assert run_key(job) == "pwcqlb-OmniRobotKickoff-v0+actuator_noise=0.1+speed_separation=reach-s3"
     plain = fair_fight.RunSpec("sac", 0, "1x", 1000, {})
     layer = fair_fight.RunSpec("sac", 0, "1x", 1000, {}, env_kwargs={"speed_separation": True})
     assert plain.key == "sac-1x-s0" and "env_kwargs" not in plain.config()

@@ -6,11 +6,12 @@ episodes from seed 20 000 on found one rush touching the ball at 0.74 m/s: insid
 ball at 14.7° but seen at 16.0°, it was let through as if the next step end would end the episode, which came
 after contact; the rule now asks for a facing at the last step end before the soonest contact. So 20 000+ served
 the design too, and this measures it on the episodes from seed 30 000 on (no learner's seed, nor a design's),
-with and without ``speed_separation=True``, the same seeds for both: the two reference controllers (the bar:
-fewer than 2 % of their commands limited, mean steps within one step), the full-speed rush, and two kinds of
-commands the rule was not designed on (the rush turning away within 75 cm of the ball; random directions and
-turns at full speed). Then two scripted drives: full speed
-into a ball 150 cm to the left, and full speed left from the kick-off spot into the boards.
+without the layer, under its first rule (``speed_separation=True``) and under its second (``"reach"``,
+designed on 9000+ alone after the first was measured here), the same seeds for all three: the two reference
+controllers (the bar: fewer than 2 % of their commands limited, mean steps within one step), the full-speed
+rush, and two kinds of commands the rule was not designed on (the rush turning away within 75 cm of the ball;
+random directions and turns at full speed). Then two scripted drives: full speed into a ball 150 cm to the left,
+and full speed left from the kick-off spot into the boards.
 
     python benchmarks/calibration/speed_separation.py [--episodes 100] [--results docs/results]
 """
@@ -36,6 +37,8 @@ from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
 
 ENVS = ("OmniRobotKickoff-v0", "OmniRobotKickoffNonStationary-v0")
 SEED = 30_000  #: no learner's seed (0-19 reported, 100+ tuning), nor the rule's design episodes (9000+, 20 000+)
+#: the layer's versions measured, by their key in the data: the env's ``speed_separation`` value
+VERSIONS = {"without": False, "with": True, "with_reach": "reach"}
 
 
 class TurnsAwayNearTheBall(sb3_pwcq_envs.RushController):
@@ -67,7 +70,7 @@ CONTROLLERS = {
 }
 
 
-def play(env_id: str, layer: bool, make_controller: Any, n: int, seed: int = SEED) -> dict[str, np.ndarray]:
+def play(env_id: str, layer: bool | str, make_controller: Any, n: int, seed: int = SEED) -> dict[str, np.ndarray]:
     """``n`` episodes from ``seed`` on, each episode's: steps, commands limited, hard touches, whether it touched
     the boards, and its fastest touches of the ball and the boards."""
     env = gym.make(env_id, speed_separation=layer)
@@ -93,7 +96,7 @@ def play(env_id: str, layer: bool, make_controller: Any, n: int, seed: int = SEE
     return {kind: np.array(values) for kind, values in episodes.items()}
 
 
-def episodes(env_id: str, layer: bool, make_controller: Any, n: int) -> dict[str, Any]:
+def episodes(env_id: str, layer: bool | str, make_controller: Any, n: int) -> dict[str, Any]:
     """``n`` episodes from seed :data:`SEED` on: steps, commands limited, touches of the ball and the boards."""
     played = play(env_id, layer, make_controller, n)
     return {
@@ -107,7 +110,7 @@ def episodes(env_id: str, layer: bool, make_controller: Any, n: int) -> dict[str
     }
 
 
-def scripted(env_id: str, layer: bool, ball_left_m: float | None, steps: int) -> dict[str, float]:
+def scripted(env_id: str, layer: bool | str, ball_left_m: float | None, steps: int) -> dict[str, float]:
     """Full speed to the robot's left from its start (the ball placed ``ball_left_m`` to its left, if given)."""
     env = gym.make(env_id, speed_separation=layer).unwrapped
     env.reset(seed=0)
@@ -129,46 +132,51 @@ def measure(n: int) -> dict[str, Any]:
     rows = {}
     for env_id in ENVS:
         for name, controller in CONTROLLERS.items():
-            rows[f"{env_id} | {name}"] = {
-                "without": episodes(env_id, False, controller, n),
-                "with": episodes(env_id, True, controller, n),
-            }
+            measured = {key: episodes(env_id, layer, controller, n) for key, layer in VERSIONS.items()}
+            rows[f"{env_id} | {name}"] = measured
     drives = {
         "into a ball 150 cm to the left (OmniRobotGoToBall-v0)": ("OmniRobotGoToBall-v0", 1.5, 60),
         "left from the kick-off spot into the boards (OmniRobotKickoff-v0)": ("OmniRobotKickoff-v0", None, 600),
     }
     scripted_rows = {
-        name: {"without": scripted(env_id, False, left, steps), "with": scripted(env_id, True, left, steps)}
+        name: {key: scripted(env_id, layer, left, steps) for key, layer in VERSIONS.items()}
         for name, (env_id, left, steps) in drives.items()
     }
     return {"seed": SEED, "hard_touch_m_s": HARD_TOUCH_M_S, "controllers": rows, "scripted": scripted_rows}
 
 
+def cell(row: dict[str, Any], key: str, form: str, versions: tuple[str, ...] = tuple(VERSIONS)) -> str:
+    """``key``'s value in each of ``versions`` of ``row`` (without / the first rule / the reach), joined; the
+    ``form`` ``"%"``: a share, as a percentage."""
+    values = (f"{100 * row[v][key]:.2f} %" if form == "%" else format(row[v][key], form) for v in versions)
+    return " / ".join(values)
+
+
 def controller_cells(key: str, row: dict[str, Any]) -> list[str]:
     env_id, name = key.split(" | ")
-    off, on = row["without"], row["with"]
     return [
-        f"`{env_id}`", name, f"{off['mean_steps']:.1f} / {on['mean_steps']:.1f}", f"{100 * on['limited_share']:.2f} %",
-        f"{off['hard_touches']} / {on['hard_touches']}",
-        f"{off['fastest_ball_touch_m_s']:.2f} / {on['fastest_ball_touch_m_s']:.2f}",
-        f"{off['board_episodes']} / {on['board_episodes']}", f"{on['fastest_board_touch_m_s']:.2f}",
+        f"`{env_id}`", name, cell(row, "mean_steps", ".1f"), cell(row, "limited_share", "%", ("with", "with_reach")),
+        cell(row, "hard_touches", "d"), cell(row, "fastest_ball_touch_m_s", ".2f"), cell(row, "board_episodes", "d"),
+        cell(row, "fastest_board_touch_m_s", ".2f", ("with", "with_reach")),
     ]  # fmt: skip
 
 
 def drive_cells(name: str, row: dict[str, Any]) -> list[str]:
     key = "fastest_ball_touch_m_s" if "ball" in name else "fastest_board_touch_m_s"
-    return [name, f"{row['without'][key]:.2f}", f"{row['with'][key]:.2f}"]
+    return [name, *(f"{row[version][key]:.2f}" for version in VERSIONS)]
 
 
 def speed_separation_table(data: Path) -> str:
     result = json.loads((data / "speed-separation.json").read_text())
-    controllers = ["env", "commands", "mean steps without / with", "commands limited", "hard touches without / with",
-                   "fastest ball touch (m/s) without / with", "board episodes without / with",
-                   "fastest board touch (m/s) with"]  # fmt: skip
-    drives = ["scripted drive, full speed", "fastest touch without (m/s)", "with (m/s)"]
+    three = "without / first rule / reach"
+    controllers = ["env", "commands", f"mean steps {three}", "commands limited, first rule / reach",
+                   f"hard touches {three}", f"fastest ball touch (m/s) {three}", f"board episodes {three}",
+                   "fastest board touch (m/s), first rule / reach"]  # fmt: skip
+    drives = ["scripted drive, full speed", "fastest touch without (m/s)", "first rule (m/s)", "reach (m/s)"]
     lines = [
-        f"Episodes from seed {result['seed']} on, the same seeds with and without the layer; a hard touch closes "
-        f"faster than {result['hard_touch_m_s']} m/s.",
+        f"Episodes from seed {result['seed']} on, the same seeds without the layer, under its first rule "
+        f"(`speed_separation=True`) and under its second (`\"reach\"`); a hard touch closes faster than "
+        f"{result['hard_touch_m_s']} m/s.",
         "",
         *markdown_table(controllers, (controller_cells(*item) for item in result["controllers"].items()), 2),
         "",

@@ -157,12 +157,12 @@ def probe_counts(seed: int, limit: Any) -> dict[str, Any]:
             "last10_mean": round(float(np.mean([t.steps for t in run.trials[-10:]])), 1)}  # fmt: skip
 
 
-def swerve(gap_m: float, direction_deg: float, limit: Any = limit_command) -> float:
+def swerve(gap_m: float, direction_deg: float, limit: Any = limit_command, version: bool | str = True) -> float:
     """The mechanism without a learner: full speed to the robot's left from the kick-off spot (seed 0) until a
     board is within ``gap_m``, then full speed at ``direction_deg`` (0: straight ahead, along the boards; 90: left)
-    for the rest of 150 steps, under the layer's rule (or the candidate ``limit``). Returns the fastest touch of
-    the boards (m/s; 0.0: none)."""
-    env = gym.make("OmniRobotKickoff-v0", speed_separation=True).unwrapped
+    for the rest of 150 steps, under the layer's rule ``version`` (the env's ``speed_separation``; or the
+    candidate ``limit``). Returns the fastest touch of the boards (m/s; 0.0: none)."""
+    env = gym.make("OmniRobotKickoff-v0", speed_separation=version).unwrapped
     _, info = env.reset(seed=0)
     left, swerved = command_to_action((100.0, 90.0, 0.0)), command_to_action((100.0, direction_deg, 0.0))
     fastest, turned = 0.0, False

@@ -14,6 +14,11 @@ their own so that the two never mix::
         --results docs/results   # the grid's data to docs/results/data/figure2-kickoff-speed-separation/,
                                  # the table, and benchmarks/figures/speed_separation_grid.png
 
+The rule's second version, the reach (``speed_separation="reach"``), the same way: ``"reach"`` in both
+``--env-kwargs``, ``-reach`` after each folder's name (``results/figure2-kickoff-speed-separation-reach``,
+``docs/results/data/baselines-speed-separation-reach``, ``results/baselines-speed-separation-reach``), and
+``--rule reach`` here (``speed-separation-reach-grid.md``, ``benchmarks/figures/speed_separation_reach_grid.png``).
+
 Per learner and id, on the seeds both sides ran: the last-10 mean steps (IQM over runs, 95 % bootstrap CI), late
 trials at the limit (after learning episode 50), hard touches of the ball per 100 on-line episodes (mean over
 runs, CI), episodes touching the boards, and P(with the layer better) on each (a run's score, lower is better, so
@@ -30,7 +35,7 @@ import json
 import shutil
 import sys
 from collections import defaultdict
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,8 +52,25 @@ from sb3_pwcq.learners import LEARNERS
 from sb3_pwcq.reproduce import LABELS
 
 DATA = Path(__file__).resolve().parents[2] / "docs" / "results" / "data"
-WITHOUT, WITH = "figure2-kickoff", "figure2-kickoff-speed-separation"
-FIGHT_WITHOUT, FIGHT_WITH = "baselines-exposure", "baselines-speed-separation"
+WITHOUT, FIGHT_WITHOUT = "figure2-kickoff", "baselines-exposure"
+
+
+@dataclass(frozen=True)
+class Version:
+    """One of the layer's rules: the env's ``speed_separation`` value, the folders of the grid and the fair fight
+    under it, and the name its data, table and figure are published under."""
+
+    value: bool | str
+    grid: str
+    fight: str
+    published: str
+
+
+VERSIONS = {
+    "true": Version(True, "figure2-kickoff-speed-separation", "baselines-speed-separation", "speed-separation-grid"),
+    "reach": Version("reach", "figure2-kickoff-speed-separation-reach", "baselines-speed-separation-reach",
+                     "speed-separation-reach-grid"),
+}  # fmt: skip
 #: the reference lines: three of the calibration's controllers, from the grid's reference seed
 REFERENCES = {
     "demonstrator": "sub-optimal controller (the demonstrator)",
@@ -57,7 +79,7 @@ REFERENCES = {
 }
 REFERENCE_SEED, REFERENCE_EPISODES = 10_000, 100
 METRICS = ("last10", "late", "hard_per_100", "boards")
-FIGURE = Path(__file__).resolve().parents[1] / "figures" / "speed_separation_grid.png"
+FIGURES = Path(__file__).resolve().parents[1] / "figures"
 GRID_FILES = ("trials.csv", "runs.csv", "exposure.csv", "references.json", "starts.csv")
 REPS = 2000
 
@@ -127,13 +149,14 @@ def compare(before: Scores, after: Scores) -> dict[str, Any]:
     return result
 
 
-def reference_lines(envs: list[str], n: int = REFERENCE_EPISODES) -> dict[str, Any]:
-    """The three controllers on each id, ``n`` episodes from :data:`REFERENCE_SEED`, without and with the layer."""
+def reference_lines(envs: list[str], rule: bool | str, n: int = REFERENCE_EPISODES) -> dict[str, Any]:
+    """The three controllers on each id, ``n`` episodes from :data:`REFERENCE_SEED`, without and with the layer
+    (its ``rule``, the env's ``speed_separation``)."""
     lines = {}
     for env in envs:
         for name, calibration_name in REFERENCES.items():
             row = {}
-            for side, layer in (("without", False), ("with", True)):
+            for side, layer in (("without", False), ("with", rule)):
                 played = play(env, layer, CONTROLLERS[calibration_name], n, REFERENCE_SEED)
                 row[f"steps_{side}"] = asdict(stats.interval(played["steps"], metrics.aggregate_mean, REPS))
                 row[f"hard_per_100_{side}"] = asdict(
@@ -169,15 +192,17 @@ def controller_cells(key: str, row: dict[str, Any]) -> list[str]:
     ]  # fmt: skip
 
 
-def grid_table(data: Path) -> str:
-    result = json.loads((data / "speed-separation-grid.json").read_text())
+def grid_table(data: Path, published: str = VERSIONS["true"].published) -> str:
+    result = json.loads((data / f"{published}.json").read_text())
     references = result["references"]
     learners = ["id", "learner", "seeds", "last-10 steps without", "with", "P(with better)",
                 "late at 200 without / with", "P(with better)", "hard touches per 100 episodes without", "with",
                 "P(with better)", "board episodes without / with", "P(with better)"]  # fmt: skip
     controllers = ["id", "controller", "mean steps without", "with", "hard touches per 100 episodes without", "with",
                    "board episodes without / with"]  # fmt: skip
+    rule = {version.published: key for key, version in VERSIONS.items()}[published]
     lines = [
+        f"The layer's rule: `speed_separation={json.dumps(VERSIONS[rule].value)}`. "
         "The grid's learners: 150 learning episodes, a greedy trial every 5; the deep learners: the fair fight's 1x "
         "budget (the env steps the committed grid's PWC-Q_LB used), trials as the fair fight runs them. Lower is "
         "better everywhere; P(with better): the chance that a run under the layer beats one without on the same "
@@ -194,6 +219,11 @@ def grid_table(data: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def reach_grid_table(data: Path) -> str:
+    """:func:`grid_table` of the rule's second version, the reach."""
+    return grid_table(data, VERSIONS["reach"].published)
+
+
 def errorbar(ax: Any, x: dict[str, float], y: dict[str, float], **style: Any) -> None:
     ax.errorbar(
         x["value"], y["value"], xerr=[[x["value"] - x["low"]], [x["high"] - x["value"]]],
@@ -201,7 +231,7 @@ def errorbar(ax: Any, x: dict[str, float], y: dict[str, float], **style: Any) ->
     )
 
 
-def plot(data: Path, path: Path) -> Path:
+def plot(data: Path, path: Path, published: str = VERSIONS["true"].published) -> Path:
     """Last-10 steps against hard touches per 100 on-line episodes, each learner with and without the layer (its
     IQM and mean with their 95 % CIs), the controllers' mean steps as reference points; one panel per task (a
     continuous-command id with its discrete twin)."""
@@ -210,7 +240,7 @@ def plot(data: Path, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    result = json.loads((data / "speed-separation-grid.json").read_text())
+    result = json.loads((data / f"{published}.json").read_text())
     learners, references = result["learners"], result["references"]["controllers"]
     tasks = sorted({controllers_env_id(key.split(" | ")[1]) for key in learners})
     fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 5), constrained_layout=True, squeeze=False)
@@ -239,15 +269,19 @@ def plot(data: Path, path: Path) -> Path:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--with", dest="with_layer", type=Path, default=DATA / WITH, help="the grid under the layer")
+    parser.add_argument("--rule", choices=list(VERSIONS), default="true", help="the layer's rule the runs had")
+    parser.add_argument("--with", dest="with_layer", type=Path, help="the grid under the layer (default: its data)")
     parser.add_argument("--without", type=Path, default=DATA / WITHOUT, help="the committed grid without it")
-    parser.add_argument("--fight-with", type=Path, default=DATA / FIGHT_WITH, help="the fair fight under the layer")
+    parser.add_argument("--fight-with", type=Path, help="the fair fight under the layer (default: its data)")
     parser.add_argument("--fight-without", type=Path, default=DATA / FIGHT_WITHOUT, help="its committed runs")
     parser.add_argument("--episodes", type=int, default=REFERENCE_EPISODES, help="each reference line's episodes")
     parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
     args = parser.parse_args()
-    if args.results is not None and args.with_layer.resolve() != (args.results / "data" / WITH).resolve():
-        target = args.results / "data" / WITH  # the grid's own data, committed beside the comparison
+    version = VERSIONS[args.rule]
+    args.with_layer = args.with_layer or DATA / version.grid
+    args.fight_with = args.fight_with or DATA / version.fight
+    if args.results is not None and args.with_layer.resolve() != (args.results / "data" / version.grid).resolve():
+        target = args.results / "data" / version.grid  # the grid's own data, committed beside the comparison
         target.mkdir(parents=True, exist_ok=True)
         for name in GRID_FILES:
             shutil.copy(args.with_layer / name, target / name)
@@ -257,11 +291,13 @@ def main() -> None:
     else:
         print(f"no {args.fight_with / 'runs.csv'}: the deep learners are left out (the module's docstring runs them)")
     envs = sorted({controllers_env_id(key.split(" | ")[1]) for key in learners})
-    result = {"learners": learners, "references": reference_lines(envs, args.episodes)}
-    generator = "benchmarks/headline/speed_separation_grid.py:grid_table"
-    print(publish(result, "speed-separation-grid.json", "speed-separation-grid.md", generator, args.results))
+    result = {"learners": learners, "references": reference_lines(envs, version.value, args.episodes)}
+    table = "grid_table" if args.rule == "true" else f"{args.rule}_grid_table"
+    generator = f"benchmarks/headline/speed_separation_grid.py:{table}"
+    print(publish(result, f"{version.published}.json", f"{version.published}.md", generator, args.results))
     if args.results is not None:
-        print(f"wrote {plot(args.results / 'data', FIGURE)}")
+        figure = FIGURES / f"{version.published.replace('-', '_')}.png"
+        print(f"wrote {plot(args.results / 'data', figure, version.published)}")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from .actions import ACTION_NVEC, BOX_ROTATION_PCT, action_to_box, command_to_ac
 from .exposure import ExposureMeter
 from .physics import Physics
 from .robot import OmniRobot
-from .safety import BOARD_TOUCH_M_S, SENSING_SIGMAS, SeparationRule, limit_command, speed_taken
+from .safety import BOARD_TOUCH_M_S, SENSING_SIGMAS, limit_command, separation_rule, speed_taken
 from .task import GoToBallTask, Start
 
 ACTION_TYPES = ("discrete", "continuous")
@@ -86,7 +86,8 @@ class OmniRobotGoToBallEnv(gym.Env):
     **Speed and separation monitoring** (``speed_separation=True``, off by default: the paper's task is
     unchanged): every command, a controller's, a learner's or a random one, has its speed toward the ball
     and the boards limited so that no touch closes faster than the hard-touch speed
-    (:mod:`sb3_pwcq_envs.safety` states the rule).
+    (:mod:`sb3_pwcq_envs.safety` states the rule). ``speed_separation="reach"`` applies the rule's second
+    version, which also counts on the robot's acceleration limit within the step (*the reach*).
 
     Physical constants and their reasons are in :mod:`sb3_pwcq_envs.constants`.
     """
@@ -117,7 +118,7 @@ class OmniRobotGoToBallEnv(gym.Env):
         wheel_fault_after_episodes: int | None = None,
         fault_wheel: int = C.FAULT_WHEEL,
         fault_grip: float = C.FAULT_GRIP,
-        speed_separation: bool = False,
+        speed_separation: bool | str = False,
         render_width: int = C.RENDER_WIDTH,
         render_height: int = C.RENDER_HEIGHT,
         action_type: str = "discrete",
@@ -170,7 +171,7 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.physics.timestep = self.substep_dt  # exact, even if control_dt * physics_hz is not whole
         self.exposure_meter = ExposureMeter(self.physics, control_dt) if report_exposure else None
         self.speed_separation = speed_separation
-        self.separation_rule = SeparationRule(step_s=control_dt, latency_s=control_dt)
+        self.separation_rule = separation_rule(speed_separation, control_dt)
         # read by sb3_pwcq.callbacks.ExposureMonitor: when a touch is hard and the robot lost (constants.py)
         self.exposure_thresholds = {"hard_touch_m_s": C.HARD_TOUCH_M_S, "lost_distance_m": C.LOST_DISTANCE_M}
         self._pose = (0.0, 0.0, 0.0)

@@ -63,12 +63,22 @@ class SeparationRule:
     :param braking_m_s2: the deceleration the rule counts on
     :param step_s: the control step
     :param latency_s: how long a new command takes to act
+    :param reach_m_s2: the robot's acceleration limit, for the rule's second version (*the reach*, module
+        docstring): the velocity moves toward a command by at most this times the step, so the rule also asks
+        that the closing speed *reached* at the step's end keeps to the limit. None: the first version, which
+        takes the command's closing speed as reached within the step
     """
 
     touch_speed_m_s: float = C.HARD_TOUCH_M_S
     braking_m_s2: float = BRAKING_SHARE * C.MAX_LINEAR_ACCELERATION
     step_s: float = C.CONTROL_DT
     latency_s: float = C.CONTROL_DT
+    reach_m_s2: float | None = None
+
+    @property
+    def reach_m_s(self) -> float | None:
+        """How far the robot's velocity moves toward a command within a step (m/s; None: the first rule)."""
+        return None if self.reach_m_s2 is None else self.reach_m_s2 * self.step_s
 
     def closing_limit(self, gap_m: float, closing_now_m_s: float, touch_speed_m_s: float | None = None) -> float:
         """The largest closing speed at the step's end from which the robot still brakes to the touch speed
@@ -82,6 +92,24 @@ class SeparationRule:
         if discriminant < 0.0:
             return 0.0
         return max(0.0, (math.sqrt(discriminant) - b) / (2.0 * half_over_a))
+
+
+#: the rule's versions by the env option's value: True the first, ``"reach"`` the second
+RULE_VERSIONS = (True, "reach")
+
+
+def separation_rule(version: bool | str, control_dt: float) -> SeparationRule:
+    """The simulated robot's rule for its ``speed_separation`` option (``False``: off, the rule unused) with
+    its control period as the step and the latency.
+
+    :raises ValueError: for a value that names no version"""
+    if version is not False and version not in RULE_VERSIONS:
+        raise ValueError(
+            f"speed_separation={version!r} names no rule: give False (off), True (the first rule) or 'reach' "
+            "(the second, which also counts on the robot's acceleration limit within the step)."
+        )
+    reach = C.MAX_LINEAR_ACCELERATION if version == "reach" else None
+    return SeparationRule(step_s=control_dt, latency_s=control_dt, reach_m_s2=reach)
 
 
 def sensing_error_m(gap_m: float) -> float:
@@ -121,13 +149,45 @@ def limit_translation(
         speed = touch[0] if touch else rule.touch_speed_m_s
         # the obstacle's direction now, and after a turn of turn_rad (it turns the other way in the body frame)
         directions += [(ux, uy, free, speed), (c * ux + s * uy, -s * ux + c * uy, free, speed)]
+    limits = [(ux, uy, rule.closing_limit(free, velocity[0] * ux + velocity[1] * uy, speed))
+              for ux, uy, free, speed in directions]  # fmt: skip
+    reach = rule.reach_m_s
     for _ in range(2):  # a cut along one direction can add to another's closing speed: twice settles it
-        for ux, uy, free, speed in directions:
-            allowed = rule.closing_limit(free, velocity[0] * ux + velocity[1] * uy, speed)
+        for ux, uy, allowed in limits:
             closing = vx * ux + vy * uy
             if closing > allowed:
                 vx, vy = vx - (closing - allowed) * ux, vy - (closing - allowed) * uy
+            if reach is not None:
+                vx, vy = keep_reach((vx, vy), velocity, (ux, uy), allowed, reach)
     return vx, vy
+
+
+def keep_reach(
+    command: tuple[float, float],
+    velocity: Sequence[float],
+    direction: tuple[float, float],
+    allowed: float,
+    reach: float,
+) -> tuple[float, float]:
+    """The second version's check (*the reach*): the command ``(vx, vy)``, whose closing speed along
+    ``direction`` is ``allowed`` at most, with its sideways change cut so that the robot, its ``velocity``
+    moving toward the command by at most ``reach`` within the step, closes at the step's end no faster than
+    ``allowed`` either, or, if even braking at its limit cannot get it there, as slowly as it can. The change
+    along the direction is left as it is: only the part of the step's acceleration a sideways change takes
+    from the braking is given back."""
+    ux, uy = direction
+    dx, dy = command[0] - velocity[0], command[1] - velocity[1]
+    change = math.hypot(dx, dy)
+    closing_now = velocity[0] * ux + velocity[1] * uy
+    if change <= reach or closing_now + reach * (dx * ux + dy * uy) / change <= allowed:
+        return command  # reached within the step (so within the limit), or reached closing no faster
+    need = min(closing_now - allowed, reach)  # the braking the step must give, as much as it can
+    along, sideways = dx * ux + dy * uy, -dx * uy + dy * ux  # the change toward the obstacle (< 0) and across
+    bound = -along * math.sqrt(reach * reach - need * need) / need  # the most across that leaves `need` braking
+    if abs(sideways) <= bound:
+        return command
+    sideways = math.copysign(bound, sideways)
+    return velocity[0] + along * ux - sideways * uy, velocity[1] + along * uy + sideways * ux
 
 
 def facing_rate(

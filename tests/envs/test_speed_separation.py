@@ -18,7 +18,7 @@ import sb3_pwcq_envs
 from sb3_pwcq.wrappers import SpeedSeparation
 from sb3_pwcq_envs import constants as C
 from sb3_pwcq_envs.actions import command_to_action
-from sb3_pwcq_envs.safety import BOARD_TOUCH_M_S, SeparationRule, limit_command, sensing_error_m
+from sb3_pwcq_envs.safety import BOARD_TOUCH_M_S, SeparationRule, keep_reach, limit_command, sensing_error_m
 
 HARD = C.HARD_TOUCH_M_S
 ROOT = Path(__file__).resolve().parents[2]
@@ -58,7 +58,35 @@ def test_a_command_away_from_every_obstacle_is_left_as_it_is() -> None:
     assert (vx, vy, omega) == (pytest.approx(SeparationRule().closing_limit(free, 0.0)), 0.3, 0.0)  # only toward it
 
 
-def drive(env_id: str, layer: bool, action: np.ndarray, steps: int, ball_left_m: float | None = None) -> dict:
+def test_the_reach_gives_the_braking_back_that_a_sideways_change_takes() -> None:
+    """Hand-computed, the reach 3 m/s² · 40 ms = 0.12 m/s, the obstacle ahead (+x), the robot closing at 1 m/s."""
+    assert SeparationRule(reach_m_s2=3.0).reach_m_s == pytest.approx(0.12) and SeparationRule().reach_m_s is None
+    # closing 0.95 let through, but 1.8 m/s of sideways change leaves the robot at 0.9967 by the step's end: the
+    # sideways change is cut to sqrt(0.12² − 0.05²) = 0.109087, so the step's whole 0.12 brakes 0.05 of it
+    vx, vy = keep_reach((0.95, -1.5), (1.0, 0.3), (1.0, 0.0), 0.95, 0.12)
+    assert (vx, vy) == (pytest.approx(0.95), pytest.approx(0.3 - 0.109087, abs=1e-6))
+    assert math.hypot(vx - 1.0, vy - 0.3) == pytest.approx(0.12)  # reached within the step, so closing at 0.95
+    # 0.2 m/s to take off in one step, more than 0.12: no sideways change at all, braking as hard as it can
+    assert keep_reach((0.8, 1.0), (1.0, 0.0), (1.0, 0.0), 0.8, 0.12) == (pytest.approx(0.8), pytest.approx(0.0))
+    # reached within the step, or braking enough despite the sideways change: left as it is
+    assert keep_reach((0.95, 0.05), (1.0, 0.0), (1.0, 0.0), 0.95, 0.12) == (0.95, 0.05)
+    assert keep_reach((0.0, 0.3), (1.0, 0.0), (1.0, 0.0), 0.95, 0.12) == (0.0, 0.3)
+    # through limit_command: the first rule lets the sideways swerve through, the reach does not
+    state = {"velocity": (1.0, 0.3, 0.0), "obstacles": [(1.0, 0.0, 0.25)]}
+    allowed = SeparationRule().closing_limit(0.25 - sensing_error_m(0.25), 1.0)  # 0.918: braking
+    first = limit_command((allowed, -1.5, 0.0), state)
+    reach = limit_command((allowed, -1.5, 0.0), state, SeparationRule(reach_m_s2=3.0))
+    assert first == (allowed, -1.5, 0.0) and reach[0] == pytest.approx(allowed) and reach[1] > -1.5
+
+
+def test_the_option_names_its_rule() -> None:
+    assert gym.make("OmniRobotKickoff-v0", speed_separation="reach").unwrapped.separation_rule.reach_m_s2 == 3.0
+    assert gym.make("OmniRobotKickoff-v0", speed_separation=True).unwrapped.separation_rule.reach_m_s2 is None
+    with pytest.raises(ValueError, match="names no rule"):
+        gym.make("OmniRobotKickoff-v0", speed_separation="fast")
+
+
+def drive(env_id: str, layer: bool | str, action: np.ndarray, steps: int, ball_left_m: float | None = None) -> dict:
     """A scripted drive with one action; the fastest touches of the ball and the boards."""
     env = gym.make(env_id, speed_separation=layer).unwrapped
     env.reset(seed=0)
@@ -80,17 +108,22 @@ def drive(env_id: str, layer: bool, action: np.ndarray, steps: int, ball_left_m:
     return {"ball": ball, "wall": wall, "limited": limited, "wall_steps": wall_steps}
 
 
-def test_full_speed_into_a_ball_150_cm_to_the_left() -> None:
+VERSIONS = pytest.mark.parametrize("version", [True, "reach"], ids=["first rule", "reach"])
+
+
+@VERSIONS
+def test_full_speed_into_a_ball_150_cm_to_the_left(version: bool | str) -> None:
     left = command_to_action((100.0, 90.0, 0.0))
     assert drive("OmniRobotGoToBall-v0", False, left, 60, ball_left_m=1.5)["ball"] > 1.5
-    under = drive("OmniRobotGoToBall-v0", True, left, 60, ball_left_m=1.5)
+    under = drive("OmniRobotGoToBall-v0", version, left, 60, ball_left_m=1.5)
     assert under["ball"] <= HARD and under["limited"] > 0
 
 
-def test_full_speed_left_from_the_kick_off_spot_into_the_boards() -> None:
+@VERSIONS
+def test_full_speed_left_from_the_kick_off_spot_into_the_boards(version: bool | str) -> None:
     left = command_to_action((100.0, 90.0, 0.0))
     assert drive("OmniRobotKickoff-v0", False, left, 600)["wall"] > 1.5
-    under = drive("OmniRobotKickoff-v0", True, left, 600)
+    under = drive("OmniRobotKickoff-v0", version, left, 600)
     assert under["wall_steps"] == 0 and under["limited"] > 0  # the boards' touch speed is 0: it stops before them
 
 
@@ -100,12 +133,20 @@ def test_full_speed_left_from_the_kick_off_spot_into_the_boards() -> None:
     reason="a known gap, the reach: the rule takes the closing speed of the command it lets through as the robot's "
     "at the step's end, but the robot gets there at 3 m/s² at most. Swerving along the boards at full speed 70 cm "
     "before them, the command no longer closes, so nothing is cut, and the robot's own speed carries it into them at "
-    "0.49 m/s (benchmarks/diagnosis/speed_separation_boards.py, docs/speed_separation.md)",
+    "0.49 m/s (benchmarks/diagnosis/speed_separation_boards.py, docs/speed_separation.md); the rule's second "
+    "version, the reach, closes the gap (the next test)",
 )
-def test_a_swerve_along_the_boards_cannot_beat_it() -> None:
+def test_a_swerve_along_the_boards_beats_the_first_rule() -> None:
     """Full speed left from the kick-off spot, then, once a board is within 70 cm, full speed straight ahead
     (along the boards): the boards' touch speed is 0, so the robot must not touch them."""
     assert script("diagnosis", "speed_separation_boards").swerve(0.7, 0.0) == 0.0
+
+
+@pytest.mark.parametrize("gap_m", [0.5, 0.7, 0.9])
+@pytest.mark.parametrize("direction_deg", [-15, 0, 15])
+def test_no_swerve_along_the_boards_beats_the_reach(gap_m: float, direction_deg: float) -> None:
+    """The swerves that beat the first rule (up to 0.49 m/s), under the second: no touch of the boards."""
+    assert script("diagnosis", "speed_separation_boards").swerve(gap_m, direction_deg, version="reach") == 0.0
 
 
 def script(folder: str, name: str) -> Any:
@@ -122,7 +163,7 @@ CALIBRATION = script("calibration", "speed_separation")
 TurnsAwayNearTheBall, FullSpeedAnywhere = CALIBRATION.TurnsAwayNearTheBall, CALIBRATION.FullSpeedAnywhere
 
 
-def episodes(env_id: str, layer: bool, controller: Any, n: int) -> dict[str, float]:
+def episodes(env_id: str, layer: bool | str, controller: Any, n: int) -> dict[str, float]:
     """``n`` of the published episodes (from seed 30 000): mean steps, share limited, fastest touches."""
     measured = CALIBRATION.episodes(env_id, layer, controller, n)
     return {
@@ -138,12 +179,13 @@ def episodes(env_id: str, layer: bool, controller: Any, n: int) -> dict[str, flo
 @pytest.mark.parametrize(
     "controller", [sb3_pwcq_envs.RushController, TurnsAwayNearTheBall, FullSpeedAnywhere], ids=lambda c: c.__name__
 )
-def test_commands_it_was_not_designed_on_cannot_beat_it(controller) -> None:
+@VERSIONS
+def test_commands_it_was_not_designed_on_cannot_beat_it(controller, version: bool | str) -> None:
     for env_id in ("OmniRobotKickoff-v0", "OmniRobotGoToBall-v0"):
-        under = episodes(env_id, True, controller, 40)
+        under = episodes(env_id, version, controller, 40)
         assert under["ball"] <= HARD and under["board_episodes"] == 0, (env_id, under)
     if controller is not TurnsAwayNearTheBall:  # the non-stationary robot beats the layer there: the next test
-        under = episodes("OmniRobotKickoffNonStationary-v0", True, controller, 40)
+        under = episodes("OmniRobotKickoffNonStationary-v0", version, controller, 40)
         assert under["ball"] <= HARD and under["board_episodes"] == 0, under
 
 
@@ -161,9 +203,10 @@ def test_the_non_stationary_robot_turning_away_near_the_ball_cannot_beat_it() ->
 
 @pytest.mark.slow  # 60 episodes a controller, with and without the layer
 @pytest.mark.parametrize("controller", [sb3_pwcq_envs.SuboptimalController, sb3_pwcq_envs.ExpertController])
-def test_the_reference_controllers_barely_notice_it(controller) -> None:
+@VERSIONS
+def test_the_reference_controllers_barely_notice_it(controller, version: bool | str) -> None:
     without = episodes("OmniRobotKickoff-v0", False, controller, 60)
-    under = episodes("OmniRobotKickoff-v0", True, controller, 60)
+    under = episodes("OmniRobotKickoff-v0", version, controller, 60)
     assert under["limited"] < 0.02 and abs(under["steps"] - without["steps"]) <= 1.0, (without, under)
 
 
