@@ -14,9 +14,9 @@ board, two hypotheses of ``speed_separation_touches.py`` with their measurements
   Then the robot closes faster than that command at the step's end (:func:`speed_separation_touches.overshoot`).
 
 Two probes follow. DQN on tuning seeds 100-109 (a repair is designed on no reported seed), learning under the
-layer's rule and under the reach candidate (:func:`speed_separation_touches.reach_kept`, not the env's rule). And
-the mechanism without a learner (:func:`swerve`): full speed toward the boards, then along them once they are
-near, under the rule and under the candidate.
+layer's first rule, under the reach candidate (:func:`speed_separation_touches.reach_kept`, a probe) and under
+the rule's second version that the diagnosis led to (``speed_separation="reach"``). And the mechanism without a
+learner (:func:`swerve`): full speed toward the boards, then along them once they are near, under all three.
 
     python benchmarks/diagnosis/speed_separation_boards.py [--seeds 6 9] [--probe-seeds 100 ... 109] \\
         [--results docs/results]
@@ -84,11 +84,12 @@ def recorded_steps(steps: list[dict[str, Any]]) -> Iterator[None]:
         OmniRobotGoToBallEnv.step, OmniRobotGoToBallEnv.reset = step, reset
 
 
-def spec(seed: int) -> fair_fight.RunSpec:
-    """The fair fight's run of ``seed`` under the layer, as ``baselines.py run`` made it."""
+def spec(seed: int, env_kwargs: dict[str, Any] = ENV_KWARGS) -> fair_fight.RunSpec:
+    """The fair fight's run of ``seed`` under the layer (its first rule, or as ``env_kwargs`` say), as
+    ``baselines.py run`` made it."""
     hyperparameters, source = baselines.hyperparameters_for(METHOD, untuned=False)
     steps_budget = fair_fight.budget_steps(baselines.DATA, BUDGET)
-    return fair_fight.RunSpec(METHOD, seed, BUDGET, steps_budget, hyperparameters, source, 0, env_kwargs=ENV_KWARGS)
+    return fair_fight.RunSpec(METHOD, seed, BUDGET, steps_budget, hyperparameters, source, 0, env_kwargs=env_kwargs)
 
 
 def run_seed(seed: int) -> list[dict[str, Any]]:
@@ -148,11 +149,12 @@ def exposure_counts(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def probe_counts(seed: int, limit: Any) -> dict[str, Any]:
-    """The fair fight's DQN run of (tuning) ``seed`` under the layer, learning under ``limit`` (the layer's rule or
-    a candidate such as :func:`speed_separation_touches.reach_kept`): its exposure counts and last-10 steps."""
+def probe_counts(seed: int, limit: Any, env_kwargs: dict[str, Any] = ENV_KWARGS) -> dict[str, Any]:
+    """The fair fight's DQN run of (tuning) ``seed`` under the layer (``env_kwargs``), learning under ``limit``
+    (the env's rule or a candidate such as :func:`speed_separation_touches.reach_kept`): its exposure counts and
+    last-10 steps."""
     with candidate_rule(limit):
-        run = fair_fight.run(spec(seed))
+        run = fair_fight.run(spec(seed, env_kwargs))
     return {**exposure_counts([row.as_row() for row in run.exposure]),
             "last10_mean": round(float(np.mean([t.steps for t in run.trials[-10:]])), 1)}  # fmt: skip
 
@@ -176,9 +178,14 @@ def swerve(gap_m: float, direction_deg: float, limit: Any = limit_command, versi
 
 
 def swerves() -> dict[str, dict[str, float]]:
-    """:func:`swerve` over the gaps and directions of :data:`SWERVES`, under the layer's rule and the candidate."""
+    """:func:`swerve` over the gaps and directions of :data:`SWERVES`, under the first rule, the candidate and
+    the second rule (the reach)."""
     return {
-        f"{gap_m}|{direction}": {"rule": swerve(gap_m, direction), "candidate": swerve(gap_m, direction, reach_kept)}
+        f"{gap_m}|{direction}": {
+            "rule": swerve(gap_m, direction),
+            "candidate": swerve(gap_m, direction, reach_kept),
+            "reach": swerve(gap_m, direction, version="reach"),
+        }
         for gap_m in SWERVES[0]
         for direction in SWERVES[1]
     }
@@ -188,10 +195,9 @@ def measure(seeds: list[int], probe_seeds: list[int]) -> dict[str, Any]:
     touches = []
     for seed in seeds:
         touches += board_touches(seed, run_seed(seed))
-    runs = {
-        name: {str(seed): probe_counts(seed, limit) for seed in probe_seeds}
-        for name, limit in (("the layer's rule", limit_command), ("candidate: reach kept", reach_kept))
-    }
+    rules = (("the first rule", limit_command, ENV_KWARGS), ("candidate: reach kept", reach_kept, ENV_KWARGS),
+             ("the second rule: the reach", limit_command, {"speed_separation": "reach"}))  # fmt: skip
+    runs = {name: {str(seed): probe_counts(seed, *rule) for seed in probe_seeds} for name, *rule in rules}
     return {"method": METHOD, "budget": BUDGET, "seeds": seeds, "window": GAINED, "touches": touches, "runs": runs,
             "swerves": swerves()}  # fmt: skip
 
@@ -218,8 +224,9 @@ def boards_table(data: Path) -> str:
         *markdown_table(header, rows, text_columns=0),
         "",
         f"The same {result['method'].upper()} on tuning seeds {min(map(int, next(iter(result['runs'].values()))))}-"
-        f"{max(map(int, next(iter(result['runs'].values()))))} (never reported), learning under the layer's rule "
-        "and under the reach candidate (`reach_kept` of `speed_separation_touches.py`: a probe, not the env's rule).",
+        f"{max(map(int, next(iter(result['runs'].values()))))} (never reported), learning under the layer's first "
+        "rule, under the reach candidate (`reach_kept` of `speed_separation_touches.py`: a probe, not the env's "
+        "rule), and under the rule's second version, the reach (`speed_separation=\"reach\"`).",
         "",
         *markdown_table(
             ["rule", "on-line episodes", "board episodes", "fastest board touch (m/s)", "hard ball touches"],
@@ -232,7 +239,8 @@ def boards_table(data: Path) -> str:
         "",
         "The mechanism without a learner (`swerve`): full speed to the left from the kick-off spot until a "
         "board is within the gap, then full speed at the direction (0°: along the boards, 90°: into them). The "
-        "fastest touch of the boards (m/s; 0.00: none), under the layer's rule / under the reach candidate:",
+        "fastest touch of the boards (m/s; 0.00: none), under the first rule / the reach candidate / the second "
+        "rule (the reach):",
         "",
         *markdown_table(
             ["swerve at a gap of", *(f"{d:+.0f}°" for d in directions)],
@@ -243,7 +251,7 @@ def boards_table(data: Path) -> str:
 
 
 def swerve_cell(row: dict[str, float]) -> str:
-    return f"{row['rule']:.2f} / {row['candidate']:.2f}"
+    return f"{row['rule']:.2f} / {row['candidate']:.2f} / {row['reach']:.2f}"
 
 
 def run_cells(name: str, runs: dict[str, dict[str, Any]]) -> list[str]:

@@ -28,7 +28,8 @@ Two candidate repairs are measured beside it, as probes (not the env's rule): wh
 speed toward an obstacle, the sideways change is limited to 0.75 of the change toward it, so that at least 80 % of
 the acceleration goes to braking (:func:`braking_kept`); and the closing speed the robot reaches at the step's end
 held to the rule's limit, braking first (:func:`reach_kept`). And the rule on the robot without actuator noise
-(``actuator_noise=0``, a probe of the third hypothesis). The same policy, the same episodes.
+(``actuator_noise=0``, a probe of the third hypothesis). Then the rule's second version, which the reach led to
+(``speed_separation="reach"``, :func:`sb3_pwcq_envs.safety.keep_reach`). The same policy, the same episodes.
 
 Tuning seed 101 (never reported): SAC + recording, the fair fight's tuned values, 80 learning episodes under the
 layer, then 300 episodes of its stochastic policy (as it acts while learning) from seed 50 000 on.
@@ -245,14 +246,17 @@ def candidate_rule(limit: Limit) -> Iterator[None]:
 
 
 def controllers(episodes: int) -> dict[str, dict[str, Any]]:
-    """What the reach candidate would cost the reference controllers (and the rush), beside the layer's rule:
+    """What the reach candidate and the second rule cost the reference controllers (and the rush), beside the
+    first rule:
     ``episodes`` each from the rule's design seeds on (:data:`CONTROLLER_SEED`), commands limited, mean steps and
     hard touches (``benchmarks/calibration/speed_separation.py``'s episodes)."""
     measured = {}
     for name, make in CONTROLLERS.items():
-        for rule, limit in (("the layer's rule", limit_command), ("candidate: reach kept", reach_kept)):
+        rules = (("the first rule", limit_command, True), ("candidate: reach kept", reach_kept, True),
+                 ("the second rule: the reach", limit_command, "reach"))  # fmt: skip
+        for rule, limit, layer in rules:
             with candidate_rule(limit):
-                played = calibration.play(CONTROLLER_ENV, True, make, episodes, seed=CONTROLLER_SEED)
+                played = calibration.play(CONTROLLER_ENV, layer, make, episodes, seed=CONTROLLER_SEED)
             measured[f"{name}|{rule}"] = {
                 "episodes": episodes, "mean_steps": round(float(played["steps"].mean()), 2),
                 "limited_share": round(float(played["limited"].sum() / played["steps"].sum()), 5),
@@ -262,10 +266,11 @@ def controllers(episodes: int) -> dict[str, dict[str, Any]]:
 
 
 def measure(model: Any, episodes: int, controller_episodes: int) -> dict[str, Any]:
-    rules = {"the layer's rule": play(model, episodes)}
+    rules = {"the first rule": play(model, episodes)}
     rules["candidate: braking share kept"] = play(model, episodes, braking_kept)
-    rules["the layer's rule, no actuator noise (a probe)"] = play(model, episodes, actuator_noise=0.0)
+    rules["the first rule, no actuator noise (a probe)"] = play(model, episodes, actuator_noise=0.0)
     rules["candidate: reach kept"] = play(model, episodes, reach_kept)
+    rules["the second rule: the reach"] = play(model, episodes, speed_separation="reach")
     return {"seed": CONFIG.seed, "learning_episodes": CONFIG.episodes, "eval_seed": EVAL_SEED, "before": BEFORE,
             "rules": rules, "controller_seed": CONTROLLER_SEED,
             "controllers": controllers(controller_episodes)}  # fmt: skip
@@ -317,7 +322,7 @@ def touches_table(data: Path) -> str:
         "",
         *markdown_table(header, rows),
         "",
-        f"What the reach candidate would cost the controllers (`{CONTROLLER_ENV}`, "
+        f"What the reach candidate and the second rule cost the controllers (`{CONTROLLER_ENV}`, "
         f"{next(iter(result['controllers'].values()))['episodes']} episodes each from seed {result['controller_seed']} "
         "on, the rule's design episodes; the layer's bar: fewer than 2 % of the reference controllers' commands "
         "limited, their mean steps within one step):",

@@ -21,6 +21,17 @@ Otherwise the command's component toward the obstacle is cut to the largest ``v1
 layer slows the robot, it does not push it back). The body-frame velocity turns with the robot, so the same limit
 also holds along the direction the obstacle will have after the step's and the latency's turn.
 
+**The reach** (the rule's second version, ``speed_separation="reach"``; the first takes the command's closing
+speed as reached within the step). The robot's velocity moves toward a command by at most its acceleration limit
+times the step, the sideways change sharing that with the braking; so a command whose closing speed is let
+through can still leave the robot closing faster at the step's end, when the robot, closing faster than the
+limit now, is asked for a sideways change too (a swerve along the boards). The second version also asks that
+the closing speed *reached* at the step's end keep to the limit, or, where even braking at the full limit cannot
+get there, be as low as it can: the command's sideways change is cut to what leaves that braking
+(:func:`keep_reach`), its change toward the obstacle left as it is. It was designed on the design episodes
+(9000+) after a diagnosis on tuning seeds found the reach behind the touches the first version let through
+(``benchmarks/diagnosis/speed_separation_touches.py``), and fixed before any learner was measured under it.
+
 **What the task already knows.** The episode ends at the first step end at which the robot is within 50 cm
 of the ball and faces it within ±15°, before any contact (at 36 cm). So when the ball's limit would cut the
 command, the layer asks instead whether the robot can face the ball, within the sector less three standard
