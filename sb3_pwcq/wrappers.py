@@ -367,7 +367,10 @@ class SpeedSeparation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     :param max_speed_m_s: the translation speed of a command 1.0 (the simulated robot's: 1.8)
     :param max_rotation_rad_s: the rotation rate of a command 1.0 (the simulated robot's: 0.94)
     :param radius_m: the robot's radius (a turn the layer changed counts at its rim in ``command_limited``)
-    :param rule: the rule's numbers (default: the simulated robot's hard-touch speed, braking and 40 ms)
+    :param rule: the rule's numbers, a :class:`sb3_pwcq_envs.safety.SeparationRule` (default: the simulated
+        robot's hard-touch speed, braking and 40 ms, the first version); the second version, the reach, with
+        ``reach_m_s2`` your robot's acceleration limit (``SeparationRule(reach_m_s2=3.0)`` is the simulated
+        robot's ``speed_separation="reach"``)
     :raises ValueError: if the action space is not such a ``Box``
     """
 

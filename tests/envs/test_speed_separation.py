@@ -210,14 +210,16 @@ def test_the_reference_controllers_barely_notice_it(controller, version: bool | 
     assert under["limited"] < 0.02 and abs(under["steps"] - without["steps"]) <= 1.0, (without, under)
 
 
-def test_the_wrapper_lets_through_what_the_robot_s_own_option_does() -> None:
+@VERSIONS
+def test_the_wrapper_lets_through_what_the_robot_s_own_option_does(version: bool | str) -> None:
     """One rule: the continuous robot with its option on, driven by fast commands at the ball, and
     :class:`SpeedSeparation` on the same robot with the option off, in the same states (the option's
     ``info["separation"]``), let the same commands through; and a robot under the wrapper takes the same first
     steps as the robot with its option (until contact makes float rounding grow)."""
-    own = gym.make("OmniRobotKickoffContinuous-v0", speed_separation=True)
+    own = gym.make("OmniRobotKickoffContinuous-v0", speed_separation=version)
     rates = own.unwrapped.robot.max_speed, own.unwrapped.robot.box_rotation_speed
-    wrapped = SpeedSeparation(gym.make("OmniRobotKickoffContinuous-v0"), *rates)
+    rule = SeparationRule(reach_m_s2=C.MAX_LINEAR_ACCELERATION if version == "reach" else None)
+    wrapped = SpeedSeparation(gym.make("OmniRobotKickoffContinuous-v0"), *rates, rule=rule)
     rng = np.random.default_rng(0)
     observation, info = own.reset(seed=3)
     other, _ = wrapped.reset(seed=3)
