@@ -30,7 +30,7 @@ the closing speed *reached* at the step's end keep to the limit, or, where even 
 get there, be as low as it can: the command's sideways change is cut to what leaves that braking
 (:func:`keep_reach`), its change toward the obstacle left as it is. It was designed on the design episodes
 (9000+) after a diagnosis on tuning seeds found the reach behind the touches the first version let through
-(``benchmarks/diagnosis/speed_separation_touches.py``), and fixed before any learner was measured under it.
+(``benchmarks/diagnosis/speed_separation_touches.py``), and fixed before any learner ran under it.
 
 **What the task already knows.** The episode ends at the first step end at which the robot is within 50 cm
 of the ball and faces it within ±15°, before any contact (at 36 cm). So when the ball's limit would cut the
