@@ -192,12 +192,14 @@ def test_commands_it_was_not_designed_on_cannot_beat_it(controller, version: boo
 @pytest.mark.slow  # 100 episodes
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,  # the touch, not a broken import
     reason="a known gap: on the non-stationary robot (its battery drained by 4.5 %) the rush that turns away near "
     "the ball touches it at 0.80 m/s once in 100 episodes: let through fast while it could still face the ball, "
-    "it turns away too close to brake (docs/speed_separation.md)",
+    "it turns away too close to brake (docs/speed_separation.md); under the reach, once at 0.70 m/s",
 )
-def test_the_non_stationary_robot_turning_away_near_the_ball_cannot_beat_it() -> None:
-    under = episodes("OmniRobotKickoffNonStationary-v0", True, TurnsAwayNearTheBall, 100)
+@VERSIONS
+def test_the_non_stationary_robot_turning_away_near_the_ball_cannot_beat_it(version: bool | str) -> None:
+    under = episodes("OmniRobotKickoffNonStationary-v0", version, TurnsAwayNearTheBall, 100)
     assert under["ball"] <= HARD, under
 
 
