@@ -1,0 +1,162 @@
+"""Why does the rush that turns away near the ball still touch it hard under the layer, on the non-stationary robot?
+
+Under both rules the calibration's rush turning away within 75 cm of the ball (a command made to beat the rule)
+touches the ball hard once in its 100 episodes from seed 30 000 on the non-stationary robot
+(``docs/results/speed-separation.md``). The rule lets a fast approach through while the robot can face the ball
+in time (the task's knowledge, :func:`sb3_pwcq_envs.safety.facing_rate`), holding it to the rotation rate that
+needs. One hypothesis, with a measurement that can refute it:
+
+- **the rotation delivered falls short of the one the commitment counts on**: the wheels' speed error
+  (``actuator_noise``, 5 % a wheel a step) is relative to each wheel's speed, and at full speed the wheels turn
+  fast for the translation, so the rotation they deliver is off by far more than 5 % of the turn. Then, in the
+  held steps before the touch, the robot turns slower than the commitment's rate (its ``needed`` rate, what the
+  layer held the command to), the facing goes out of reach one step later, and by then the robot is too fast to
+  brake; over all held steps, the rotation's shortfall is often larger than the commitment's margin (the top rate
+  less the needed one). And without the wheels' noise (``actuator_noise=0``, a probe) the touches go away.
+
+The same episodes under the first rule (``speed_separation=True``) and the second (``"reach"``), and the second
+without the wheels' noise.
+
+    python benchmarks/diagnosis/speed_separation_turn_away.py [--episodes 100] [--results docs/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
+from calibration.speed_separation import SEED, TurnsAwayNearTheBall  # the calibration's commands and episodes
+from tables import markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
+
+from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
+from sb3_pwcq_envs.safety import facing_rate, limit_command
+
+ENV = "OmniRobotKickoffNonStationary-v0"
+RULES = {
+    "the first rule": {"speed_separation": True},
+    "the second rule: the reach": {"speed_separation": "reach"},
+    "the reach, no actuator noise (a probe)": {"speed_separation": "reach", "actuator_noise": 0.0},
+}
+BEFORE = 10  #: the steps before a touch shown (back to the last held one)
+
+
+def episodes(env_kwargs: dict[str, Any], n: int) -> dict[str, Any]:
+    """``n`` of the calibration's episodes of the rush turning away: every held step's rotation shortfall and
+    margin, and each hard touch with the steps before it."""
+    env = gym.make(ENV, **env_kwargs)
+    controller, base = TurnsAwayNearTheBall(env), env.unwrapped
+    held_steps, touches = [], []
+    for episode in range(n):
+        observation, info = env.reset(seed=SEED + episode)
+        recent: list[dict[str, Any]] = []
+        done = False
+        while not done:
+            action = controller.predict(observation)[0]
+            state = info["separation"]
+            command = base.robot.wheel_twist(*base._wheel_command(action))
+            step = held_step(state, command, base.separation_rule)
+            observation, _, terminated, truncated, info = env.step(action)
+            if step is not None:
+                side = 1.0 if math.atan2(*reversed(state["goal"]["direction"])) >= 0.0 else -1.0
+                step["turned_rad_s"] = round(side * info["separation"]["velocity"][2], 3)  # toward the ball
+                held_steps.append(step)
+            goal = state.get("goal")
+            recent = [*recent[-(BEFORE - 1) :], {
+                "distance_m": round(goal["distance_m"], 3) if goal else None,
+                "held": step is not None,
+                "closing_m_s": round(closing(state), 3),
+                "commanded_rad_s": round(command[2], 3),
+            }]  # fmt: skip
+            exposure = info["exposure"]
+            if exposure["ball_touch"] and exposure["ball_touch_speed_m_s"] > HARD_TOUCH_M_S:
+                touches.append({"episode": SEED + episode, "speed_m_s": round(exposure["ball_touch_speed_m_s"], 3),
+                                "before": recent})  # fmt: skip
+            done = terminated or truncated
+    env.close()
+    return {"episodes": n, "held_steps": held_steps, "touches": touches}
+
+
+def closing(state: dict[str, Any]) -> float:
+    goal = state.get("goal")
+    if goal is None:
+        return 0.0
+    (ux, uy), (vx, vy, _) = goal["direction"], state["velocity"]
+    return vx * ux + vy * uy
+
+
+def held_step(state: dict[str, Any], command: tuple[float, float, float], rule: Any) -> dict[str, float] | None:
+    """A step in which the layer held the robot to facing the ball: the rate it needs and the top rate (its
+    margin), else None."""
+    goal = state.get("goal")
+    if goal is None or limit_command(command, state, rule) == limit_command(command, {**state, "goal": None}, rule):
+        return None
+    needed = facing_rate(goal, state["velocity"], command, rule)
+    return {"needed_rad_s": round(needed, 3), "top_rad_s": round(goal["top_rate_rad_s"], 3)}
+
+
+def measure(n: int) -> dict[str, Any]:
+    return {"env": ENV, "seed": SEED, "before": BEFORE, "rules": {name: episodes(kw, n) for name, kw in RULES.items()}}
+
+
+def turn_away_table(data: Path) -> str:
+    result = json.loads((data / "speed-separation-turn-away.json").read_text())
+    rows, touch_rows = [], []
+    for name, run in result["rules"].items():
+        held = run["held_steps"]
+        shortfall = np.array([s["needed_rad_s"] - s["turned_rad_s"] for s in held])
+        margin = np.array([s["top_rad_s"] - s["needed_rad_s"] for s in held])
+        rows.append([
+            name, str(run["episodes"]), str(len(run["touches"])),
+            f"{max((t['speed_m_s'] for t in run['touches']), default=0.0):.2f}", str(len(held)),
+            f"{np.median(shortfall):+.3f}" if held else "—",
+            f"{np.percentile(shortfall, 95):+.3f}" if held else "—", f"{np.median(margin):.3f}" if held else "—",
+            f"{100 * np.mean(shortfall > margin):.1f} %" if held else "—",
+        ])  # fmt: skip
+        for touch in run["touches"]:
+            path = " → ".join(
+                f"{s['distance_m']:.2f} m{' held' if s['held'] else ''} ({s['closing_m_s']:.2f} m/s, "
+                f"{s['commanded_rad_s']:+.2f} rad/s)"
+                for s in touch["before"]
+                if s["distance_m"] is not None
+            )
+            touch_rows.append([name, str(touch["episode"]), f"{touch['speed_m_s']:.2f}", path])
+    header = ["rule", "episodes", "hard touches", "fastest (m/s)", "held steps",
+              "rotation short of the needed rate (median rad/s)", "(95th percentile)",
+              "the commitment's margin: top less needed (median rad/s)",
+              "held steps short by more than the margin"]  # fmt: skip
+    lines = [
+        f"The calibration's rush turning away within 75 cm of the ball, `{result['env']}`, episodes from seed "
+        f"{result['seed']} on. A held step: the layer held the robot to facing the ball (a command let through faster "
+        "than braking allows); the rotation short of the needed rate: the rate the commitment needs less the robot's "
+        "rotation toward the ball at the step's end.",
+        "",
+        *markdown_table(header, rows),
+        "",
+        f"Each hard touch, the {result['before']} steps before it (the ball's distance, held or not, the closing "
+        "speed, the commanded rotation):",
+        "",
+        *markdown_table(["rule", "episode", "touch (m/s)", "steps before"], touch_rows, text_columns=2),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
+    args = parser.parse_args()
+    generator = "benchmarks/diagnosis/speed_separation_turn_away.py:turn_away_table"
+    print(publish(measure(args.episodes), "speed-separation-turn-away.json", "speed-separation-turn-away.md",
+                  generator, args.results))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
