@@ -193,6 +193,8 @@ def keep_reach(
     if change <= reach or closing_now + reach * (dx * ux + dy * uy) / change <= allowed:
         return command  # reached within the step (so within the limit), or reached closing no faster
     need = min(closing_now - allowed, reach)  # the braking the step must give, as much as it can
+    if need <= 0.0:  # closing no faster than allowed now: the reached closing is within it but for rounding
+        return command
     along, sideways = dx * ux + dy * uy, -dx * uy + dy * ux  # the change toward the obstacle (< 0) and across
     bound = -along * math.sqrt(reach * reach - need * need) / need  # the most across that leaves `need` braking
     if abs(sideways) <= bound:
