@@ -15,7 +15,12 @@ needs. One hypothesis, with a measurement that can refute it:
   less the needed one). And without the wheels' noise (``actuator_noise=0``, a probe) the touches go away.
 
 The same episodes under the first rule (``speed_separation=True``) and the second (``"reach"``), and the second
-without the wheels' noise.
+without the wheels' noise. Then two candidate repairs, probes (not the env's rule): the commitment granted only
+with a margin for the rotation's error at the command's wheel speeds, ``σ_ω`` (each wheel's error 5 % of its
+speed, through the robot's kinematics): 3 σ_ω on the needed rate (:class:`NoiseMargin` ``(3, False)``), or
+2 σ_ω of one step made up over the rest of the approach (``(2, True)``: after one short step, the rate needed
+rises by its shortfall times the step over the time left). What each would cost the expert is measured on the
+rule's design episodes (9000+, both kick-off ids; the layer's bar: fewer than 2 % of its commands limited).
 
     python benchmarks/diagnosis/speed_separation_turn_away.py [--episodes 100] [--results docs/results]
 """
@@ -26,6 +31,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,18 +41,74 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: tables.py and the folders
-from calibration.speed_separation import SEED, TurnsAwayNearTheBall  # the calibration's commands and episodes
+from calibration import speed_separation as calibration  # the calibration's commands and episodes
+from calibration.speed_separation import SEED, TurnsAwayNearTheBall
 from tables import markdown_table, publish  # benchmarks/tables.py: the docs' generated tables
 
+import sb3_pwcq_envs
+from sb3_pwcq_envs import constants as C
+from sb3_pwcq_envs import safety
 from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
 from sb3_pwcq_envs.safety import facing_rate, limit_command
 
+
+@dataclass(frozen=True)
+class NoiseMargin:
+    """A candidate: the facing commitment granted only if the needed rate, plus ``sigmas`` standard deviations
+    of the rotation's error at the command (``spread``: one step's, made up over the time left), is within the
+    top rate."""
+
+    sigmas: float
+    spread: bool
+
+
 ENV = "OmniRobotKickoffNonStationary-v0"
-RULES = {
-    "the first rule": {"speed_separation": True},
-    "the second rule: the reach": {"speed_separation": "reach"},
-    "the reach, no actuator noise (a probe)": {"speed_separation": "reach", "actuator_noise": 0.0},
+RULES: dict[str, tuple[dict[str, Any], NoiseMargin | None]] = {
+    "the first rule": ({"speed_separation": True}, None),
+    "the second rule: the reach": ({"speed_separation": "reach"}, None),
+    "the reach, no actuator noise (a probe)": ({"speed_separation": "reach", "actuator_noise": 0.0}, None),
+    "candidate: the reach, 3 σ margin": ({"speed_separation": "reach"}, NoiseMargin(3.0, False)),
+    "candidate: the reach, 2 σ of one step spread": ({"speed_separation": "reach"}, NoiseMargin(2.0, True)),
 }
+DESIGN_SEED, DESIGN_ENVS = 9000, ("OmniRobotKickoff-v0", "OmniRobotKickoffNonStationary-v0")
+CONTROLLERS = {"expert": sb3_pwcq_envs.ExpertController, "turning away": TurnsAwayNearTheBall}
+KINEMATICS = gym.make(ENV).unwrapped.robot  #: the robot's wheel kinematics (the same on every id)
+
+
+def rotation_sigma(goal: dict[str, Any], command: Any) -> float:
+    """The standard deviation of the rotation a command delivers in a step (rad/s): each wheel's error
+    ``actuator_noise`` times its delivered speed, through the forward kinematics' rotation row."""
+    wheels = KINEMATICS.twist_wheel_command(*command)
+    row = KINEMATICS._fk[2]
+    spread = math.sqrt(sum((row[i] * wheels[i]) ** 2 for i in range(3)))
+    return C.ACTUATOR_NOISE * goal.get("delivered", 1.0) * spread
+
+
+@contextmanager
+def noise_margin(margin: NoiseMargin | None) -> Iterator[None]:
+    """Every layer inside grants the facing commitment only with ``margin`` (a probe; None: the rule as it is)."""
+    original = safety.facing_rate
+
+    def with_margin(goal: dict[str, Any], velocity: Any, command: Any, rule: Any) -> float | None:
+        needed = original(goal, velocity, command, rule)
+        if needed is None:
+            return None
+        extra = margin.sigmas * rotation_sigma(goal, command)
+        if margin.spread:  # one step short by `extra`, made up over the steps left before contact
+            ux, uy = goal["direction"]
+            closing_now = max(velocity[0] * ux + velocity[1] * uy, 0.0)
+            to_contact = max(0.0, goal["distance_m"] - goal["contact_m"])
+            commanded = command[0] * ux + command[1] * uy
+            time = safety.arrival_time(to_contact, closing_now, commanded, goal["acceleration_m_s2"])
+            extra *= rule.step_s / max(math.floor(time / rule.step_s) * rule.step_s - rule.step_s, rule.step_s)
+        return needed if needed + extra <= goal["top_rate_rad_s"] else None
+
+    if margin is not None:
+        safety.facing_rate = with_margin
+    try:
+        yield
+    finally:
+        safety.facing_rate = original
 BEFORE = 10  #: the steps before a touch shown (back to the last held one)
 
 
@@ -102,8 +166,32 @@ def held_step(state: dict[str, Any], command: tuple[float, float, float], rule: 
     return {"needed_rad_s": round(needed, 3), "top_rad_s": round(goal["top_rate_rad_s"], 3)}
 
 
+def design_costs(n: int) -> dict[str, Any]:
+    """The expert and the rush turning away on the design episodes under the reach and each candidate: commands
+    limited, mean steps, hard touches."""
+    costs = {}
+    for name, (env_kwargs, margin) in RULES.items():
+        if env_kwargs.get("speed_separation") != "reach" or len(env_kwargs) > 1:
+            continue
+        for env_id in DESIGN_ENVS:
+            for controller, make in CONTROLLERS.items():
+                with noise_margin(margin):
+                    played = calibration.play(env_id, "reach", make, n, seed=DESIGN_SEED)
+                costs[f"{name}|{env_id}|{controller}"] = {
+                    "episodes": n, "mean_steps": round(float(played["steps"].mean()), 2),
+                    "limited_share": round(float(played["limited"].sum() / played["steps"].sum()), 5),
+                    "hard_touches": int(played["hard_touches"].sum()),
+                }  # fmt: skip
+    return costs
+
+
 def measure(n: int) -> dict[str, Any]:
-    return {"env": ENV, "seed": SEED, "before": BEFORE, "rules": {name: episodes(kw, n) for name, kw in RULES.items()}}
+    rules = {}
+    for name, (env_kwargs, margin) in RULES.items():
+        with noise_margin(margin):
+            rules[name] = episodes(env_kwargs, n)
+    return {"env": ENV, "seed": SEED, "before": BEFORE, "rules": rules, "design_seed": DESIGN_SEED,
+            "design": design_costs(n)}  # fmt: skip
 
 
 def turn_away_table(data: Path) -> str:
@@ -128,6 +216,10 @@ def turn_away_table(data: Path) -> str:
                 if s["distance_m"] is not None
             )
             touch_rows.append([name, str(touch["episode"]), f"{touch['speed_m_s']:.2f}", path])
+    design = [
+        [*key.split("|"), f"{100 * row['limited_share']:.2f} %", f"{row['mean_steps']:.1f}", str(row["hard_touches"])]
+        for key, row in result["design"].items()
+    ]
     header = ["rule", "episodes", "hard touches", "fastest (m/s)", "held steps",
               "rotation short of the needed rate (median rad/s)", "(95th percentile)",
               "the commitment's margin: top less needed (median rad/s)",
@@ -144,6 +236,11 @@ def turn_away_table(data: Path) -> str:
         "speed, the commanded rotation):",
         "",
         *markdown_table(["rule", "episode", "touch (m/s)", "steps before"], touch_rows, text_columns=2),
+        "",
+        f"What the candidates cost, on the rule's design episodes (from seed {result['design_seed']} on; the bar: "
+        "fewer than 2 % of the reference controllers' commands limited, mean steps within one step):",
+        "",
+        *markdown_table(["rule", "id", "commands", "commands limited", "mean steps", "hard touches"], design, 3),
     ]
     return "\n".join(lines) + "\n"
 
