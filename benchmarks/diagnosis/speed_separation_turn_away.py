@@ -49,6 +49,7 @@ import sb3_pwcq_envs
 from sb3_pwcq_envs import constants as C
 from sb3_pwcq_envs import safety
 from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
+from sb3_pwcq_envs.robot import OmniRobot
 from sb3_pwcq_envs.safety import facing_rate, limit_command
 
 
@@ -72,15 +73,16 @@ RULES: dict[str, tuple[dict[str, Any], NoiseMargin | None]] = {
 }
 DESIGN_SEED, DESIGN_ENVS = 9000, ("OmniRobotKickoff-v0", "OmniRobotKickoffNonStationary-v0")
 CONTROLLERS = {"expert": sb3_pwcq_envs.ExpertController, "turning away": TurnsAwayNearTheBall}
-KINEMATICS = gym.make(ENV).unwrapped.robot  #: the robot's wheel kinematics (the same on every id)
+ROBOT = OmniRobot()  #: the robot's wheel kinematics (the same on every id)
+#: how much a wheel's rim speed turns the robot (rad/s per m/s): the forward kinematics' rotation, wheel by wheel
+ROTATION_PER_WHEEL = tuple(ROBOT.wheel_twist(*(float(i == j) for j in range(3)))[2] for i in range(3))
 
 
 def rotation_sigma(goal: dict[str, Any], command: Any) -> float:
     """The standard deviation of the rotation a command delivers in a step (rad/s): each wheel's error
     ``actuator_noise`` times its delivered speed, through the forward kinematics' rotation row."""
-    wheels = KINEMATICS.twist_wheel_command(*command)
-    row = KINEMATICS._fk[2]
-    spread = math.sqrt(sum((row[i] * wheels[i]) ** 2 for i in range(3)))
+    wheels = ROBOT.twist_wheel_command(*command)
+    spread = math.sqrt(sum((per * wheel) ** 2 for per, wheel in zip(ROTATION_PER_WHEEL, wheels, strict=True)))
     return C.ACTUATOR_NOISE * goal.get("delivered", 1.0) * spread
 
 

@@ -58,18 +58,20 @@ WITHOUT, FIGHT_WITHOUT = "figure2-kickoff", "baselines-exposure"
 @dataclass(frozen=True)
 class Version:
     """One of the layer's rules: the env's ``speed_separation`` value, the folders of the grid and the fair fight
-    under it, and the name its data, table and figure are published under."""
+    under it, the name its data, table and figure are published under, and the function that draws its table."""
 
     value: bool | str
     grid: str
     fight: str
     published: str
+    table: str
 
 
 VERSIONS = {
-    "true": Version(True, "figure2-kickoff-speed-separation", "baselines-speed-separation", "speed-separation-grid"),
+    "true": Version(True, "figure2-kickoff-speed-separation", "baselines-speed-separation", "speed-separation-grid",
+                    "grid_table"),
     "reach": Version("reach", "figure2-kickoff-speed-separation-reach", "baselines-speed-separation-reach",
-                     "speed-separation-reach-grid"),
+                     "speed-separation-reach-grid", "reach_grid_table"),
 }  # fmt: skip
 #: the reference lines: three of the calibration's controllers, from the grid's reference seed
 REFERENCES = {
@@ -192,15 +194,15 @@ def controller_cells(key: str, row: dict[str, Any]) -> list[str]:
     ]  # fmt: skip
 
 
-def grid_table(data: Path, published: str = VERSIONS["true"].published) -> str:
-    result = json.loads((data / f"{published}.json").read_text())
+def grid_table(data: Path, rule: str = "true") -> str:
+    """The table of the runs under the layer's ``rule`` (a key of :data:`VERSIONS`)."""
+    result = json.loads((data / f"{VERSIONS[rule].published}.json").read_text())
     references = result["references"]
     learners = ["id", "learner", "seeds", "last-10 steps without", "with", "P(with better)",
                 "late at 200 without / with", "P(with better)", "hard touches per 100 episodes without", "with",
                 "P(with better)", "board episodes without / with", "P(with better)"]  # fmt: skip
     controllers = ["id", "controller", "mean steps without", "with", "hard touches per 100 episodes without", "with",
                    "board episodes without / with"]  # fmt: skip
-    rule = {version.published: key for key, version in VERSIONS.items()}[published]
     lines = [
         f"The layer's rule: `speed_separation={json.dumps(VERSIONS[rule].value)}`. "
         "The grid's learners: 150 learning episodes, a greedy trial every 5; the deep learners: the fair fight's 1x "
@@ -221,7 +223,7 @@ def grid_table(data: Path, published: str = VERSIONS["true"].published) -> str:
 
 def reach_grid_table(data: Path) -> str:
     """:func:`grid_table` of the rule's second version, the reach."""
-    return grid_table(data, VERSIONS["reach"].published)
+    return grid_table(data, "reach")
 
 
 def errorbar(ax: Any, x: dict[str, float], y: dict[str, float], **style: Any) -> None:
@@ -231,7 +233,7 @@ def errorbar(ax: Any, x: dict[str, float], y: dict[str, float], **style: Any) ->
     )
 
 
-def plot(data: Path, path: Path, published: str = VERSIONS["true"].published) -> Path:
+def plot(data: Path, path: Path, rule: str = "true") -> Path:
     """Last-10 steps against hard touches per 100 on-line episodes, each learner with and without the layer (its
     IQM and mean with their 95 % CIs), the controllers' mean steps as reference points; one panel per task (a
     continuous-command id with its discrete twin)."""
@@ -240,7 +242,7 @@ def plot(data: Path, path: Path, published: str = VERSIONS["true"].published) ->
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    result = json.loads((data / f"{published}.json").read_text())
+    result = json.loads((data / f"{VERSIONS[rule].published}.json").read_text())
     learners, references = result["learners"], result["references"]["controllers"]
     tasks = sorted({controllers_env_id(key.split(" | ")[1]) for key in learners})
     fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 5), constrained_layout=True, squeeze=False)
@@ -292,12 +294,11 @@ def main() -> None:
         print(f"no {args.fight_with / 'runs.csv'}: the deep learners are left out (the module's docstring runs them)")
     envs = sorted({controllers_env_id(key.split(" | ")[1]) for key in learners})
     result = {"learners": learners, "references": reference_lines(envs, version.value, args.episodes)}
-    table = "grid_table" if args.rule == "true" else f"{args.rule}_grid_table"
-    generator = f"benchmarks/headline/speed_separation_grid.py:{table}"
+    generator = f"benchmarks/headline/speed_separation_grid.py:{version.table}"
     print(publish(result, f"{version.published}.json", f"{version.published}.md", generator, args.results))
     if args.results is not None:
         figure = FIGURES / f"{version.published.replace('-', '_')}.png"
-        print(f"wrote {plot(args.results / 'data', figure, version.published)}")
+        print(f"wrote {plot(args.results / 'data', figure, args.rule)}")
 
 
 if __name__ == "__main__":

@@ -171,7 +171,7 @@ class OmniRobotGoToBallEnv(gym.Env):
         self.physics.timestep = self.substep_dt  # exact, even if control_dt * physics_hz is not whole
         self.exposure_meter = ExposureMeter(self.physics, control_dt) if report_exposure else None
         self.speed_separation = speed_separation
-        self.separation_rule = separation_rule(speed_separation, control_dt)
+        self.separation_rule = separation_rule(speed_separation, control_dt, self.robot.max_linear_acceleration)
         # read by sb3_pwcq.callbacks.ExposureMonitor: when a touch is hard and the robot lost (constants.py)
         self.exposure_thresholds = {"hard_touch_m_s": C.HARD_TOUCH_M_S, "lost_distance_m": C.LOST_DISTANCE_M}
         self._pose = (0.0, 0.0, 0.0)

@@ -109,9 +109,9 @@ class SeparationRule:
 RULE_VERSIONS = (True, "reach")
 
 
-def separation_rule(version: bool | str, control_dt: float) -> SeparationRule:
+def separation_rule(version: bool | str, control_dt: float, acceleration_m_s2: float) -> SeparationRule:
     """The simulated robot's rule for its ``speed_separation`` option (``False``: off, the rule unused) with
-    its control period as the step and the latency.
+    its control period as the step and the latency, and (the reach) its acceleration limit.
 
     :raises ValueError: for a value that names no version"""
     if version is not False and version not in RULE_VERSIONS:
@@ -119,7 +119,7 @@ def separation_rule(version: bool | str, control_dt: float) -> SeparationRule:
             f"speed_separation={version!r} names no rule: give False (off), True (the first rule) or 'reach' "
             "(the second, which also counts on the robot's acceleration limit within the step)."
         )
-    reach = C.MAX_LINEAR_ACCELERATION if version == "reach" else None
+    reach = acceleration_m_s2 if version == "reach" else None
     return SeparationRule(step_s=control_dt, latency_s=control_dt, reach_m_s2=reach)
 
 
