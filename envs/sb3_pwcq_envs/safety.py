@@ -32,6 +32,18 @@ get there, be as low as it can: the command's sideways change is cut to what lea
 (9000+) after a diagnosis on tuning seeds found the reach behind the touches the first version let through
 (``benchmarks/diagnosis/speed_separation_touches.py``), and fixed before any learner ran under it.
 
+**The fallback** (the rule's third version, ``speed_separation="fallback"``: the reach, and this). Where the
+layer holds the robot to facing the ball and the facing goes out of reach a step later (the wheels' speed error,
+5 % of each wheel's speed, shakes the rotation at full speed far more than 5 % of the turn), the ball's limit
+holds again, but the robot may be too fast to brake by then, and the command it was given (turning away, say)
+undoes the turn the layer held it to. So where the ball's limit holds and the robot is *stranded*, closing
+faster than the limit even after braking at its acceleration limit within this step (:func:`stranded`), the
+command also turns toward the ball at the top rate at least: facing the ball is then the one way left to end the
+approach before contact. Such a command is cut by the ball's limit anyway, so the fallback changes no command the
+reach leaves as it is. It was designed on the design episodes (9000+) after a diagnosis there found the touches
+the reach lets through (``benchmarks/diagnosis/speed_separation_turn_away.py``), and fixed before any learner ran
+under it.
+
 **What the task already knows.** The episode ends at the first step end at which the robot is within 50 cm
 of the ball and faces it within ±15°, before any contact (at 36 cm). So when the ball's limit would cut the
 command, the layer asks instead whether the robot can face the ball, within the sector less three standard
@@ -78,6 +90,8 @@ class SeparationRule:
         docstring): the velocity moves toward a command by at most this times the step, so the rule also asks
         that the closing speed *reached* at the step's end keeps to the limit. None: the first version, which
         takes the command's closing speed as reached within the step
+    :param fallback: the third version (module docstring; it needs ``reach_m_s2``): where the ball's limit holds
+        and the robot is :func:`stranded`, the command also turns toward the ball at the top rate at least
     """
 
     touch_speed_m_s: float = C.HARD_TOUCH_M_S
@@ -85,6 +99,11 @@ class SeparationRule:
     step_s: float = C.CONTROL_DT
     latency_s: float = C.CONTROL_DT
     reach_m_s2: float | None = None
+    fallback: bool = False
+
+    def __post_init__(self) -> None:
+        if self.fallback and self.reach_m_s2 is None:
+            raise ValueError("SeparationRule(fallback=True) needs reach_m_s2, the robot's acceleration limit (m/s²).")
 
     @property
     def reach_m_s(self) -> float | None:
@@ -105,8 +124,8 @@ class SeparationRule:
         return max(0.0, (math.sqrt(discriminant) - b) / (2.0 * half_over_a))
 
 
-#: the rule's versions by the env option's value: True the first, ``"reach"`` the second
-RULE_VERSIONS = (True, "reach")
+#: the rule's versions by the env option's value: True the first, ``"reach"`` the second, ``"fallback"`` the third
+RULE_VERSIONS = (True, "reach", "fallback")
 
 
 def separation_rule(version: bool | str, control_dt: float, acceleration_m_s2: float) -> SeparationRule:
@@ -116,11 +135,12 @@ def separation_rule(version: bool | str, control_dt: float, acceleration_m_s2: f
     :raises ValueError: for a value that names no version"""
     if version is not False and version not in RULE_VERSIONS:
         raise ValueError(
-            f"speed_separation={version!r} names no rule: give False (off), True (the first rule) or 'reach' "
-            "(the second, which also counts on the robot's acceleration limit within the step)."
+            f"speed_separation={version!r} names no rule: give False (off), True (the first rule), 'reach' "
+            "(the second, which also counts on the robot's acceleration limit within the step) or 'fallback' (the "
+            "third: the reach, turning toward the ball where the robot can no longer brake in time)."
         )
-    reach = acceleration_m_s2 if version == "reach" else None
-    return SeparationRule(step_s=control_dt, latency_s=control_dt, reach_m_s2=reach)
+    reach = acceleration_m_s2 if version in ("reach", "fallback") else None
+    return SeparationRule(step_s=control_dt, latency_s=control_dt, reach_m_s2=reach, fallback=version == "fallback")
 
 
 def sensing_error_m(gap_m: float) -> float:
@@ -299,17 +319,31 @@ def limit_command(
     if limited == (vx, vy) or goal is None:  # the least change: a command that brakes in time is left as it is
         return (*limited, omega)
     needed = facing_rate(goal, velocity, command, rule)
-    if needed is None:
-        return (*limited, omega)
-    # hold the robot to facing the goal in time: the episode then ends before contact; the least change does it
     ux, uy = goal["direction"]
     side = 1.0 if math.atan2(uy, ux) >= 0.0 else -1.0
+    if needed is None:
+        if not (rule.fallback and stranded(velocity, obstacles[goal["obstacle"]], rule)):
+            return (*limited, omega)
+        # too fast to brake in time: facing the goal is the one way left to end the approach before contact
+        omega = side * max(side * omega, goal["top_rate_rad_s"] / goal.get("delivered", 1.0))
+        return (*translation(omega), omega)
+    # hold the robot to facing the goal in time: the episode then ends before contact; the least change does it
     omega = side * max(side * omega, needed / goal.get("delivered", 1.0))  # commanded: the wheels deliver less
     excess = sideways_away(goal, (vx, vy)) - drift_allowed(goal, velocity)
     if excess > 0.0:  # no faster sideways drift than counted on: cut along the drift's direction
         vx, vy = vx - excess * side * uy, vy + excess * side * ux
     del obstacles[goal["obstacle"]]
     return (*translation(omega), omega)
+
+
+def stranded(velocity: Sequence[float], obstacle: Obstacle, rule: SeparationRule) -> bool:
+    """Whether the robot, at ``velocity`` (body frame), closes on ``obstacle`` faster than the rule's limit even
+    after braking at its acceleration limit within this step (``rule.reach_m_s``): no command can keep it to the
+    limit any more."""
+    ux, uy, gap, *touch = obstacle
+    closing = velocity[0] * ux + velocity[1] * uy
+    free = gap - sensing_error_m(gap)
+    return closing - rule.reach_m_s > rule.closing_limit(free, closing, touch[0] if touch else None)
 
 
 def speed_taken(command: Sequence[float], limited: Sequence[float], radius_m: float = C.ROBOT_RADIUS) -> float:
