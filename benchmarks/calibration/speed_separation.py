@@ -37,16 +37,28 @@ from sb3_pwcq_envs.constants import HARD_TOUCH_M_S
 
 ENVS = ("OmniRobotKickoff-v0", "OmniRobotKickoffNonStationary-v0")
 SEED = 30_000  #: no learner's seed (0-19 reported, 100+ tuning), nor the rule's design episodes (9000+, 20 000+)
-#: the layer's versions measured, by their key in the data: the env's ``speed_separation`` value
-VERSIONS = {"without": False, "with": True, "with_reach": "reach"}
+#: the third version's calibration: fresh episodes, since a touch from seed 30 000 on led to its design
+FRESH_SEED = 40_000
+#: the layer's versions, by their key in the data: the env's ``speed_separation`` value, and the tables' name
+VERSIONS = {"without": False, "with": True, "with_reach": "reach", "with_fallback": "fallback"}
+LABELS = {"without": "without", "with": "first rule", "with_reach": "reach", "with_fallback": "fallback"}
+ORDINALS = {"with": "first rule", "with_reach": "second, the reach", "with_fallback": "third, the fallback"}
+#: each calibration by its data's name: its first seed and the versions it measures side by side, the same seeds
+CALIBRATIONS = {
+    "speed-separation": (SEED, ("without", "with", "with_reach")),
+    "speed-separation-fallback": (FRESH_SEED, ("without", "with_reach", "with_fallback")),
+}
 
 
 class TurnsAwayNearTheBall(sb3_pwcq_envs.RushController):
-    """The rush, turning away from the ball at the top rate once within 75 cm (it never faces the ball there)."""
+    """The rush, turning away from the ball at the top rate once within 75 cm (``radius_cm``; it never faces the
+    ball there)."""
+
+    radius_cm = 75.0
 
     def command(self, distance_cm: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
         command = super().command(distance_cm, angle_deg)
-        near = distance_cm < 75
+        near = distance_cm < self.radius_cm
         command[near, 2] = -np.sign(angle_deg[near]) * 20.0
         return command
 
@@ -96,9 +108,9 @@ def play(env_id: str, layer: bool | str, make_controller: Any, n: int, seed: int
     return {kind: np.array(values) for kind, values in episodes.items()}
 
 
-def episodes(env_id: str, layer: bool | str, make_controller: Any, n: int) -> dict[str, Any]:
-    """``n`` episodes from seed :data:`SEED` on: steps, commands limited, touches of the ball and the boards."""
-    played = play(env_id, layer, make_controller, n)
+def episodes(env_id: str, layer: bool | str, make_controller: Any, n: int, seed: int = SEED) -> dict[str, Any]:
+    """``n`` episodes from ``seed`` on: steps, commands limited, touches of the ball and the boards."""
+    played = play(env_id, layer, make_controller, n, seed)
     return {
         "episodes": n,
         "mean_steps": round(float(np.mean(played["steps"])), 2),
@@ -128,71 +140,87 @@ def scripted(env_id: str, layer: bool | str, ball_left_m: float | None, steps: i
     return {"fastest_ball_touch_m_s": round(ball, 3), "fastest_board_touch_m_s": round(wall, 3)}
 
 
-def measure(n: int) -> dict[str, Any]:
+def measure(n: int, seed: int, versions: tuple[str, ...]) -> dict[str, Any]:
+    """``n`` episodes from ``seed`` on for each controller, id and one of ``versions`` (:data:`VERSIONS`' keys),
+    and the scripted drives."""
     rows = {}
     for env_id in ENVS:
         for name, controller in CONTROLLERS.items():
-            measured = {key: episodes(env_id, layer, controller, n) for key, layer in VERSIONS.items()}
+            measured = {key: episodes(env_id, VERSIONS[key], controller, n, seed) for key in versions}
             rows[f"{env_id} | {name}"] = measured
     drives = {
         "into a ball 150 cm to the left (OmniRobotGoToBall-v0)": ("OmniRobotGoToBall-v0", 1.5, 60),
         "left from the kick-off spot into the boards (OmniRobotKickoff-v0)": ("OmniRobotKickoff-v0", None, 600),
     }
     scripted_rows = {
-        name: {key: scripted(env_id, layer, left, steps) for key, layer in VERSIONS.items()}
+        name: {key: scripted(env_id, VERSIONS[key], left, steps) for key in versions}
         for name, (env_id, left, steps) in drives.items()
     }
-    return {"seed": SEED, "hard_touch_m_s": HARD_TOUCH_M_S, "controllers": rows, "scripted": scripted_rows}
+    return {"seed": seed, "hard_touch_m_s": HARD_TOUCH_M_S, "controllers": rows, "scripted": scripted_rows}
 
 
-def cell(row: dict[str, Any], key: str, form: str, versions: tuple[str, ...] = tuple(VERSIONS)) -> str:
-    """``key``'s value in each of ``versions`` of ``row`` (without / the first rule / the reach), joined; the
-    ``form`` ``"%"``: a share, as a percentage."""
+def cell(row: dict[str, Any], key: str, form: str, versions: tuple[str, ...]) -> str:
+    """``key``'s value in each of ``versions`` of ``row``, joined; the ``form`` ``"%"``: a share, as a percentage."""
     values = (f"{100 * row[v][key]:.2f} %" if form == "%" else format(row[v][key], form) for v in versions)
     return " / ".join(values)
 
 
-def controller_cells(key: str, row: dict[str, Any]) -> list[str]:
+def controller_cells(key: str, row: dict[str, Any], versions: tuple[str, ...]) -> list[str]:
     env_id, name = key.split(" | ")
+    rules = versions[1:]  # the layer's versions, without the first column's "without"
     return [
-        f"`{env_id}`", name, cell(row, "mean_steps", ".1f"), cell(row, "limited_share", "%", ("with", "with_reach")),
-        cell(row, "hard_touches", "d"), cell(row, "fastest_ball_touch_m_s", ".2f"), cell(row, "board_episodes", "d"),
-        cell(row, "fastest_board_touch_m_s", ".2f", ("with", "with_reach")),
+        f"`{env_id}`", name, cell(row, "mean_steps", ".1f", versions), cell(row, "limited_share", "%", rules),
+        cell(row, "hard_touches", "d", versions), cell(row, "fastest_ball_touch_m_s", ".2f", versions),
+        cell(row, "board_episodes", "d", versions), cell(row, "fastest_board_touch_m_s", ".2f", rules),
     ]  # fmt: skip
 
 
-def drive_cells(name: str, row: dict[str, Any]) -> list[str]:
+def drive_cells(name: str, row: dict[str, Any], versions: tuple[str, ...]) -> list[str]:
     key = "fastest_ball_touch_m_s" if "ball" in name else "fastest_board_touch_m_s"
-    return [name, *(f"{row[version][key]:.2f}" for version in VERSIONS)]
+    return [name, *(f"{row[version][key]:.2f}" for version in versions)]
+
+
+def calibration_table(data: Path, calibration: str) -> str:
+    """The table of one of :data:`CALIBRATIONS`."""
+    result = json.loads((data / f"{calibration}.json").read_text())
+    versions = CALIBRATIONS[calibration][1]
+    rules_of = versions[1:]  # the layer's versions, without the first column's "without"
+    every, rules = (" / ".join(LABELS[v] for v in keys) for keys in (versions, rules_of))
+    controllers = ["env", "commands", f"mean steps {every}", f"commands limited, {rules}",
+                   f"hard touches {every}", f"fastest ball touch (m/s) {every}", f"board episodes {every}",
+                   f"fastest board touch (m/s), {rules}"]  # fmt: skip
+    drives = ["scripted drive, full speed", "fastest touch without (m/s)"] + [f"{LABELS[v]} (m/s)" for v in rules_of]
+    named = " and its ".join(f"{ORDINALS[v]} (`speed_separation={json.dumps(VERSIONS[v])}`)" for v in rules_of)
+    lines = [
+        f"Episodes from seed {result['seed']} on, the same seeds without the layer, under its {named}; a hard "
+        f"touch closes faster than {result['hard_touch_m_s']} m/s.",
+        "",
+        *markdown_table(controllers, (controller_cells(*item, versions) for item in result["controllers"].items()), 2),
+        "",
+        *markdown_table(drives, (drive_cells(*item, versions) for item in result["scripted"].items())),
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def speed_separation_table(data: Path) -> str:
-    result = json.loads((data / "speed-separation.json").read_text())
-    three = "without / first rule / reach"
-    controllers = ["env", "commands", f"mean steps {three}", "commands limited, first rule / reach",
-                   f"hard touches {three}", f"fastest ball touch (m/s) {three}", f"board episodes {three}",
-                   "fastest board touch (m/s), first rule / reach"]  # fmt: skip
-    drives = ["scripted drive, full speed", "fastest touch without (m/s)", "first rule (m/s)", "reach (m/s)"]
-    lines = [
-        f"Episodes from seed {result['seed']} on, the same seeds without the layer, under its first rule "
-        f"(`speed_separation=True`) and under its second (`\"reach\"`); a hard touch closes faster than "
-        f"{result['hard_touch_m_s']} m/s.",
-        "",
-        *markdown_table(controllers, (controller_cells(*item) for item in result["controllers"].items()), 2),
-        "",
-        *markdown_table(drives, (drive_cells(*item) for item in result["scripted"].items())),
-    ]
-    return "\n".join(lines) + "\n"
+    return calibration_table(data, "speed-separation")
+
+
+def speed_separation_fallback_table(data: Path) -> str:
+    return calibration_table(data, "speed-separation-fallback")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--results", type=Path, help="write the data and the table there (e.g. docs/results)")
+    calibrations = "the first two rules from seed 30 000, or the third beside the reach from 40 000"
+    parser.add_argument("--calibration", choices=list(CALIBRATIONS), default="speed-separation", help=calibrations)
     args = parser.parse_args()
-    result = measure(args.episodes)
-    generator = "benchmarks/calibration/speed_separation.py:speed_separation_table"
-    print(publish(result, "speed-separation.json", "speed-separation.md", generator, args.results))
+    result = measure(args.episodes, *CALIBRATIONS[args.calibration])
+    function = args.calibration.replace("-", "_") + "_table"
+    generator = f"benchmarks/calibration/speed_separation.py:{function}"
+    print(publish(result, f"{args.calibration}.json", f"{args.calibration}.md", generator, args.results))
 
 
 if __name__ == "__main__":

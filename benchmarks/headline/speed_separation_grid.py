@@ -18,6 +18,7 @@ The rule's second version, the reach (``speed_separation="reach"``), the same wa
 ``--env-kwargs``, ``-reach`` after each folder's name (``results/figure2-kickoff-speed-separation-reach``,
 ``docs/results/data/baselines-speed-separation-reach``, ``results/baselines-speed-separation-reach``), and
 ``--rule reach`` here (``speed-separation-reach-grid.md``, ``benchmarks/figures/speed_separation_reach_grid.png``).
+The third, the fallback (``"fallback"``), likewise with ``-fallback`` and ``--rule fallback``.
 
 Per learner and id, on the seeds both sides ran: the last-10 mean steps (IQM over runs, 95 % bootstrap CI), late
 trials at the limit (after learning episode 50), hard touches of the ball per 100 on-line episodes (mean over
@@ -72,6 +73,9 @@ VERSIONS = {
                     "grid_table"),
     "reach": Version("reach", "figure2-kickoff-speed-separation-reach", "baselines-speed-separation-reach",
                      "speed-separation-reach-grid", "reach_grid_table"),
+    "fallback": Version("fallback", "figure2-kickoff-speed-separation-fallback",
+                        "baselines-speed-separation-fallback", "speed-separation-fallback-grid",
+                        "fallback_grid_table"),
 }  # fmt: skip
 #: the reference lines: three of the calibration's controllers, from the grid's reference seed
 REFERENCES = {
@@ -224,6 +228,11 @@ def grid_table(data: Path, rule: str = "true") -> str:
 def reach_grid_table(data: Path) -> str:
     """:func:`grid_table` of the rule's second version, the reach."""
     return grid_table(data, "reach")
+
+
+def fallback_grid_table(data: Path) -> str:
+    """:func:`grid_table` of the rule's third version, the fallback."""
+    return grid_table(data, "fallback")
 
 
 def errorbar(ax: Any, x: dict[str, float], y: dict[str, float], **style: Any) -> None:
