@@ -370,7 +370,8 @@ class SpeedSeparation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     :param rule: the rule's numbers, a :class:`sb3_pwcq_envs.safety.SeparationRule` (default: the simulated
         robot's hard-touch speed, braking and 40 ms, the first version); the second version, the reach, with
         ``reach_m_s2`` your robot's acceleration limit (``SeparationRule(reach_m_s2=3.0)`` is the simulated
-        robot's ``speed_separation="reach"``)
+        robot's ``speed_separation="reach"``), and the third, the fallback, with ``fallback=True`` too (the
+        simulated robot's ``speed_separation="fallback"``; it acts only where the env reports a ``goal``)
     :raises ValueError: if the action space is not such a ``Box``
     """
 

@@ -87,7 +87,9 @@ class OmniRobotGoToBallEnv(gym.Env):
     unchanged): every command, a controller's, a learner's or a random one, has its speed toward the ball
     and the boards limited so that no touch closes faster than the hard-touch speed
     (:mod:`sb3_pwcq_envs.safety` states the rule). ``speed_separation="reach"`` applies the rule's second
-    version, which also counts on the robot's acceleration limit within the step (*the reach*).
+    version, which also counts on the robot's acceleration limit within the step (*the reach*), and
+    ``speed_separation="fallback"`` the third, which also turns the robot toward the ball where it can no longer
+    brake in time (*the fallback*).
 
     Physical constants and their reasons are in :mod:`sb3_pwcq_envs.constants`.
     """

@@ -18,7 +18,15 @@ import sb3_pwcq_envs
 from sb3_pwcq.wrappers import SpeedSeparation
 from sb3_pwcq_envs import constants as C
 from sb3_pwcq_envs.actions import command_to_action
-from sb3_pwcq_envs.safety import BOARD_TOUCH_M_S, SeparationRule, keep_reach, limit_command, sensing_error_m
+from sb3_pwcq_envs.safety import (
+    BOARD_TOUCH_M_S,
+    SeparationRule,
+    facing_rate,
+    keep_reach,
+    limit_command,
+    sensing_error_m,
+    stranded,
+)
 
 HARD = C.HARD_TOUCH_M_S
 ROOT = Path(__file__).resolve().parents[2]
@@ -79,9 +87,54 @@ def test_the_reach_gives_the_braking_back_that_a_sideways_change_takes() -> None
     assert first == (allowed, -1.5, 0.0) and reach[0] == pytest.approx(allowed) and reach[1] > -1.5
 
 
+def test_stranded_is_faster_than_the_limit_after_a_step_s_braking() -> None:
+    """Hand-computed: gap 0.45 m, less 3·(2 % of 0.81 m + 0.5 cm) = 0.0636 of sensing error, so 0.3864 m free. The
+    robot at v0 is stranded when v0 − 0.12 exceeds the limit v1, where v1²/4.8 + 0.06·v1 + 0.02·v0 − 0.25/4.8 =
+    0.3864: at v0 = 1.387474, v1 = 1.267474 = v0 − 0.12 exactly (1.60649/4.8 + 0.076048 + 0.027749 = 0.438483)."""
+    rule = SeparationRule(reach_m_s2=3.0, fallback=True)
+    assert 0.45 - sensing_error_m(0.45) == pytest.approx(0.3864)
+    assert rule.closing_limit(0.3864, 1.387474) == pytest.approx(1.267474, abs=1e-6)
+    ahead = (1.0, 0.0, 0.45)
+    assert stranded((1.40, 0.0), ahead, rule) and not stranded((1.37, 0.0), ahead, rule)
+    assert not stranded((0.0, 1.40), ahead, rule)  # only the closing speed counts
+
+
+def goal_state(closing_m_s: float, bearing_deg: float = 80.0) -> dict[str, Any]:
+    """The ball 0.45 m free at ``bearing_deg``, the robot closing on it at ``closing_m_s``, not turning."""
+    bearing = math.radians(bearing_deg)
+    ux, uy = math.cos(bearing), math.sin(bearing)
+    goal = {"obstacle": 0, "direction": (ux, uy), "distance_m": 0.81, "radius_m": 0.5, "contact_m": 0.36,
+            "sector_rad": math.radians(10.0), "delivered": 1.0, "top_rate_rad_s": 0.94,
+            "angular_acceleration_rad_s2": 12.0, "acceleration_m_s2": 3.0}  # fmt: skip
+    return {"velocity": (closing_m_s * ux, closing_m_s * uy, 0.0), "obstacles": [(ux, uy, 0.45)], "goal": goal}
+
+
+def test_the_fallback_turns_toward_the_ball_only_where_the_robot_is_stranded() -> None:
+    """The ball 80° off, too far round to face before contact: the reach cuts the command's speed and lets its turn
+    away through; the fallback also turns toward the ball at the top rate where the robot is stranded (1.5 m/s,
+    above the 1.387 of the test before), with the speed cut the ball's limit gives that turn, and changes nothing
+    more where it is not (1.3 m/s: cut, but a step's braking brings it within the limit)."""
+    reach, fallback = SeparationRule(reach_m_s2=3.0), SeparationRule(reach_m_s2=3.0, fallback=True)
+    for closing, is_stranded in ((1.5, True), (1.3, False)):
+        state = goal_state(closing)
+        vx, vy, _ = state["velocity"]
+        away = (vx, vy, -0.94)
+        assert facing_rate(state["goal"], state["velocity"], away, reach) is None
+        assert stranded(state["velocity"], state["obstacles"][0], fallback) is is_stranded
+        under_reach = limit_command(away, state, reach)
+        assert under_reach[2] == -0.94 and under_reach[:2] != (vx, vy)  # cut, turning away
+        turned = limit_command((vx, vy, 0.94), {**state, "goal": None}, reach)  # the ball's limit with that turn
+        assert limit_command(away, state, fallback) == (turned if is_stranded else under_reach)
+    with pytest.raises(ValueError, match="needs reach_m_s2"):
+        SeparationRule(fallback=True)
+
+
 def test_the_option_names_its_rule() -> None:
     assert gym.make("OmniRobotKickoff-v0", speed_separation="reach").unwrapped.separation_rule.reach_m_s2 == 3.0
     assert gym.make("OmniRobotKickoff-v0", speed_separation=True).unwrapped.separation_rule.reach_m_s2 is None
+    third = gym.make("OmniRobotKickoffNonStationary-v0", speed_separation="fallback").unwrapped.separation_rule
+    assert third.fallback and third.reach_m_s2 == 3.0
+    assert not gym.make("OmniRobotKickoff-v0", speed_separation="reach").unwrapped.separation_rule.fallback
     with pytest.raises(ValueError, match="names no rule"):
         gym.make("OmniRobotKickoff-v0", speed_separation="fast")
 
@@ -108,7 +161,8 @@ def drive(env_id: str, layer: bool | str, action: np.ndarray, steps: int, ball_l
     return {"ball": ball, "wall": wall, "limited": limited, "wall_steps": wall_steps}
 
 
-VERSIONS = pytest.mark.parametrize("version", [True, "reach"], ids=["first rule", "reach"])
+RULES = {True: "first rule", "reach": "reach", "fallback": "fallback"}  #: the rule's versions by the option's value
+VERSIONS = pytest.mark.parametrize("version", list(RULES), ids=list(RULES.values()))
 
 
 @VERSIONS
@@ -220,7 +274,8 @@ def test_the_wrapper_lets_through_what_the_robot_s_own_option_does(version: bool
     steps as the robot with its option (until contact makes float rounding grow)."""
     own = gym.make("OmniRobotKickoffContinuous-v0", speed_separation=version)
     rates = own.unwrapped.robot.max_speed, own.unwrapped.robot.box_rotation_speed
-    rule = SeparationRule(reach_m_s2=C.MAX_LINEAR_ACCELERATION if version == "reach" else None)
+    reach = C.MAX_LINEAR_ACCELERATION if version in ("reach", "fallback") else None
+    rule = SeparationRule(reach_m_s2=reach, fallback=version == "fallback")
     wrapped = SpeedSeparation(gym.make("OmniRobotKickoffContinuous-v0"), *rates, rule=rule)
     rng = np.random.default_rng(0)
     observation, info = own.reset(seed=3)
