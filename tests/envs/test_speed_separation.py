@@ -243,15 +243,26 @@ def test_commands_it_was_not_designed_on_cannot_beat_it(controller, version: boo
         assert under["ball"] <= HARD and under["board_episodes"] == 0, under
 
 
-@pytest.mark.slow  # 100 episodes
-@pytest.mark.xfail(
+#: the gap the first two rules leave (the third, the fallback, closes it)
+TURN_AWAY_GAP = pytest.mark.xfail(
     strict=True,
     raises=AssertionError,  # the touch, not a broken import
-    reason="a known gap: on the non-stationary robot (its battery drained by 4.5 %) the rush that turns away near "
-    "the ball touches it at 0.80 m/s once in 100 episodes: let through fast while it could still face the ball, "
-    "it turns away too close to brake (docs/speed_separation.md); under the reach, once at 0.70 m/s",
+    reason="a known gap of the first two rules: on the non-stationary robot (its battery drained by 4.5 %) the rush "
+    "that turns away near the ball touches it at 0.80 m/s once in 100 episodes: let through fast while it could "
+    "still face the ball, it turns away too close to brake (docs/speed_separation.md); under the reach, once at "
+    "0.70 m/s; the fallback turns it toward the ball instead",
 )
-@VERSIONS
+
+
+@pytest.mark.slow  # 100 episodes
+@pytest.mark.parametrize(
+    "version",
+    [
+        pytest.param(True, marks=TURN_AWAY_GAP, id="first rule"),
+        pytest.param("reach", marks=TURN_AWAY_GAP, id="reach"),
+        pytest.param("fallback", id="fallback"),
+    ],
+)
 def test_the_non_stationary_robot_turning_away_near_the_ball_cannot_beat_it(version: bool | str) -> None:
     under = episodes("OmniRobotKickoffNonStationary-v0", version, TurnsAwayNearTheBall, 100)
     assert under["ball"] <= HARD, under
