@@ -198,9 +198,11 @@ def test_a_swerve_along_the_boards_beats_the_first_rule() -> None:
 
 @pytest.mark.parametrize("gap_m", [0.5, 0.7, 0.9])
 @pytest.mark.parametrize("direction_deg", [-15, 0, 15])
-def test_no_swerve_along_the_boards_beats_the_reach(gap_m: float, direction_deg: float) -> None:
-    """The swerves that beat the first rule (up to 0.49 m/s), under the second: no touch of the boards."""
-    assert script("diagnosis", "speed_separation_boards").swerve(gap_m, direction_deg, version="reach") == 0.0
+@pytest.mark.parametrize("version", ["reach", "fallback"])
+def test_no_swerve_along_the_boards_beats_the_reach(gap_m: float, direction_deg: float, version: str) -> None:
+    """The swerves that beat the first rule (up to 0.49 m/s), under the second and the third: no touch of the
+    boards."""
+    assert script("diagnosis", "speed_separation_boards").swerve(gap_m, direction_deg, version=version) == 0.0
 
 
 def script(folder: str, name: str) -> Any:
