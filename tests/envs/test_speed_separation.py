@@ -287,8 +287,10 @@ def test_the_wrapper_lets_through_what_the_robot_s_own_option_does(version: bool
     steps as the robot with its option (until contact makes float rounding grow)."""
     own = gym.make("OmniRobotKickoffContinuous-v0", speed_separation=version)
     rates = own.unwrapped.robot.max_speed, own.unwrapped.robot.box_rotation_speed
+    # the rule as "Your own robot" builds it for a robot of yours: the option's own, number for number
     reach = C.MAX_LINEAR_ACCELERATION if version in ("reach", "fallback") else None
     rule = SeparationRule(reach_m_s2=reach, fallback=version == "fallback")
+    assert rule == own.unwrapped.separation_rule
     wrapped = SpeedSeparation(gym.make("OmniRobotKickoffContinuous-v0"), *rates, rule=rule)
     rng = np.random.default_rng(0)
     observation, info = own.reset(seed=3)
